@@ -1,0 +1,93 @@
+"""Check real R2R-format data: load a connectivity folder and task files, print what is there.
+
+    python -m experiments.r2r_check --connectivity DIR --tasks R2R_train.json R2R_val_seen.json
+
+Prints scans, viewpoints, edges and degree statistics of the graphs, episodes / instructions per task
+file, and how many episodes' ``distance`` field equals the geodesic start-goal distance on the graph
+within ``--tolerance`` metres (listing the ones that do not). Exit status: 0 if everything loads
+(with ``--strict``: and every distance matches), 1 on distance mismatches under ``--strict``, 2 on
+bad input (the error names the file, field and value).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from vlnjax.env import r2r
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.r2r_check", description=__doc__.split("\n\n")[0])
+    p.add_argument("--connectivity", required=True, help="folder of {scan}_connectivity.json files")
+    p.add_argument("--tasks", nargs="+", required=True, help="R2R_<split>.json task files")
+    p.add_argument("--tolerance", type=float, default=0.01, help="metres (default 0.01)")
+    p.add_argument("--only-used-scans", action="store_true", help="load only the scans the task files use")
+    p.add_argument("--fill-missing-distance", action="store_true",
+                   help="accept episodes without 'distance' (use the geodesic)")
+    p.add_argument("--list", type=int, default=20, help="list at most this many mismatches per file")
+    p.add_argument("--strict", action="store_true", help="exit 1 if any distance does not match")
+    return p.parse_args(argv)
+
+
+def check(args) -> int:
+    houses, scans, tasks = r2r.load_r2r(
+        args.connectivity, args.tasks, only_used_scans=args.only_used_scans,
+        fill_missing_distance=args.fill_missing_distance,
+    )
+    nv = np.asarray(scans.num_viewpoints)
+    ne = np.asarray(scans.num_edges)
+    nexcl = sum(len(x) for x in scans.excluded)
+    deg = np.asarray(houses.nbr_mask).sum(-1)[np.asarray(houses.vp_mask)]
+    elen = np.asarray(houses.edge_len)[np.asarray(houses.nbr_mask)]
+    print(f"connectivity {args.connectivity}")
+    print(f"  scans: {len(scans.scans)}")
+    print(f"  viewpoints: {int(nv.sum())} (per scan {nv.min()}-{nv.max()}, mean {nv.mean():.1f}; "
+          f"{nexcl} with included=false dropped)")
+    print(f"  edges: {int(ne.sum())} (degree mean {deg.mean():.2f}, max {deg.max()}; "
+          f"edge length mean {elen.mean() if len(elen) else 0:.2f} m)")
+    print(f"  padded to V={houses.max_viewpoints} viewpoints, K={houses.max_neighbours} neighbours")
+    dist = np.asarray(houses.dist)
+    reach = np.isfinite(dist) & np.asarray(houses.vp_mask)[:, :, None] & np.asarray(houses.vp_mask)[:, None, :]
+    disconnected = [s for h, s in enumerate(scans.scans) if reach[h].sum() != nv[h] ** 2]
+    if disconnected:
+        print(f"  scans whose graph is not connected: {len(disconnected)} ({', '.join(disconnected[:10])})")
+    mismatched_total = 0
+    for t in tasks:
+        ep = t.episodes
+        known = t.goal_known
+        plen = np.asarray(ep.path_len)
+        print(f"tasks {t.file} (split {t.split})")
+        print(f"  episodes: {t.size}, instructions: {t.num_instructions}, scans used: {len(set(t.scans))}")
+        if known.any():
+            print(f"  path length: {plen[known].min()}-{plen[known].max()} nodes (mean {plen[known].mean():.2f})")
+        if (~known).any():
+            print(f"  episodes with unknown goal (start-only path, not scored): {int((~known).sum())}")
+        h, s, g = np.asarray(ep.house), np.asarray(ep.start), np.asarray(ep.goal)
+        idx = np.nonzero(known)[0]
+        geo = dist[h[idx], s[idx], g[idx]]
+        fd = np.asarray(ep.distance)[idx]
+        ok = np.abs(fd - geo) <= args.tolerance
+        print(f"  distance == geodesic start-goal distance (within {args.tolerance} m): {int(ok.sum())} / {len(idx)}")
+        bad = idx[~ok]
+        mismatched_total += len(bad)
+        for i, d_file, d_geo in list(zip(bad, fd[~ok], geo[~ok]))[: args.list]:
+            print(f"    path_id {t.path_ids[i]} (scan {t.scans[i]}): distance {d_file:.3f} m, geodesic {d_geo:.3f} m")
+        if len(bad) > args.list:
+            print(f"    ... and {len(bad) - args.list} more")
+    return 1 if (args.strict and mismatched_total) else 0
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        return check(args)
+    except r2r.R2RFormatError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+"""vlnjax: JAX-native Vision-and-Language Navigation."""
+
+__version__ = "0.1.0"
