@@ -110,6 +110,12 @@ HAND_CASES = {
     "detour_with_repeats": ([0, 1, 2, 3, 4], [0, 0, 1, 2, 5, 5, 2, 3, 3], 3.0,
                             dict(TL=10, NE=2, SR=1, OSR=1, SPL=0.8, oracle_error=2, steps=8,
                                  nDTW=0.7659283, SDTW=0.7659283, CLS=0.6518699)),
+    # Detour case with success_radius = 2.5 (radius enters SR, nDTW and PC): NE = 2 < 2.5 -> SR = 1, SPL = 0.8;
+    # nDTW = exp(-4 / (5 * 2.5)) = 0.726149; PC = (4 + e^(-2/2.5)) / 5 = 0.889866, EPL = 7.118926,
+    # LS = 7.118926 / 10 = 0.711893, CLS = 0.633489.
+    "detour_radius_2.5": ([0, 1, 2, 3, 4], [0, 1, 2, 5, 2, 3], 2.5,
+                          dict(TL=10, NE=2, SR=1, OSR=1, SPL=0.8, oracle_error=2, steps=5,
+                               nDTW=0.7261490, SDTW=0.7261490, CLS=0.6334889)),
     # Stop in the branch. TL = 6; NE = d(5,4) = 6 -> SR = 0; oracle = min(8,6,4,6) = 4 -> OSR = 0.
     # DTW: rows 1-4 as above -> D[4][5] = 8, nDTW = exp(-8/15) = 0.586646.
     # PC = (3 + e^(-2/3) + e^(-4/3)) / 5 = 0.755403 (node 3 is 2 m from 2, node 4 is 4 m from 2);
@@ -310,9 +316,10 @@ def test_episode_matches_python_reference(seed):
     for _ in range(4):
         ref = random_reference(rng, houses, 0)
         traj = random_trajectory(rng, houses, 0, ref)
+        radius = SUCCESS_RADIUS if rng.random() < 0.5 else float(rng.uniform(1.0, 5.0))
         got = _traced_episode(dist, pad(traj, T, int(rng.integers(-3, 30))), np.int32(len(traj)),
-                              pad(ref, L, int(rng.integers(-3, 30))), np.int32(len(ref)))
-        want = py_metrics(dist, traj, ref)
+                              pad(ref, L, int(rng.integers(-3, 30))), np.int32(len(ref)), radius)
+        want = py_metrics(dist, traj, ref, radius)
         assert_close(got, want, msg=f"traj={traj} ref={ref}")
         # Single look-ups: exact, so the strict threshold is compared on identical numbers.
         assert float(got["SR"]) == want["SR"] and float(got["OSR"]) == want["OSR"]

@@ -493,6 +493,11 @@ def test_r2r_check_cli(data, tmp_path, capsys):
     assert f"episodes with unknown goal (start-only path, not scored): {data.eps_test.size}" in out
     assert r2r_check.main(["--connectivity", str(data.conn), "--tasks", str(bad), "--strict"]) == 1
     capsys.readouterr()
+    # --only-used-scans loads just the scans the task files name
+    only_a = edit_json(data.val, tmp_path / "R2R_a.json", lambda o: o.__setitem__(slice(None), [e for e in o if e["scan"] == "scanA"]))
+    assert r2r_check.main(["--connectivity", str(data.conn), "--tasks", str(only_a), "--only-used-scans"]) == 0
+    out = capsys.readouterr().out
+    assert "scans: 1\n" in out and f"viewpoints: {SIZES[0]} " in out
     # bad input: exit status 2, the message names the file
     assert r2r_check.main(["--connectivity", str(tmp_path / "missing"), "--tasks", str(data.val)]) == 2
     assert "missing: connectivity folder does not exist" in capsys.readouterr().err

@@ -37,7 +37,7 @@ class DatasetConfig:
     max_hops: int = 7
     min_dist: float = 5.0
     max_dist: float = 20.0
-    length_tilt: float = 0.15  # per metre; sampling weight exp(-tilt * distance)
+    length_tilt: float = 0.22  # per metre; sampling weight exp(-tilt * distance)
     house: house_lib.HouseConfig = house_lib.HouseConfig()
 
     def key(self) -> str:

@@ -40,8 +40,9 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
+import jax
 import numpy as np
 
 from vlnjax.env import constants as C
@@ -193,8 +194,6 @@ class R2RTasks:
 
 
 def _take(eps: Episodes, rows: np.ndarray) -> Episodes:
-    import jax
-
     return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], eps)
 
 
@@ -222,12 +221,14 @@ def _bool_list(value: Any, n: int, where: str, field: str) -> np.ndarray:
         raise R2RFormatError(
             f"{where}: field {field!r}: expected {n} booleans (one per entry of the file), got {len(value)}"
         )
-    arr = np.asarray(value, dtype=object)
-    ok = np.fromiter((type(x) is bool for x in value), bool, n) if n else np.zeros(0, bool)
-    if not ok.all():
-        k = int(np.argmin(ok))
-        raise R2RFormatError(f"{where}: field {field!r}: element {k} is {_short(arr[k])}, expected true/false")
-    return np.asarray(value, dtype=bool)
+    try:
+        arr = np.asarray(value)
+    except ValueError:  # ragged nested lists
+        arr = np.asarray(value, dtype=object)
+    if arr.dtype == bool and arr.shape == (n,):  # only a list of true/false gives a bool array
+        return arr
+    k = next(k for k, x in enumerate(value) if type(x) is not bool)
+    raise R2RFormatError(f"{where}: field {field!r}: element {k} is {_short(value[k])}, expected true/false")
 
 
 def read_connectivity_file(path: str | os.PathLike, scan: str | None = None) -> ScanGraph:
@@ -312,7 +313,7 @@ def build_graph_houses(
     lengths: Sequence[np.ndarray],
     max_viewpoints: int | None = None,
     max_neighbours: int | None = None,
-    chunk: int = 64,
+    chunk: int | None = None,
 ) -> Houses:
     """Graph-only ``Houses`` (no rooms/walls/doors/objects: size-1 arrays, masks False, vp_room = -1).
 
@@ -340,6 +341,8 @@ def build_graph_houses(
         nbr[h], nmask[h], elen[h] = graph.pad_adjacency(nvs[h], edges[h], lengths[h], v, k)
         vp_pos[h, : nvs[h]] = np.asarray(positions[h], np.float64).reshape(-1, 3)
         vp_mask[h, : nvs[h]] = True
+    if chunk is None:  # as many houses per call as keep one [chunk, V, V] array near 128 MiB
+        chunk = max(1, min(hn, (1 << 25) // (v * v)))
     dist, nxt = graph.all_pairs_chunked(nbr, nmask, elen, vp_mask, chunk=chunk)
     f32, i32 = np.float32, np.int32
     return Houses(
@@ -389,7 +392,7 @@ def load_connectivity(
     *,
     max_viewpoints: int | None = None,
     max_neighbours: int | None = None,
-    chunk: int = 64,
+    chunk: int | None = None,
 ) -> tuple[Houses, R2RScans]:
     """Read a connectivity folder (all scans in it, or the named ones) into graph-only ``Houses``.
 
@@ -704,11 +707,10 @@ def load_r2r(
     """
     scans = None
     if only_used_scans:
-        scans = list(dict.fromkeys(s for f in task_files for s in task_scans(f)))
-        for s in scans:  # a clear unknown-scan error naming the task file
-            if s not in connectivity_files(conn_dir):
-                f = next(f for f in task_files if s in task_scans(f))
-                raise R2RFormatError(f"{f}: field 'scan': unknown scan id {s!r}: no file {Path(conn_dir) / (s + '_connectivity.json')}")
+        have = connectivity_files(conn_dir)
+        used = list(dict.fromkeys(s for f in task_files for s in task_scans(f)))
+        # unknown scans are left to load_tasks, whose error names the task file and entry
+        scans = [s for s in used if s in have] or list(have)[:1]
     houses, meta = load_connectivity(conn_dir, scans, max_viewpoints=max_viewpoints, max_neighbours=max_neighbours)
     tasks = [load_tasks(f, houses, meta, fill_missing_distance=fill_missing_distance) for f in task_files]
     return houses, meta, tasks
@@ -752,6 +754,8 @@ def write_tasks(
         known = bool(inc[i]) and int(ep.goal[i]) >= 0
         if known:
             nodes = ep.path[i, : int(ep.path_len[i])]
+            if not np.isfinite(ep.distance[i]):
+                raise ValueError(f"write_tasks: episode {i} (path_id {pids[i]}) has a known goal but distance {ep.distance[i]}")
             entry["distance"] = float(ep.distance[i])
         else:
             nodes = ep.path[i, :1]
@@ -1130,8 +1134,6 @@ def score_results(
         eps_all = [_pad_path(t.episodes, lmax) for t in tasks]
         ti_arr = np.array([ti for ti, _, _ in rows])
         ei_arr = np.array([i for _, i, _ in rows])
-        import jax
-
         cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *eps_all)
         offs = np.cumsum([0] + [t.size for t in tasks])
         eps = _take(cat, offs[ti_arr] + ei_arr)

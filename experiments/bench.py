@@ -1,0 +1,149 @@
+"""Benchmarks: ``python -m experiments.bench {env,render,train,all} [--sizes ...] [--no-record]``.
+
+Each suite measures the jitted code at several batch sizes and a plain NumPy/Python reference of the
+same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments import benchlib
+from vlnjax.env import dataset, nav
+from vlnjax.env.numpy_env import NumpyNavEnv
+
+
+# ----------------------------------------------------------------------------- env
+
+
+def _random_walk(houses, cfg, features=None):
+    """A policy that never stops, so every one of B x T steps is a real transition.
+
+    Without features it draws a uniform valid neighbour; with features it scores the gathered
+    candidate features with a fixed linear head plus Gumbel noise (so the gather cannot be elided).
+    """
+    k = houses.max_neighbours
+
+    def policy(w, st, key):
+        mask = houses.nbr_mask[st.house, st.node]
+        if features is None:
+            # counter-based bits are far cheaper than categorical sampling at 1e9 draws/s
+            u = jax.random.randint(key, st.node.shape, 0, 1 << 30)
+            deg = mask.sum(-1)
+            a = u % jnp.maximum(deg, 1)  # neighbours are packed first in the padded slots
+        else:
+            f, _, _ = nav.candidates(houses, features, st)
+            logits = jnp.einsum("bkf,f->bk", f, w, preferred_element_type=jnp.float32)
+            g = jax.random.gumbel(key, logits.shape)
+            a = jnp.argmax(jnp.where(mask, logits + g, -jnp.inf), -1)
+        return jnp.minimum(a, k - 1).astype(jnp.int32), w
+
+    return policy
+
+
+def _episode_batch(ep, batch, key):
+    idx = jax.random.randint(key, (batch,), 0, ep.size)
+    return jax.tree.map(lambda x: x[idx], ep)
+
+
+def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r"):
+    ds = dataset.build(config, progress=True)
+    houses = jax.tree.map(jnp.asarray, ds.houses)
+    ep = jax.tree.map(jnp.asarray, ds.split("train"))
+    cfg = nav.EnvConfig(max_steps=steps)
+    dev = benchlib.device_label()
+    # A random table of the right shape (no scene content): this benchmark measures gather cost only.
+    table = nav.random_feature_table(jax.random.PRNGKey(0), houses, feat_dim, jnp.bfloat16)
+    w = jax.random.normal(jax.random.PRNGKey(1), (feat_dim,), jnp.bfloat16)
+    k_nbrs = houses.max_neighbours
+    rows = []
+
+    # NumPy reference: the same environment, one episode at a time, with the same policies.
+    ref = NumpyNavEnv(ds.houses, np.asarray(table.astype(jnp.float32)), max_steps=steps)
+    rng = np.random.default_rng(0)
+    npe = ds.split("train")
+    ref_rate = {}
+    for mode in ("none", "candidates"):
+        n = numpy_batch if mode == "none" else numpy_batch // 4
+        w_np = np.asarray(w.astype(jnp.float32))
+        t0 = time.perf_counter()
+        for i in range(n):
+            j = i % npe.size
+            s = ref.reset(int(npe.house[j]), int(npe.start[j]), int(npe.goal[j]), float(npe.heading[j]))
+            while not s["done"]:
+                valid = ref.valid_actions(s)
+                if mode == "none":
+                    a = valid[int(rng.integers(len(valid)))]
+                else:
+                    f, _ = ref.candidates(s)
+                    sc = f[valid] @ w_np + rng.gumbel(size=len(valid))
+                    a = valid[int(np.argmax(sc))]
+                s = ref.step(s, a)
+        ref_rate[mode] = n * steps / (time.perf_counter() - t0)
+        rows.append(benchlib.row(f"env.numpy_reference.{mode}", dev, n, ref_rate[mode], "env-steps/s",
+                                 notes=f"plain Python loop, T={steps}"))
+
+    for mode in ("none", "candidates"):
+        policy = _random_walk(houses, cfg, None if mode == "none" else table)
+
+        @jax.jit
+        def run(key, batch_ep):
+            final, traj, _ = nav.rollout(houses, nav.reset(houses, batch_ep), policy, w, key, cfg)
+            return traj[:, -1].sum() + final.t.sum()  # scalar: no big device->host copy
+
+        for b in sizes:
+            batch_ep = _episode_batch(ep, b, jax.random.PRNGKey(b))
+            sec = benchlib.time_fn(run, jax.random.PRNGKey(7), batch_ep, repeats=repeats)
+            rate = b * steps / sec
+            extra = {}
+            notes = f"T={steps}, random walk (no STOP), r2r houses"
+            if mode == "candidates":
+                gathered = b * steps * k_nbrs * feat_dim * 2
+                extra["bytes_gathered_per_s"] = gathered / sec
+                notes += f", K={k_nbrs} x F={feat_dim} bf16 ({k_nbrs * feat_dim * 2} B/step)"
+            name = "env.transitions_no_obs" if mode == "none" else "env.steps_candidate_obs"
+            rows.append(benchlib.row(name, dev, b, rate, "env-steps/s", rate / ref_rate[mode], notes=notes, **extra))
+            print(f"{name:28s} B={b:>8d}  {rate / 1e6:10.2f} M steps/s  ({sec * 1e3:.2f} ms / rollout)"
+                  + (f"  {extra['bytes_gathered_per_s'] / 1e12:.2f} TB/s gathered" if extra else ""))
+    return rows
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("suite", choices=["env", "render", "train", "all"])
+    p.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
+    p.add_argument("--config", default="r2r", help="dataset config for the env suite")
+    args = p.parse_args(argv)
+    gpu = jax.devices()[0].platform != "cpu"
+    rows = []
+    if args.suite in ("env", "all"):
+        sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304] if gpu else [256, 4096, 65536])
+        rows += bench_env(sizes, repeats=args.repeats, config=args.config)
+    if args.suite in ("render", "all"):
+        from experiments import bench_render
+
+        sizes = args.sizes or ([256, 4096, 65536, 262144] if gpu else [16, 256, 1024])
+        rows += bench_render.run(sizes, benchlib.device_label())
+    if args.suite in ("train", "all"):
+        from experiments import bench_train
+
+        rows += bench_train.run(benchlib.device_label(), gpu=gpu)
+    if not args.no_record:
+        benchlib.record(rows)
+    for r in rows:
+        ratio = r.get("ratio_to_reference")
+        print(f"{r['name']:32s} {r['device']:24s} B={r['batch']!s:>8s} {r['value']:.4g} {r['unit']}"
+              + (f"  ({ratio:.0f}x reference)" if ratio else ""))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

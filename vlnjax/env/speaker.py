@@ -1,0 +1,766 @@
+"""Template speaker: R2R-style English instructions from reference paths (DESIGN 3.4).
+
+Host-side NumPy/Python. For every episode the reference path is cut into segments at room changes
+and at significant turns; each segment becomes a clause with
+
+- a turn word relative to the agent's heading at that point (the start heading ``Episodes.heading``
+  for the first segment, the direction of travel afterwards): "turn left", "bear right",
+  "turn around";
+- a room transition or a room by name: "exit the bedroom", "go into the kitchen",
+  "walk down the hallway";
+- optionally a landmark: a coloured object near that part of the path, preferring objects whose
+  class + colour is unique in the house ("past the red chair", "towards the blue sofa",
+  "with the green plant on your left");
+
+and the instruction ends with a stop clause that identifies the goal by its room and/or a nearby
+landmark ("stop next to the blue sofa in the living room", "wait by the door of the bathroom").
+
+Everything said is true of the house: every landmark exists within ``SpeakerConfig.landmark_radius``
+(+ its own radius) of the described part of the path, every room named is one the path goes
+through (door viewpoints count for both rooms of their door), left/right agree with the geometry.
+
+Door viewpoints carry the label of one of their two rooms (``vp_room``); shortest paths often
+chain door viewpoints along a hallway. For describing a path each door viewpoint is assigned the
+one of its two rooms that gives the fewest room changes (a small dynamic programme), so a walk
+along the hallway past three doorways reads "walk down the hallway", not "enter the bedroom, exit
+the bedroom, enter the office".
+
+Three instructions per path (R2R), deterministic for ``SpeakerConfig.seed``; each instruction's
+random stream depends only on (seed, path_id, house, start, goal, k), not on the order of episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+import re
+from collections import Counter
+
+import numpy as np
+
+from vlnjax.env import constants as C
+
+# ----------------------------------------------------------------------------- lexicon
+
+# Surface forms per room category; the first is canonical. Used both to speak and to parse.
+ROOM_WORDS: dict[str, tuple[str, ...]] = {
+    "bathroom": ("bathroom", "restroom", "washroom"),
+    "bedroom": ("bedroom",),
+    "dining room": ("dining room", "dining area"),
+    "hallway": ("hallway", "hall", "corridor"),
+    "kitchen": ("kitchen",),
+    "living room": ("living room", "lounge", "family room"),
+    "lobby": ("lobby", "foyer", "entryway"),
+    "office": ("office", "study"),
+    "outdoors": ("patio", "garden", "yard"),
+    "stairs": ("stairs", "staircase", "stairway"),
+    "other room": ("spare room", "utility room"),
+}
+# Extra single words that name a room category (not used with an article).
+ROOM_EXTRA = {"outside": "outdoors"}
+
+OBJECT_WORDS: dict[str, tuple[str, ...]] = {c: (c,) for c in C.OBJECT_CLASSES}
+OBJECT_WORDS.update({
+    "sofa": ("sofa", "couch"),
+    "bathtub": ("bathtub", "tub"),
+    "fridge": ("fridge", "refrigerator"),
+    "stove": ("stove", "oven"),
+    "tv": ("tv", "television"),
+    "bookshelf": ("bookshelf", "bookcase"),
+    "painting": ("painting", "picture"),
+    "rug": ("rug", "carpet"),
+    "cabinet": ("cabinet", "cupboard"),
+})
+COLOUR_WORDS: dict[str, tuple[str, ...]] = {c: (c,) for c in C.COLOURS}
+COLOUR_WORDS["gray"] = ("gray", "grey")
+
+STOP_WORDS = ("stop", "wait", "halt")
+MOVE_VERBS = ("walk", "go", "head", "proceed", "move")
+
+# parse tables: tuple of tokens -> category index
+_ROOM_PHRASES: dict[tuple[str, ...], int] = {}
+for _t, _forms in ROOM_WORDS.items():
+    for _f in _forms:
+        _ROOM_PHRASES[tuple(_f.split())] = C.ROOM_INDEX[_t]
+for _w, _t in ROOM_EXTRA.items():
+    _ROOM_PHRASES[(_w,)] = C.ROOM_INDEX[_t]
+_OBJECT_WORD = {f: C.OBJECT_INDEX[c] for c, forms in OBJECT_WORDS.items() for f in forms}
+_COLOUR_WORD = {f: C.COLOUR_INDEX[c] for c, forms in COLOUR_WORDS.items() for f in forms}
+
+_TOKEN_RE = re.compile(r"[a-z0-9]+(?:'[a-z]+)?|[^\sa-z0-9]")
+_WORD_RE = re.compile(r"[A-Za-z0-9]+(?:'[A-Za-z]+)?")
+
+
+def word_count(text: str) -> int:
+    """Words as R2R counts them (punctuation excluded)."""
+    return len(_WORD_RE.findall(text))
+
+
+# ----------------------------------------------------------------------------- config
+
+
+@dataclasses.dataclass(frozen=True)
+class SpeakerConfig:
+    """Knobs of the template speaker.
+
+    ``difficulty`` in [0, 1] sets the three probabilities below unless they are given explicitly:
+    paraphrase variety (chance that any wording choice departs from the canonical template),
+    omission (chance to leave out an optional detail: a room name, a slight turn, a landmark) and
+    distractor (chance of an extra, true but unneeded, detail about an object along the way).
+    """
+
+    seed: int = 0
+    difficulty: float = 0.5
+    paraphrase: float | None = None  # default 0.3 + 0.7 * difficulty
+    p_omit: float | None = None  # default 0.3 * difficulty
+    p_distractor: float | None = None  # default 0.4 * difficulty
+    p_landmark: float = 0.55  # chance a segment with a candidate landmark mentions one
+    num_instructions: int = 3
+    min_words: int = 15
+    max_words: int = 40
+    turn_deg: float = 40.0  # a change of direction at least this large starts a new segment
+    landmark_radius: float = 1.6  # metres between the path and an object's surface
+    goal_radius: float = 2.2  # metres between the goal and a stop landmark's surface
+
+    def __post_init__(self):
+        def unit(name, v):
+            if v is not None and not (0.0 <= v <= 1.0):
+                raise ValueError(f"SpeakerConfig.{name} must be in [0, 1], got {v}")
+
+        for name in ("difficulty", "paraphrase", "p_omit", "p_distractor", "p_landmark"):
+            unit(name, getattr(self, name))
+        if self.num_instructions < 1:
+            raise ValueError(f"SpeakerConfig.num_instructions must be >= 1, got {self.num_instructions}")
+        if not (1 <= self.min_words <= self.max_words):
+            raise ValueError(f"SpeakerConfig needs 1 <= min_words <= max_words, got {self.min_words}, {self.max_words}")
+        if not (0.0 < self.turn_deg < 180.0):
+            raise ValueError(f"SpeakerConfig.turn_deg must be in (0, 180), got {self.turn_deg}")
+
+    @property
+    def variety(self) -> float:
+        return self.paraphrase if self.paraphrase is not None else 0.3 + 0.7 * self.difficulty
+
+    @property
+    def omit(self) -> float:
+        return self.p_omit if self.p_omit is not None else 0.3 * self.difficulty
+
+    @property
+    def distract(self) -> float:
+        return self.p_distractor if self.p_distractor is not None else 0.4 * self.difficulty
+
+
+@dataclasses.dataclass
+class InstructionInfo:
+    """What one generated instruction says, recorded while speaking (see also ``annotate``)."""
+
+    text: str
+    words: int
+    rooms: list[int]  # room indices (into the house's rooms) named, in order
+    landmarks: list[int]  # object indices mentioned (landmarks, stop landmark and distractors)
+    coloured: list[bool]  # per mentioned object: said with its colour
+    names_room: bool
+    names_landmark: bool  # names a coloured landmark
+    final_names_goal_room: bool  # the stop clause names the goal viewpoint's room category
+
+
+# ----------------------------------------------------------------------------- house / path geometry
+
+
+class _House:
+    """Per-house lookup tables (NumPy, unpadded)."""
+
+    def __init__(self, houses, h: int):
+        vm = np.asarray(houses.vp_mask[h])
+        self.xy = np.asarray(houses.vp_pos[h])[:, :2].astype(np.float64)
+        self.vp_room = np.asarray(houses.vp_room[h]).astype(np.int64)
+        rm = np.asarray(houses.room_mask[h])
+        self.room_type = np.where(rm, np.asarray(houses.room_type[h]), -1).astype(np.int64)
+        valid = vm & (self.vp_room >= 0) & (self.vp_room < len(rm))
+        valid[valid] &= rm[self.vp_room[valid]]
+        self.vp_room = np.where(valid, self.vp_room, -1)
+        dm = np.asarray(houses.door_mask[h])
+        dpos = np.asarray(houses.door_pos[h])[dm].astype(np.float64)
+        self.door_rooms = np.asarray(houses.door_rooms[h])[dm].astype(np.int64)
+        self.vp_door = np.full(len(self.xy), -1, np.int64)
+        if len(dpos):
+            d = np.linalg.norm(self.xy[:, None] - dpos[None], axis=-1)
+            near = d.min(1) < 0.05
+            self.vp_door[near & vm] = d.argmin(1)[near & vm]
+        om = np.asarray(houses.obj_mask[h])
+        self.obj_idx = np.nonzero(om)[0]
+        self.obj_xy = np.asarray(houses.obj_pos[h])[om].astype(np.float64)
+        self.obj_r = np.asarray(houses.obj_radius[h])[om].astype(np.float64)
+        self.obj_cls = np.asarray(houses.obj_class[h])[om].astype(np.int64)
+        self.obj_col = np.asarray(houses.obj_colour[h])[om].astype(np.int64)
+        self.obj_room = np.asarray(houses.obj_room[h])[om].astype(np.int64)
+        key = Counter(zip(self.obj_cls.tolist(), self.obj_col.tolist()))
+        cls = Counter(self.obj_cls.tolist())
+        self.key_count = np.array([key[(a, b)] for a, b in zip(self.obj_cls.tolist(), self.obj_col.tolist())], np.int64)
+        self.cls_count = np.array([cls[a] for a in self.obj_cls.tolist()], np.int64)
+
+    def rtype(self, room: int) -> int:
+        return int(self.room_type[room]) if room >= 0 else -1
+
+
+def _wrap(deg):
+    return (deg + 180.0) % 360.0 - 180.0
+
+
+def _effective_rooms(hs: _House, nodes: list[int]) -> list[int]:
+    """Room per path node; door viewpoints take whichever of their two rooms minimises room changes."""
+    cands = []
+    for v in nodes:
+        d = hs.vp_door[v]
+        own = int(hs.vp_room[v])
+        if d >= 0:
+            pair = [int(r) for r in hs.door_rooms[d] if r >= 0]
+            opts = [own] + [r for r in pair if r != own]
+            cands.append([(r, 0.0 if r == own else 0.01) for r in opts])
+        else:
+            cands.append([(own, 0.0)])
+    # Viterbi over candidates: cost = changes + small penalty for leaving a door's own label.
+    cost = [c for _, c in cands[0]]
+    back = []
+    for i in range(1, len(nodes)):
+        new, bp = [], []
+        for r, pen in cands[i]:
+            best, arg = math.inf, 0
+            for j, (rp, _) in enumerate(cands[i - 1]):
+                c = cost[j] + (0.0 if rp == r else 1.0)
+                if c < best:
+                    best, arg = c, j
+            new.append(best + pen)
+            bp.append(arg)
+        cost = new
+        back.append(bp)
+    k = int(np.argmin(cost))
+    out = [cands[-1][k][0]]
+    for i in range(len(nodes) - 1, 0, -1):
+        k = back[i - 1][k]
+        out.append(cands[i - 1][k][0])
+    return out[::-1]
+
+
+@dataclasses.dataclass
+class _Seg:
+    s: int  # first path position
+    e: int  # last path position
+    turn: float  # degrees at s: >0 right, <0 left (relative to heading on arrival / start heading)
+    room_a: int  # effective room of s..e-1
+    room_b: int  # effective room of e
+    length: float
+
+    @property
+    def crossing(self) -> bool:
+        return self.room_a != self.room_b
+
+
+class _Path:
+    """Geometry of one reference path: segments, objects near each part of it."""
+
+    def __init__(self, hs: _House, nodes: list[int], heading: float, cfg: SpeakerConfig):
+        self.hs = hs
+        self.nodes = nodes
+        xy = hs.xy[nodes]
+        self.xy = xy
+        d = np.diff(xy, axis=0)
+        self.edge_len = np.hypot(d[:, 0], d[:, 1])
+        self.edge_dir = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+        n_e = len(d)
+        turns = [_wrap(self.edge_dir[0] - math.degrees(heading))]
+        turns += [_wrap(self.edge_dir[i] - self.edge_dir[i - 1]) for i in range(1, n_e)]
+        self.turns = turns
+        self.rooms = _effective_rooms(hs, nodes)
+        self.goal_door = int(hs.vp_door[nodes[-1]])
+        # segments
+        segs = []
+        s = 0
+        for i in range(1, n_e):
+            if abs(turns[i]) >= cfg.turn_deg or self.rooms[i] != self.rooms[i - 1]:
+                segs.append(self._seg(s, i))
+                s = i
+        segs.append(self._seg(s, n_e))
+        self.segs = segs
+        # object-to-edge distances [O, E] (surface distance), along-edge parameter and side
+        if len(hs.obj_xy):
+            p1 = xy[:-1][None]  # [1, E, 2]
+            dd = d[None]
+            rel = hs.obj_xy[:, None, :] - p1  # [O, E, 2]
+            t = np.clip((rel * dd).sum(-1) / np.maximum((dd * dd).sum(-1), 1e-9), 0.0, 1.0)
+            proj = p1 + t[..., None] * dd
+            self.obj_edge_dist = np.linalg.norm(hs.obj_xy[:, None, :] - proj, axis=-1) - hs.obj_r[:, None]
+            cross = dd[..., 1] * rel[..., 0] - dd[..., 0] * rel[..., 1]  # >0: object on the right
+            self.obj_side = np.sign(cross)
+            self.obj_t = t
+            self.obj_node_dist = np.linalg.norm(hs.obj_xy[:, None, :] - xy[None], axis=-1) - hs.obj_r[:, None]
+        else:
+            self.obj_edge_dist = np.zeros((0, n_e))
+            self.obj_side = np.zeros((0, n_e))
+            self.obj_t = np.zeros((0, n_e))
+            self.obj_node_dist = np.zeros((0, n_e + 1))
+
+    def _seg(self, s, e):
+        return _Seg(s, e, self.turns[s], self.rooms[s], self.rooms[e], float(self.edge_len[s:e].sum()))
+
+    def seg_candidates(self, seg: _Seg, radius: float) -> list[tuple[int, int, str]]:
+        """(local object index, nearest edge, where) for objects along ``seg``; where in {past, towards}."""
+        out = []
+        if not len(self.hs.obj_xy):
+            return out
+        rooms = set(self.rooms[seg.s: seg.e + 1])
+        sub = self.obj_edge_dist[:, seg.s: seg.e]
+        for o in np.nonzero(sub.min(1) <= radius)[0]:
+            if int(self.hs.obj_room[o]) not in rooms:
+                continue
+            k = seg.s + int(sub[o].argmin())
+            ahead = k == seg.e - 1 and self.obj_t[o, k] >= 0.999 and self.obj_node_dist[o, seg.e] <= radius
+            out.append((int(o), k, "towards" if ahead else "past"))
+        return out
+
+    def node_candidates(self, pos: int, radius: float, rooms: set) -> list[int]:
+        if not len(self.hs.obj_xy):
+            return []
+        ok = (self.obj_node_dist[:, pos] <= radius) & np.isin(self.hs.obj_room, list(rooms))
+        return [int(o) for o in np.nonzero(ok)[0]]
+
+
+# ----------------------------------------------------------------------------- speaking
+
+
+class _Voice:
+    """Random choices for one instruction."""
+
+    def __init__(self, rng: random.Random, cfg: SpeakerConfig, verbosity: int):
+        self.rng = rng
+        self.cfg = cfg
+        self.variety = cfg.variety
+        self.verbosity = verbosity  # -3 .. +2: < 0 shorter, > 0 longer
+        self.used: set[int] = set()
+        self.rooms: list[int] = []
+        self.objects: list[int] = []
+        self.coloured: list[bool] = []
+
+    def pick(self, options):
+        if len(options) == 1 or self.rng.random() >= self.variety:
+            return options[0]
+        return options[self.rng.randrange(len(options))]
+
+    def chance(self, p: float) -> bool:
+        return self.rng.random() < p
+
+    def verb(self) -> str:
+        return self.pick(MOVE_VERBS)
+
+
+def _room_np(v: _Voice, hs: _House, room: int, article: bool = True) -> str:
+    v.rooms.append(room)
+    name = v.pick(ROOM_WORDS[C.ROOM_TYPES[hs.rtype(room)]])
+    return f"the {name}" if article else name
+
+
+def _object_np(v: _Voice, hs: _House, o: int, definite: bool = True) -> str:
+    """'the red chair' (or 'the piano' when the class is unique in the house, sometimes)."""
+    cls = C.OBJECT_CLASSES[int(hs.obj_cls[o])]
+    col = C.COLOURS[int(hs.obj_col[o])]
+    noun = v.pick(OBJECT_WORDS[cls])
+    colour = v.pick(COLOUR_WORDS[col])
+    with_colour = not (hs.cls_count[o] == 1 and v.chance(0.25 * v.cfg.variety))
+    v.used.add(o)
+    v.objects.append(int(hs.obj_idx[o]))
+    v.coloured.append(with_colour)
+    phrase = f"{colour} {noun}" if with_colour else noun
+    if definite:
+        return f"the {phrase}"
+    return ("an " if phrase[0] in "aeiou" else "a ") + phrase
+
+
+def _choose_object(v: _Voice, hs: _House, cands: list[int]) -> int | None:
+    """Weighted choice preferring class+colour unique in the house; never reuse one."""
+    cands = [o for o in cands if o not in v.used]
+    if not cands:
+        return None
+    w = []
+    for o in cands:
+        if hs.key_count[o] == 1:
+            w.append(6.0)
+        elif sum(1 for p in cands if hs.key_count[p] and hs.obj_cls[p] == hs.obj_cls[o] and hs.obj_col[p] == hs.obj_col[o]) == 1:
+            w.append(1.5)
+        else:
+            w.append(0.5)
+    return v.rng.choices(cands, weights=w)[0]
+
+
+def _side_word(side: float) -> str:
+    return "right" if side > 0 else "left"
+
+
+def _turn_phrase(v: _Voice, deg: float, first: bool) -> str | None:
+    a = abs(deg)
+    side = _side_word(deg)
+    if a < (25.0 if first else 20.0):
+        return None
+    if a < 70.0:
+        if v.chance(v.cfg.omit) and not first:
+            return None
+        return v.pick((f"turn slightly {side}", f"bear {side}", f"veer {side}", f"make a slight {side}",
+                       f"turn a little to the {side}", f"go slightly {side}"))
+    if a < 140.0:
+        return v.pick((f"turn {side}", f"make a {side}", f"take a {side}", f"turn to the {side}",
+                       f"make a {side} turn", f"turn to your {side}"))
+    return v.pick(("turn around", "turn back", "turn all the way around", "turn around completely"))
+
+
+def _named(v: _Voice, hs: _House, room: int, p_keep: float = 1.0) -> bool:
+    """Whether to name ``room`` (known category, not omitted)."""
+    if room < 0 or hs.rtype(room) < 0:
+        return False
+    return not v.chance(v.cfg.omit) and v.chance(p_keep)
+
+
+def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: int) -> str:
+    hs = path.hs
+    np_ = _object_np(v, hs, o)
+    if hs.obj_cls[o] == C.OBJECT_INDEX["rug"] and where == "past" and path.obj_edge_dist[o, k] <= 0.0:
+        return v.pick((f"across {np_}", f"over {np_}"))
+    if where == "towards":
+        return v.pick((f"towards {np_}", f"toward {np_}", f"up to {np_}", f"over to {np_}"))
+    side = _side_word(path.obj_side[o, k])
+    if v.verbosity >= 0 and v.chance(0.35):
+        return v.pick((f"past {np_} on your {side}", f"with {np_} on your {side}", f"keeping {np_} on your {side}"))
+    return v.pick((f"past {np_}", f"by {np_}", f"passing {np_}", f"straight past {np_}"))
+
+
+def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> str:
+    """The movement part of segment j: room transition / room / landmark."""
+    hs = path.hs
+    verb = v.verb()
+    p_lm = v.cfg.p_landmark * {-3: 0.0, -2: 0.0, -1: 0.4, 0: 1.0, 1: 1.6, 2: 2.0}[max(-3, min(2, v.verbosity))]
+    lm = ""
+    if v.chance(p_lm):
+        cands = path.seg_candidates(seg, v.cfg.landmark_radius)
+        o = _choose_object(v, hs, [c[0] for c in cands])
+        if o is not None:
+            _, k, where = next(c for c in cands if c[0] == o)
+            lm = " " + _landmark_phrase(v, path, seg, where, o, k)
+    ta, tb = hs.rtype(seg.room_a), hs.rtype(seg.room_b)
+    hall, out, stairs = C.ROOM_INDEX["hallway"], C.ROOM_INDEX["outdoors"], C.ROOM_INDEX["stairs"]
+    if seg.crossing and not last_into_goal_door:
+        name_a = _named(v, hs, seg.room_a, 0.75 if j == 0 else 0.5)
+        name_b = _named(v, hs, seg.room_b, 0.9)
+        if not name_b and not name_a:
+            return v.pick((f"{verb} through the doorway{lm}", f"{verb} through the door{lm}",
+                           f"exit the room{lm}", f"{verb} into the next room{lm}"))
+        if tb == out and name_b:
+            opts = [f"{verb} outside{lm}", f"step outside{lm}"] if v.chance(0.5) else [f"{verb} out to {_room_np(v, hs, seg.room_b)}{lm}"]
+            if "outside" in opts[0]:
+                v.rooms.append(seg.room_b)
+            return v.pick(opts)
+        if name_a and (not name_b or v.chance(0.4)):
+            a = _room_np(v, hs, seg.room_a)
+            if name_b and v.chance(0.5):
+                b = _room_np(v, hs, seg.room_b)
+                if lm:
+                    return v.pick((f"exit {a}{lm} into {b}", f"leave {a}{lm} and enter {b}"))
+                return v.pick((f"exit {a} into {b}", f"leave {a} and enter {b}", f"{verb} out of {a} and into {b}",
+                               f"{verb} from {a} into {b}"))
+            return v.pick((f"exit {a}{lm}", f"leave {a}{lm}", f"{verb} out of {a}{lm}", f"step out of {a}{lm}"))
+        b = _room_np(v, hs, seg.room_b)
+        if tb == stairs:
+            return v.pick((f"{verb}{lm} to {b}", f"{verb}{lm} over to {b}"))
+        if tb == hall:
+            return v.pick((f"{verb}{lm} out into {b}", f"{verb}{lm} into {b}", f"enter {b}{lm}", f"step{lm} into {b}"))
+        if lm:
+            return v.pick((f"{verb}{lm} into {b}", f"{verb}{lm} and enter {b}", f"enter {b}{lm}"))
+        return v.pick((f"enter {b}", f"{verb} into {b}", f"step into {b}", f"{verb} through the door into {b}",
+                       f"{verb} into {b} through the doorway"))
+    # within one room (or walking up to the goal's door from this side)
+    if ta == hall and _named(v, hs, seg.room_a, 0.9):
+        a = _room_np(v, hs, seg.room_a)
+        return v.pick((f"{verb} down {a}{lm}", f"{verb} along {a}{lm}", f"{verb} through {a}{lm}",
+                       f"continue down {a}{lm}"))
+    if ta >= 0 and ta != hall and (j == 0 or not lm) and _named(v, hs, seg.room_a, 0.45 if j == 0 else 0.25):
+        a = _room_np(v, hs, seg.room_a)
+        if ta == stairs:
+            return v.pick((f"{verb} past {a}{lm}", f"{verb} by {a}{lm}"))
+        return v.pick((f"{verb} through {a}{lm}", f"{verb} across {a}{lm}", f"{verb} into {a}{lm}" if j == 0 else f"{verb} across {a}{lm}"))
+    if lm:
+        return v.pick((f"{verb}{lm}", f"{verb} forward{lm}", f"{verb} straight{lm}"))
+    if seg.length < 3.0:
+        return v.pick((f"{verb} forward", f"{verb} a few steps forward", f"{verb} ahead a few steps", f"{verb} straight"))
+    return v.pick((f"{verb} forward", f"{verb} straight ahead", f"{verb} straight", f"{verb} ahead", f"continue forward"))
+
+
+def _stop_clause(v: _Voice, path: _Path) -> tuple[str, bool]:
+    """(clause, names the goal viewpoint's room category)."""
+    hs = path.hs
+    goal = path.nodes[-1]
+    groom = int(hs.vp_room[goal])  # the labelled room of the goal
+    eff = path.rooms[-1]
+    gtype = hs.rtype(groom)
+    rooms_here = {eff, groom} | (set(int(r) for r in hs.door_rooms[path.goal_door]) if path.goal_door >= 0 else set())
+    cands = path.node_candidates(len(path.nodes) - 1, v.cfg.goal_radius, rooms_here)
+    stop = v.pick(STOP_WORDS)
+    o = _choose_object(v, hs, cands) if cands and not v.chance(0.5 * v.cfg.omit) else None
+    last = path.segs[-1]
+    entered = last.crossing and last.e == len(path.nodes) - 1 and path.goal_door < 0
+    if path.goal_door >= 0 and gtype >= 0 and (o is None or v.chance(0.5)):
+        r = _room_np(v, hs, groom)
+        bare = r[4:]
+        return v.pick((f"{stop} in the doorway of {r}", f"{stop} by the door of {r}", f"{stop} at {r} door",
+                       f"{stop} at the entrance to {r}", f"{stop} in the {bare} doorway")), True
+    if o is not None:
+        lm = _object_np(v, hs, o)
+        rel = v.pick(("next to", "by", "beside", "near", "in front of" if path.obj_node_dist[o, -1] <= 1.2 else "near"))
+        if gtype >= 0 and groom >= 0 and v.chance(0.45 + 0.25 * v.verbosity):
+            r = _room_np(v, hs, groom)
+            return v.pick((f"{stop} {rel} {lm} in {r}", f"{stop} in {r} {rel} {lm}")), True
+        return v.pick((f"{stop} {rel} {lm}", f"{stop} once you reach {lm}", f"{stop} when you get to {lm}",
+                       f"{stop} {rel} {lm} and wait there" if stop != "wait" else f"{stop} {rel} {lm}")), False
+    if gtype >= 0 and groom >= 0 and not v.chance(0.3 * v.cfg.omit):
+        r = _room_np(v, hs, groom)
+        if entered and groom == eff:
+            return v.pick((f"{stop} as soon as you enter {r}", f"{stop} just inside {r}", f"{stop} once you are inside {r}",
+                           f"{stop} once you enter {r}")), True
+        return v.pick((f"{stop} in {r}", f"{stop} inside {r}", f"{stop} there in {r}")), True
+    return v.pick((f"{stop} there", f"{stop}", f"{stop} right there")), False
+
+
+def _distractor(v: _Voice, path: _Path) -> tuple[int, str] | None:
+    """A true but unneeded detail about an object along the path: (segment index, sentence)."""
+    hs = path.hs
+    options = []
+    for j, seg in enumerate(path.segs):
+        for o, k, _ in path.seg_candidates(seg, v.cfg.landmark_radius + 0.4):
+            if o not in v.used:
+                options.append((j, o, k))
+    if not options:
+        return None
+    j, o, k = options[v.rng.randrange(len(options))]
+    np_ = _object_np(v, hs, o, definite=False)
+    side = _side_word(path.obj_side[o, k])
+    return j, v.pick((f"you will pass {np_} on your {side}", f"there is {np_} on your {side}",
+                      f"you will see {np_} on your {side}", f"you should see {np_} to your {side}"))
+
+
+def _render(sentences: list[list[str]], v: _Voice) -> str:
+    out = []
+    for clauses in sentences:
+        s = clauses[0]
+        for c in clauses[1:]:
+            s += v.pick((", then ", " and ", ", ", " and then "))
+            s += c
+        out.append(s[0].upper() + s[1:] + ".")
+    return " ".join(out)
+
+
+def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
+    segs = path.segs
+    clauses: list[tuple[int, str]] = []  # (segment, clause)
+    into_goal_door = path.goal_door >= 0
+    for j, seg in enumerate(segs):
+        last = j == len(segs) - 1
+        turn = _turn_phrase(v, seg.turn, first=(j == 0))
+        if v.verbosity <= -2 and turn is not None and abs(seg.turn) < 70.0 and j > 0:
+            turn = None
+        move = _move_phrase(v, path, j, seg, last and into_goal_door)
+        if turn is None:
+            clauses.append((j, move))
+            continue
+        at = ""
+        if j > 0 and v.verbosity >= 0 and v.chance(0.5 * v.cfg.p_landmark):
+            cands = path.node_candidates(seg.s, v.cfg.landmark_radius, {path.rooms[seg.s], path.rooms[seg.s - 1]})
+            o = _choose_object(v, path.hs, cands)
+            if o is not None:
+                at = _object_np(v, path.hs, o)
+        if at:
+            clauses.append((j, v.pick((f"{turn} at {at} and {move}", f"at {at}, {turn} and {move}",
+                                       f"{turn} at {at}, then {move}"))))
+        else:
+            clauses.append((j, v.pick((f"{turn} and {move}", f"{turn}, then {move}", f"{turn} to {move}"
+                                       if not move.startswith(("continue", "step ", "enter", "exit", "leave")) else f"{turn} and {move}"))))
+    distract = None
+    if v.verbosity >= 0 and (v.chance(v.cfg.distract) or v.verbosity >= 2):
+        distract = _distractor(v, path)
+    stop, names_goal = _stop_clause(v, path)
+    # sentences: group clauses, 1-3 per sentence
+    sentences: list[list[str]] = [[]]
+    for idx, (j, c) in enumerate(clauses):
+        if sentences[-1] and (len(sentences[-1]) >= 2 or v.chance(0.45)):
+            sentences.append([])
+        sentences[-1].append(c)
+        if distract is not None and distract[0] == j and idx + 1 < len(clauses) and clauses[idx + 1][0] != j:
+            sentences.append([distract[1]])
+            sentences.append([])
+            distract = None
+    sentences = [s for s in sentences if s]
+    if distract is not None:
+        sentences.append([distract[1]])
+        sentences.append([stop])
+    elif len(sentences[-1]) >= 2 or v.chance(0.5):
+        sentences.append([stop])
+    else:
+        sentences[-1].append(stop)
+    return _render(sentences, v), names_goal
+
+
+def _one(path: _Path, cfg: SpeakerConfig, rng_key: str) -> InstructionInfo:
+    """One instruction within [min_words, max_words], shortening / lengthening if needed."""
+    best, best_err = None, math.inf
+    schedule = (0, -1, 1, -2, 2, -3, -1, 1, -2, 2, -3)
+    for attempt, verbosity in enumerate(schedule):
+        v = _Voice(random.Random(f"{rng_key}/{attempt}"), cfg, verbosity)
+        text, names_goal = _speak(path, v)
+        n = word_count(text)
+        err = max(cfg.min_words - n, 0) + max(n - cfg.max_words, 0)
+        if err < best_err:
+            best_err = err
+            best = InstructionInfo(text=text, words=n, rooms=list(v.rooms), landmarks=list(v.objects),
+                                   coloured=list(v.coloured), names_room=bool(v.rooms),
+                                   names_landmark=any(v.coloured), final_names_goal_room=names_goal)
+        if err == 0:
+            break
+        # when too long only try shorter, when too short only longer
+        if n > cfg.max_words:
+            schedule_ok = [s for s in schedule[attempt + 1:] if s < verbosity]
+        else:
+            schedule_ok = [s for s in schedule[attempt + 1:] if s > verbosity]
+        if not schedule_ok:
+            break
+    return best
+
+
+def _path_nodes(episodes, i: int) -> list[int]:
+    n = int(episodes.path_len[i])
+    return [int(x) for x in np.asarray(episodes.path[i])[:n]]
+
+
+def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(), _cache: dict | None = None) -> list[InstructionInfo]:
+    """``cfg.num_instructions`` distinct instructions (with annotations) for episode ``i``."""
+    cache = {} if _cache is None else _cache
+    h = int(episodes.house[i])
+    if h not in cache:
+        cache[h] = _House(houses, h)
+    nodes = _path_nodes(episodes, i)
+    if len(nodes) < 2:
+        raise ValueError(f"episode {i}: the reference path has {len(nodes)} node(s); the speaker needs at least 2")
+    path = _Path(cache[h], nodes, float(episodes.heading[i]), cfg)
+    base = f"{cfg.seed}/{int(episodes.path_id[i])}/{h}/{nodes[0]}/{nodes[-1]}"
+    out: list[InstructionInfo] = []
+    seen = set()
+    k = 0
+    while len(out) < cfg.num_instructions:
+        info = _one(path, cfg, f"{base}/{k}")
+        k += 1
+        if info.text in seen and k < 20 * cfg.num_instructions:
+            continue
+        seen.add(info.text)
+        out.append(info)
+    return out
+
+
+def generate_instructions(houses, episodes, cfg: SpeakerConfig = SpeakerConfig(), return_info: bool = False):
+    """Instructions for every episode: ``list[list[str]]`` of shape N x ``cfg.num_instructions``.
+
+    With ``return_info=True`` returns ``(instructions, infos)`` where ``infos[i][k]`` is the
+    ``InstructionInfo`` of instruction k of episode i.
+    """
+    cache: dict = {}
+    texts, infos = [], []
+    for i in range(int(np.asarray(episodes.house).shape[0])):
+        got = describe(houses, episodes, i, cfg, cache)
+        texts.append([g.text for g in got])
+        infos.append(got)
+    return (texts, infos) if return_info else texts
+
+
+# ----------------------------------------------------------------------------- annotation from text
+
+
+def tokens(text: str) -> list[str]:
+    return _TOKEN_RE.findall(text.lower())
+
+
+@dataclasses.dataclass
+class Parsed:
+    """Mentions found in an instruction's text (token positions into ``tokens(text)``)."""
+
+    tokens: list[str]
+    rooms: list[tuple[int, int]]  # (room category, token position)
+    objects: list[tuple[int, int, int]]  # (object class, colour or -1, token position of the noun)
+    final_start: int  # first token of the final (stop) clause
+
+    def final_rooms(self) -> list[int]:
+        return [r for r, p in self.rooms if p >= self.final_start]
+
+
+def parse(text: str) -> Parsed:
+    """Room names, (coloured) object mentions and the start of the final clause in ``text``."""
+    tok = tokens(text)
+    rooms, objs = [], []
+    i = 0
+    while i < len(tok):
+        two = tuple(tok[i: i + 2])
+        if len(two) == 2 and two in _ROOM_PHRASES:
+            rooms.append((_ROOM_PHRASES[two], i))
+            i += 2
+            continue
+        if (tok[i],) in _ROOM_PHRASES:
+            rooms.append((_ROOM_PHRASES[(tok[i],)], i))
+        elif tok[i] in _OBJECT_WORD:
+            col = _COLOUR_WORD.get(tok[i - 1], -1) if i > 0 else -1
+            objs.append((_OBJECT_WORD[tok[i]], col, i))
+        i += 1
+    final = 0
+    for i in range(len(tok) - 1, -1, -1):
+        if tok[i] in STOP_WORDS:
+            final = i
+            break
+    else:
+        for i in range(len(tok) - 2, -1, -1):
+            if tok[i] == ".":
+                final = i + 1
+                break
+    return Parsed(tok, rooms, objs, final)
+
+
+def annotate(instructions, houses, episodes) -> dict[str, np.ndarray]:
+    """Per-instruction flags computed from the text alone plus the episode, arrays [N, k] bool:
+
+    - ``names_room``: mentions any room category by name;
+    - ``names_landmark``: mentions a coloured object ("the red chair");
+    - ``final_names_goal_room``: the final clause (from the last stop/wait/halt) names the
+      category of the goal viewpoint's room;
+    - ``words``: [N, k] int word counts.
+    Works for any English instruction (e.g. real R2R ones; rooms unknown there give False).
+    """
+    n = len(instructions)
+    k = max((len(x) for x in instructions), default=0)
+    out = {key: np.zeros((n, k), bool) for key in ("names_room", "names_landmark", "final_names_goal_room")}
+    out["words"] = np.zeros((n, k), np.int32)
+    vp_room = np.asarray(houses.vp_room)
+    room_type = np.asarray(houses.room_type)
+    for i, instrs in enumerate(instructions):
+        h, g = int(episodes.house[i]), int(episodes.goal[i])
+        gr = int(vp_room[h, g])
+        gtype = int(room_type[h, gr]) if gr >= 0 else -1
+        for j, text in enumerate(instrs):
+            p = parse(text)
+            out["names_room"][i, j] = bool(p.rooms)
+            out["names_landmark"][i, j] = any(c >= 0 for _, c, _ in p.objects)
+            out["final_names_goal_room"][i, j] = gtype >= 0 and gtype in p.final_rooms()
+            out["words"][i, j] = word_count(text)
+    return out
+
+
+def path_rooms(houses, episodes, i: int) -> set[int]:
+    """Room indices the reference path of episode i passes: viewpoint rooms plus both rooms of
+    every door viewpoint on it (what the speaker may name)."""
+    hs = _House(houses, int(episodes.house[i]))
+    rooms = set()
+    for v in _path_nodes(episodes, i):
+        if hs.vp_room[v] >= 0:
+            rooms.add(int(hs.vp_room[v]))
+        if hs.vp_door[v] >= 0:
+            rooms.update(int(r) for r in hs.door_rooms[hs.vp_door[v]] if r >= 0)
+    return rooms
