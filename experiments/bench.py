@@ -52,15 +52,18 @@ def _episode_batch(ep, batch, key):
     return jax.tree.map(lambda x: x[idx], ep)
 
 
-def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r"):
+def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r", max_obs_batch=1 << 20):
     ds = dataset.build(config, progress=True)
     houses = jax.tree.map(jnp.asarray, ds.houses)
     ep = jax.tree.map(jnp.asarray, ds.split("train"))
     cfg = nav.EnvConfig(max_steps=steps)
     dev = benchlib.device_label()
     # A random table of the right shape (no scene content): this benchmark measures gather cost only.
-    table = nav.random_feature_table(jax.random.PRNGKey(0), houses, feat_dim, jnp.bfloat16)
-    w = jax.random.normal(jax.random.PRNGKey(1), (feat_dim,), jnp.bfloat16)
+    # bf16 on accelerators (half the bytes); CPUs have no fast bf16 path, so float32 there.
+    dtype = jnp.float32 if jax.devices()[0].platform == "cpu" else jnp.bfloat16
+    table = nav.random_feature_table(jax.random.PRNGKey(0), houses, feat_dim, dtype)
+    w = jax.random.normal(jax.random.PRNGKey(1), (feat_dim,), dtype)
+    itemsize = jnp.dtype(dtype).itemsize
     k_nbrs = houses.max_neighbours
     rows = []
 
@@ -98,15 +101,17 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
             return traj[:, -1].sum() + final.t.sum()  # scalar: no big device->host copy
 
         for b in sizes:
+            if mode == "candidates" and b > max_obs_batch:
+                continue  # the [B, K, F] observation alone would not fit in device memory
             batch_ep = _episode_batch(ep, b, jax.random.PRNGKey(b))
             sec = benchlib.time_fn(run, jax.random.PRNGKey(7), batch_ep, repeats=repeats)
             rate = b * steps / sec
             extra = {}
             notes = f"T={steps}, random walk (no STOP), r2r houses"
             if mode == "candidates":
-                gathered = b * steps * k_nbrs * feat_dim * 2
+                gathered = b * steps * k_nbrs * feat_dim * itemsize
                 extra["bytes_gathered_per_s"] = gathered / sec
-                notes += f", K={k_nbrs} x F={feat_dim} bf16 ({k_nbrs * feat_dim * 2} B/step)"
+                notes += f", K={k_nbrs} x F={feat_dim} {jnp.dtype(dtype).name} ({k_nbrs * feat_dim * itemsize} B/step)"
             name = "env.transitions_no_obs" if mode == "none" else "env.steps_candidate_obs"
             rows.append(benchlib.row(name, dev, b, rate, "env-steps/s", rate / ref_rate[mode], notes=notes, **extra))
             print(f"{name:28s} B={b:>8d}  {rate / 1e6:10.2f} M steps/s  ({sec * 1e3:.2f} ms / rollout)"
@@ -116,7 +121,9 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("suite", choices=["env", "render", "train", "all"])
+    p.add_argument("suite", choices=["env", "render", "train", "all", "merge"])
+    p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add")
+    p.add_argument("--json-out", default=None, help="also write this run's rows to this JSON file")
     p.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
@@ -124,8 +131,16 @@ def main(argv=None):
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     rows = []
+    if args.suite == "merge":
+        import json
+
+        for f in args.files:
+            rows += json.loads(open(f).read())
+        benchlib.record(rows)
+        print(f"merged {len(rows)} rows into docs/benchmarks.json")
+        return rows
     if args.suite in ("env", "all"):
-        sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304] if gpu else [256, 4096, 65536])
+        sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304, 16777216] if gpu else [256, 4096, 65536])
         rows += bench_env(sizes, repeats=args.repeats, config=args.config)
     if args.suite in ("render", "all"):
         from experiments import bench_render
@@ -136,6 +151,11 @@ def main(argv=None):
         from experiments import bench_train
 
         rows += bench_train.run(benchlib.device_label(), gpu=gpu)
+    if args.json_out:
+        import json
+
+        with open(args.json_out, "w") as f:
+            json.dump(rows, f, indent=1)
     if not args.no_record:
         benchlib.record(rows)
     for r in rows:

@@ -340,6 +340,7 @@ class _Voice:
         self.rooms: list[int] = []
         self.objects: list[int] = []
         self.coloured: list[bool] = []
+        self.walked: set[int] = set()  # rooms already described as walked through
 
     def pick(self, options):
         if len(options) == 1 or self.rng.random() >= self.variety:
@@ -428,11 +429,17 @@ def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: i
     side = _side_word(path.obj_side[o, k])
     if v.verbosity >= 0 and v.chance(0.35):
         return v.pick((f"past {np_} on your {side}", f"with {np_} on your {side}", f"keeping {np_} on your {side}"))
-    return v.pick((f"past {np_}", f"by {np_}", f"passing {np_}", f"straight past {np_}"))
+    return v.pick((f"past {np_}", f"by {np_}", f"going past {np_}", f"straight past {np_}"))
 
 
-def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> str:
-    """The movement part of segment j: room transition / room / landmark."""
+def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> tuple[str, bool]:
+    """(movement part of segment j: room transition / room / landmark, whether it is a bare filler)."""
+    phrase = _move_words(v, path, j, seg, last_into_goal_door)
+    generic = not seg.crossing and phrase.split()[-1] in ("forward", "ahead", "straight", "steps")
+    return phrase, generic
+
+
+def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> str:
     hs = path.hs
     verb = v.verb()
     p_lm = v.cfg.p_landmark * {-3: 0.0, -2: 0.0, -1: 0.4, 0: 1.0, 1: 1.6, 2: 2.0}[max(-3, min(2, v.verbosity))]
@@ -475,15 +482,18 @@ def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door:
         return v.pick((f"enter {b}", f"{verb} into {b}", f"step into {b}", f"{verb} through the door into {b}",
                        f"{verb} into {b} through the doorway"))
     # within one room (or walking up to the goal's door from this side)
-    if ta == hall and _named(v, hs, seg.room_a, 0.9):
+    if ta == hall and seg.room_a not in v.walked and _named(v, hs, seg.room_a, 0.9):
+        v.walked.add(seg.room_a)
         a = _room_np(v, hs, seg.room_a)
         return v.pick((f"{verb} down {a}{lm}", f"{verb} along {a}{lm}", f"{verb} through {a}{lm}",
                        f"continue down {a}{lm}"))
-    if ta >= 0 and ta != hall and (j == 0 or not lm) and _named(v, hs, seg.room_a, 0.45 if j == 0 else 0.25):
+    if (ta >= 0 and ta != hall and (j == 0 or not lm) and seg.room_a not in v.walked
+            and _named(v, hs, seg.room_a, 0.45 if j == 0 else 0.25)):
+        v.walked.add(seg.room_a)
         a = _room_np(v, hs, seg.room_a)
         if ta == stairs:
             return v.pick((f"{verb} past {a}{lm}", f"{verb} by {a}{lm}"))
-        return v.pick((f"{verb} through {a}{lm}", f"{verb} across {a}{lm}", f"{verb} into {a}{lm}" if j == 0 else f"{verb} across {a}{lm}"))
+        return v.pick((f"{verb} through {a}{lm}", f"{verb} across {a}{lm}"))
     if lm:
         return v.pick((f"{verb}{lm}", f"{verb} forward{lm}", f"{verb} straight{lm}"))
     if seg.length < 3.0:
@@ -563,9 +573,10 @@ def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
         turn = _turn_phrase(v, seg.turn, first=(j == 0))
         if v.verbosity <= -2 and turn is not None and abs(seg.turn) < 70.0 and j > 0:
             turn = None
-        move = _move_phrase(v, path, j, seg, last and into_goal_door)
+        move, filler = _move_phrase(v, path, j, seg, last and into_goal_door)
         if turn is None:
-            clauses.append((j, move))
+            if not (filler and j > 0 and clauses):  # a bare "walk forward" after another clause says nothing
+                clauses.append((j, move))
             continue
         at = ""
         if j > 0 and v.verbosity >= 0 and v.chance(0.5 * v.cfg.p_landmark):
