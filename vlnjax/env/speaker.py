@@ -115,7 +115,7 @@ class SpeakerConfig:
     paraphrase: float | None = None  # default 0.3 + 0.7 * difficulty
     p_omit: float | None = None  # default 0.3 * difficulty
     p_distractor: float | None = None  # default 0.4 * difficulty
-    p_landmark: float = 0.55  # chance a segment with a candidate landmark mentions one
+    p_landmark: float = 0.5  # chance a segment with a candidate landmark mentions one
     num_instructions: int = 3
     min_words: int = 15
     max_words: int = 40
@@ -175,6 +175,7 @@ class _House:
         self.xy = np.asarray(houses.vp_pos[h])[:, :2].astype(np.float64)
         self.vp_room = np.asarray(houses.vp_room[h]).astype(np.int64)
         rm = np.asarray(houses.room_mask[h])
+        self.room_box = np.where(rm[:, None], np.asarray(houses.room_box[h]), np.nan).astype(np.float64)
         self.room_type = np.where(rm, np.asarray(houses.room_type[h]), -1).astype(np.int64)
         valid = vm & (self.vp_room >= 0) & (self.vp_room < len(rm))
         valid[valid] &= rm[self.vp_room[valid]]
@@ -202,13 +203,24 @@ class _House:
     def rtype(self, room: int) -> int:
         return int(self.room_type[room]) if room >= 0 else -1
 
+    def rooms_at(self, p: np.ndarray, eps: float = 1e-4) -> set[int]:
+        """Rooms whose rectangle contains point p (both rooms on a shared boundary)."""
+        b = self.room_box
+        inside = (b[:, 0] - eps <= p[0]) & (p[0] <= b[:, 2] + eps) & (b[:, 1] - eps <= p[1]) & (p[1] <= b[:, 3] + eps)
+        return set(np.nonzero(inside)[0].tolist())
+
 
 def _wrap(deg):
     return (deg + 180.0) % 360.0 - 180.0
 
 
 def _effective_rooms(hs: _House, nodes: list[int]) -> list[int]:
-    """Room per path node; door viewpoints take whichever of their two rooms minimises room changes."""
+    """Room per path node; door viewpoints take whichever of their two rooms minimises room changes.
+
+    An edge whose midpoint lies in neither room of its two ends (e.g. between two doorways of the
+    same kitchen) costs 2, so the kitchen such an edge crosses is not silently skipped.
+    """
+    mids = [hs.rooms_at(0.5 * (hs.xy[a] + hs.xy[b])) for a, b in zip(nodes[:-1], nodes[1:])]
     cands = []
     for v in nodes:
         d = hs.vp_door[v]
@@ -228,6 +240,8 @@ def _effective_rooms(hs: _House, nodes: list[int]) -> list[int]:
             best, arg = math.inf, 0
             for j, (rp, _) in enumerate(cands[i - 1]):
                 c = cost[j] + (0.0 if rp == r else 1.0)
+                if mids[i - 1] and rp not in mids[i - 1] and r not in mids[i - 1]:
+                    c += 2.0
                 if c < best:
                     best, arg = c, j
             new.append(best + pen)
@@ -250,10 +264,11 @@ class _Seg:
     room_a: int  # effective room of s..e-1
     room_b: int  # effective room of e
     length: float
+    via: int | None = None  # a room passed straight through between room_a and room_b
 
     @property
     def crossing(self) -> bool:
-        return self.room_a != self.room_b
+        return self.room_a != self.room_b or self.via is not None
 
 
 class _Path:
@@ -281,7 +296,15 @@ class _Path:
                 segs.append(self._seg(s, i))
                 s = i
         segs.append(self._seg(s, n_e))
-        self.segs = segs
+        # "enter the bathroom. exit the bathroom into the office" -> "go through the bathroom into the office"
+        merged = [segs[0]]
+        for seg in segs[1:]:
+            prev = merged[-1]
+            if prev.crossing and prev.via is None and seg.crossing and seg.via is None and abs(seg.turn) < 25.0:
+                merged[-1] = _Seg(prev.s, seg.e, prev.turn, prev.room_a, seg.room_b, prev.length + seg.length, via=prev.room_b)
+            else:
+                merged.append(seg)
+        self.segs = merged
         # object-to-edge distances [O, E] (surface distance), along-edge parameter and side
         if len(hs.obj_xy):
             p1 = xy[:-1][None]  # [1, E, 2]
@@ -343,6 +366,8 @@ class _Voice:
         self.walked: set[int] = set()  # rooms already described as walked through
 
     def pick(self, options):
+        if self.verbosity <= -2:  # compressing: the shortest wording
+            return min(options, key=lambda s: len(s.split()))
         if len(options) == 1 or self.rng.random() >= self.variety:
             return options[0]
         return options[self.rng.randrange(len(options))]
@@ -425,7 +450,7 @@ def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: i
     if hs.obj_cls[o] == C.OBJECT_INDEX["rug"] and where == "past" and path.obj_edge_dist[o, k] <= 0.0:
         return v.pick((f"across {np_}", f"over {np_}"))
     if where == "towards":
-        return v.pick((f"towards {np_}", f"toward {np_}", f"up to {np_}", f"over to {np_}"))
+        return v.pick((f"towards {np_}", f"toward {np_}", f"on towards {np_}"))
     side = _side_word(path.obj_side[o, k])
     if v.verbosity >= 0 and v.chance(0.35):
         return v.pick((f"past {np_} on your {side}", f"with {np_} on your {side}", f"keeping {np_} on your {side}"))
@@ -452,6 +477,13 @@ def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: 
             lm = " " + _landmark_phrase(v, path, seg, where, o, k)
     ta, tb = hs.rtype(seg.room_a), hs.rtype(seg.room_b)
     hall, out, stairs = C.ROOM_INDEX["hallway"], C.ROOM_INDEX["outdoors"], C.ROOM_INDEX["stairs"]
+    if seg.via is not None and _named(v, hs, seg.via, 0.9):
+        through = _room_np(v, hs, seg.via)
+        if last_into_goal_door or not _named(v, hs, seg.room_b):
+            return v.pick((f"{verb} through {through}{lm}", f"cross {through}{lm}", f"{verb} across {through}{lm}"))
+        b = _room_np(v, hs, seg.room_b)
+        return v.pick((f"{verb} through {through}{lm} into {b}", f"cross {through}{lm} into {b}",
+                       f"{verb} across {through}{lm} and into {b}"))
     if seg.crossing and not last_into_goal_door:
         name_a = _named(v, hs, seg.room_a, 0.75 if j == 0 else 0.5)
         name_b = _named(v, hs, seg.room_b, 0.9)

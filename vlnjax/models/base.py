@@ -1,0 +1,359 @@
+"""The agent interface shared by every model (one rollout function trains any of them).
+
+Pytrees
+-------
+``Obs`` — what the environment gives a model at one step (B = batch, K = neighbour slots, F = feature
+size, h x w images). Fields a model does not use may be None; ``cfg.required_obs()`` lists the ones it
+needs and ``observe(houses, features, state, cfg)`` builds them (features mode) from the graph env.
+
+    cand_feat   [B, K, F]        float  feature of the view containing each neighbour (panoramic)
+    cand_angle  [B, K, 128]      float  EnvDrop angle feature of each neighbour, relative to the agent
+    cand_mask   [B, K]           bool   real neighbour slots (STOP is appended by the model as index K)
+    pano_feat   [B, 36, F]       float  the 36 panorama views (DESIGN 3.3 order)
+    pano_angle  [B, 36, 128]     float  their relative angle features
+    pano_depth  [B, 36, Fd]      float  optional per-view depth descriptor (CMA's D in features mode)
+    view_feat   [B, F]           float  the current view only (low-level agents)
+    cand_pixels [B, K, h, w, 4]  float  RGB in [0, 1] + depth in metres, one image per neighbour
+    pano_pixels [B, 36, h, w, 4] float  the 36 panorama images
+    view_pixels [B, h, w, 4]     float  the current view image
+
+``Ctx`` — per-episode instruction context from ``encode``, constant over the rollout:
+``words [B, L, H]`` (zero at padding), ``mask [B, L]`` bool, ``keys`` (word keys precomputed for the
+step's word attention; model-specific shape, may be None).
+
+``carry`` — the recurrent state: an opaque tuple of [B, H] arrays (every leaf has leading dim B, so a
+rollout can freeze finished episodes with ``tree_map(lambda n, o: jnp.where(done[:, None], o, n), ...)``).
+
+``StepOut`` — one step's outputs:
+
+    logits      [B, A]  float32  A = K + 1 (panoramic, STOP = index K) or 6 (low-level: stop, forward,
+                                 left, right, up, down); invalid candidates are exactly NEG_INF (-1e9)
+    value       [B]     float32  critic (linear on the decoder state) for A2C
+    progress    [B] in [-1, 1] or None  progress monitor (SMNA)
+    room_logits [B, 11] or None  room-classification head (``cfg.room_head``)
+    text_attn   [B, L]           attention over the words used at this step (0 at padding)
+
+Methods (``model.apply({'params': p}, ..., method=...)``; dropout when ``train=True`` needs
+``rngs={'dropout': key}``, a fresh key per step inside a scan):
+
+    __call__(tokens, obs, train=False) -> (carry, StepOut)    encode + one step; use it for ``init``
+    encode(tokens [B, L] int32, train=False) -> (Ctx, carry)
+    step(carry, ctx, obs, prev_action_feat [B, P], train=False) -> (carry, StepOut)
+    action_feature(obs, action [B] int32) -> prev_action_feat [B, P] for the *next* step:
+        panoramic: the chosen candidate's [feature, angle] (pixels mode: its CNN encoding + angle),
+                   zeros for STOP (action == K) and for the start (action == START == -1);
+        low-level: one-hot of the action (zeros for START).
+    Call it with the Obs the action was chosen from. ``action_feature(obs, full(B, START))`` gives the
+    first step's input (zeros).
+
+``functional(model)`` wraps these as plain functions of params (see ``AgentFns``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Optional
+
+import flax.linen as nn
+import flax.struct as struct
+import jax
+import jax.numpy as jnp
+
+from vlnjax.env import constants as C
+from vlnjax.models import layers
+
+START = -1  # the "previous action" at t = 0
+NUM_LOWLEVEL_ACTIONS = 6
+ACTION_SPACES = ("panoramic", "lowlevel")
+OBS_MODES = ("features", "pixels")
+ROOM_HEAD_INPUTS = (None, "ht", "img", "img+ht")
+PIXEL_FIELD = {"cand_feat": "cand_pixels", "pano_feat": "pano_pixels", "view_feat": "view_pixels"}
+
+Array = Any
+
+
+@struct.dataclass
+class Obs:
+    cand_feat: Optional[Array] = None
+    cand_angle: Optional[Array] = None
+    cand_mask: Optional[Array] = None
+    pano_feat: Optional[Array] = None
+    pano_angle: Optional[Array] = None
+    pano_depth: Optional[Array] = None
+    view_feat: Optional[Array] = None
+    cand_pixels: Optional[Array] = None
+    pano_pixels: Optional[Array] = None
+    view_pixels: Optional[Array] = None
+
+
+@struct.dataclass
+class Ctx:
+    words: Array  # [B, L, H]
+    mask: Array  # [B, L] bool
+    keys: Optional[Array] = None  # precomputed word keys for the step's word attention
+
+
+@struct.dataclass
+class StepOut:
+    logits: Array  # [B, A]
+    value: Array  # [B]
+    progress: Optional[Array] = None  # [B]
+    room_logits: Optional[Array] = None  # [B, NUM_ROOM_TYPES]
+    text_attn: Optional[Array] = None  # [B, L]
+
+
+# ----------------------------------------------------------------------------- configuration
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """Fields shared by every agent. Reference sizes (SMNA paper): words 256, hidden 512, image 1024."""
+
+    vocab_size: int = 1000  # set from the tokenizer (R2R train vocabulary ~ 1k words)
+    max_len: int = 80  # longest instruction (tokens); the progress monitor's alpha is padded to it
+    word_embed: int = 256
+    hidden: int = 512
+    img_proj: int = 1024  # size of g(v) / projected visual features
+    action_embed: int = 64  # embedding of the previous action feature
+    bidirectional: bool = True
+    dropout: float = 0.5
+    attention: str = "additive"  # word attention kind: additive | general | dot
+    action_space: str = "panoramic"
+    obs_mode: str = "features"
+    room_head: Optional[str] = None  # None | "ht" | "img" | "img+ht"
+    room_hidden: int = 256
+    num_rooms: int = C.NUM_ROOM_TYPES
+    cnn_channels: tuple = (32, 64, 64)  # pixels mode
+    cnn_strides: tuple = (2, 2, 2)
+    cnn_out: int = 256
+    depth_scale: float = 10.0  # metres -> network input
+
+    def __post_init__(self):
+        name = type(self).__name__
+        for f in ("vocab_size", "max_len", "word_embed", "hidden", "img_proj", "action_embed", "room_hidden",
+                  "num_rooms", "cnn_out"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}.{f} must be a positive int, got {v!r}")
+        if self.vocab_size < 2:
+            raise ValueError(f"{name}.vocab_size must be >= 2 (token 0 is padding), got {self.vocab_size}")
+        if self.action_space not in ACTION_SPACES:
+            raise ValueError(f"{name}.action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
+        if self.obs_mode not in OBS_MODES:
+            raise ValueError(f"{name}.obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
+        if self.room_head not in ROOM_HEAD_INPUTS:
+            raise ValueError(f"{name}.room_head must be one of {ROOM_HEAD_INPUTS}, got {self.room_head!r}")
+        if self.attention not in layers.ATTENTION_KINDS:
+            raise ValueError(f"{name}.attention must be one of {layers.ATTENTION_KINDS}, got {self.attention!r}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"{name}.dropout must be in [0, 1), got {self.dropout!r}")
+        if self.bidirectional and self.hidden % 2:
+            raise ValueError(f"{name}.hidden must be even for a BiLSTM encoder, got {self.hidden}")
+        if len(self.cnn_channels) != len(self.cnn_strides) or not self.cnn_channels:
+            raise ValueError(
+                f"{name}.cnn_channels {self.cnn_channels!r} and cnn_strides {self.cnn_strides!r} must be "
+                f"non-empty and of equal length"
+            )
+        if self.depth_scale <= 0:
+            raise ValueError(f"{name}.depth_scale must be > 0, got {self.depth_scale!r}")
+
+    def num_actions(self, max_neighbours: int) -> int:
+        return max_neighbours + 1 if self.action_space == "panoramic" else NUM_LOWLEVEL_ACTIONS
+
+    def required_obs(self) -> tuple:
+        """Obs fields this configuration reads (override per model)."""
+        raise NotImplementedError
+
+    def _pixels(self, fields) -> tuple:
+        if self.obs_mode == "features":
+            return tuple(fields)
+        return tuple(PIXEL_FIELD.get(f, f) for f in fields)
+
+
+_CAND = ("cand_feat", "cand_angle", "cand_mask")
+_PANO = ("pano_feat", "pano_angle")
+
+
+# ----------------------------------------------------------------------------- base module
+
+
+class Agent(nn.Module):
+    """Base of all agents: instruction encoder, observation front end (features or pixels), heads.
+
+    Subclasses implement ``setup`` (calling ``self.setup_common()``), ``encode`` and ``step``.
+    """
+
+    cfg: AgentConfig
+
+    def setup_common(self, init_carry: bool = True, pixel_encoder: bool = True):
+        c = self.cfg
+        self.encoder = layers.InstructionEncoder(c.vocab_size, c.word_embed, c.hidden, c.bidirectional, c.dropout)
+        if init_carry:
+            self.init_h = nn.Dense(c.hidden)
+            self.init_c = nn.Dense(c.hidden)
+        if c.obs_mode == "pixels" and pixel_encoder:
+            self.pixel_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out)
+        self.value_head = nn.Dense(1)
+        if c.room_head is not None:
+            self.room = layers.RoomHead(c.room_hidden, c.num_rooms)
+        self.drop = nn.Dropout(c.dropout)
+
+    # -- shared pieces -------------------------------------------------------------------------
+
+    def dropout(self, x, train: bool):
+        return self.drop(x, deterministic=not train)
+
+    def encode_words(self, tokens, train: bool):
+        if tokens.ndim != 2:
+            raise ValueError(f"{type(self).__name__}.encode: tokens must be [B, L] int, got shape {tokens.shape}")
+        if tokens.shape[1] > self.cfg.max_len:
+            raise ValueError(
+                f"{type(self).__name__}: instruction length {tokens.shape[1]} exceeds cfg.max_len={self.cfg.max_len}"
+            )
+        return self.encoder(tokens.astype(jnp.int32), train)
+
+    def initial_lstm_carry(self, summary):
+        c, h = summary
+        return (self.init_c(c), jnp.tanh(self.init_h(h)))
+
+    def value(self, h):
+        return self.value_head(h)[..., 0]
+
+    def room_logits(self, h, img, train: bool):
+        mode = self.cfg.room_head
+        if mode is None:
+            return None
+        x = {"ht": lambda: h, "img": lambda: img, "img+ht": lambda: jnp.concatenate([img, h], -1)}[mode]()
+        return self.room(self.dropout(x, train))
+
+    def need(self, obs: Obs, name: str):
+        x = getattr(obs, name)
+        if x is None:
+            raise ValueError(
+                f"{type(self).__name__} ({self.cfg.action_space}, {self.cfg.obs_mode} mode) needs obs.{name}, got None"
+            )
+        return x
+
+    # -- observation front end -----------------------------------------------------------------
+
+    def encode_view_input(self, x):
+        """Feature (features mode) or image (pixels mode) with any leading dims -> vector."""
+        if self.cfg.obs_mode == "pixels":
+            return self.pixel_enc(layers.normalize_rgbd(x, self.cfg.depth_scale))
+        return x.astype(jnp.float32)
+
+    def candidate_raw(self, x, angle):
+        """Raw candidate vector [..., R] from its feature/image and angle feature."""
+        return jnp.concatenate([self.encode_view_input(x), angle.astype(jnp.float32)], -1)
+
+    def candidates(self, obs: Obs):
+        """(raw [B, K, R], mask [B, K])."""
+        key = "cand_feat" if self.cfg.obs_mode == "features" else "cand_pixels"
+        x, ang, mask = self.need(obs, key), self.need(obs, "cand_angle"), self.need(obs, "cand_mask")
+        return self.candidate_raw(x, ang), mask.astype(bool)
+
+    def panorama(self, obs: Obs):
+        """Raw views [B, 36, R] = [feature or CNN encoding, angle]."""
+        key = "pano_feat" if self.cfg.obs_mode == "features" else "pano_pixels"
+        x, ang = self.need(obs, key), self.need(obs, "pano_angle")
+        return jnp.concatenate([self.encode_view_input(x), ang.astype(jnp.float32)], -1)
+
+    def current_view(self, obs: Obs):
+        key = "view_feat" if self.cfg.obs_mode == "features" else "view_pixels"
+        return self.encode_view_input(self.need(obs, key))
+
+    def action_feature(self, obs: Obs, action):
+        """Feature of the chosen action for the next step's input: [B, P] (see module docstring)."""
+        action = jnp.asarray(action, jnp.int32)
+        if self.cfg.action_space == "lowlevel":
+            return jax.nn.one_hot(action, NUM_LOWLEVEL_ACTIONS, dtype=jnp.float32)  # START (-1) -> zeros
+        key = "cand_feat" if self.cfg.obs_mode == "features" else "cand_pixels"
+        x, ang = self.need(obs, key), self.need(obs, "cand_angle")
+        k = x.shape[1]
+        slot = jnp.clip(action, 0, k - 1)
+        take = lambda a: jnp.take_along_axis(a, slot.reshape((-1,) + (1,) * (a.ndim - 1)), 1)[:, 0]
+        raw = self.candidate_raw(take(x), take(ang))
+        real = (action >= 0) & (action < k)
+        return jnp.where(real[:, None], raw, 0.0)
+
+    # -- the interface -------------------------------------------------------------------------
+
+    def encode(self, tokens, train: bool = False):
+        raise NotImplementedError
+
+    def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
+        raise NotImplementedError
+
+    def __call__(self, tokens, obs: Obs, train: bool = False):
+        """encode + action_feature(START) + one step (creates every parameter: use for ``init``)."""
+        ctx, carry = self.encode(tokens, train)
+        b = tokens.shape[0]
+        # Encode a real action (0) then zero it, so parameters used only by action_feature exist too.
+        feat = self.action_feature(obs, jnp.zeros((b,), jnp.int32)) * 0.0
+        return self.step(carry, ctx, obs, feat, train)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def observe(houses, features, state, cfg: AgentConfig, pano_depth=None) -> Obs:
+    """Build the features-mode Obs a config needs from the graph env (vlnjax.env.nav). Jittable.
+
+    ``features`` is the per-viewpoint table [H, V, 36, F]. ``pano_depth`` optional [H, V, 36, Fd].
+    Pixels mode needs a renderer: build ``Obs(cand_pixels=..., ...)`` yourself.
+    """
+    from vlnjax.env import nav
+
+    if cfg.obs_mode != "features":
+        raise ValueError(f"observe() builds features-mode observations; cfg.obs_mode is {cfg.obs_mode!r}")
+    need = set(cfg.required_obs())
+    out = {}
+    if need & set(_CAND):
+        out["cand_feat"], out["cand_angle"], out["cand_mask"] = nav.candidates(houses, features, state)
+    if need & set(_PANO) or "pano_depth" in need:
+        out["pano_feat"], out["pano_angle"] = nav.panorama(houses, features, state)
+        if pano_depth is not None:
+            out["pano_depth"] = pano_depth[state.house, state.node]
+    if "view_feat" in need:
+        view = nav.view_index(state.heading, state.elevation)
+        out["view_feat"] = features[state.house, state.node, view]
+    return Obs(**out)
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentFns:
+    """Pure functions of ``params`` around a model. ``rng`` given -> train mode (dropout) with that key."""
+
+    model: Agent
+
+    def init(self, key, tokens, obs: Obs):
+        return self.model.init({"params": key}, tokens, obs)["params"]
+
+    def _rngs(self, rng):
+        return {} if rng is None else {"dropout": rng}
+
+    def encode(self, params, tokens, rng=None):
+        return self.model.apply(
+            {"params": params}, tokens, rng is not None, rngs=self._rngs(rng), method=type(self.model).encode
+        )
+
+    def step(self, params, carry, ctx: Ctx, obs: Obs, prev_action_feat, rng=None):
+        return self.model.apply(
+            {"params": params}, carry, ctx, obs, prev_action_feat, rng is not None,
+            rngs=self._rngs(rng), method=type(self.model).step,
+        )
+
+    def action_feature(self, params, obs: Obs, action):
+        return self.model.apply({"params": params}, obs, action, method=type(self.model).action_feature)
+
+    def start_feature(self, params, obs: Obs):
+        b = jax.tree_util.tree_leaves(obs)[0].shape[0]
+        return self.action_feature(params, obs, jnp.full((b,), START, jnp.int32))
+
+
+def functional(model: Agent) -> AgentFns:
+    return AgentFns(model)
+
+
+def param_count(params) -> int:
+    return int(sum(x.size for x in jax.tree_util.tree_leaves(params)))

@@ -1,0 +1,154 @@
+"""Seq2Seq + attention (Anderson et al. 2018) and the Speaker-Follower follower (Fried et al. 2018).
+
+Seq2Seq step (h_{t-1} = decoder LSTM state):
+    x_t = [tanh(W_a a_{t-1}), relu(W_v v_t)]         v_t = current view feature (low-level default) or
+                                                    the mean-pooled panorama [feat, angle] (panoramic default)
+    h_t = LSTM(x_t, h_{t-1})
+    c_t = sum_j alpha_tj x_j,  alpha = softmax_j(v^T tanh(W1 h_t + W2 x_j))     (word attention, masked)
+    h~_t = tanh(W_c [c_t, h_t])
+    low-level:  logits = W_out h~_t                          (6 actions)
+    panoramic:  logits_k = (W_q h~_t)^T g([feat_k, angle_k])  (K candidates + learned STOP embedding)
+
+Follower step: the visual input is attention over the 36-view panorama with h_{t-1},
+    v_t = sum_i beta_i [feat_i, angle_i],  beta = softmax_i(e(h_{t-1}, view_i)),
+then as panoramic Seq2Seq (candidate scoring by dot product).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional
+
+import flax.linen as nn
+import jax.numpy as jnp
+
+from vlnjax.models import layers
+from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut, NUM_LOWLEVEL_ACTIONS
+
+VISUAL_INPUTS = (None, "view", "pano_mean")
+
+
+@dataclasses.dataclass(frozen=True)
+class Seq2SeqConfig(AgentConfig):
+    visual_input: Optional[str] = None  # None: "view" for low-level, "pano_mean" for panoramic
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.visual_input not in VISUAL_INPUTS:
+            raise ValueError(f"Seq2SeqConfig.visual_input must be one of {VISUAL_INPUTS}, got {self.visual_input!r}")
+
+    @property
+    def visual(self) -> str:
+        if self.visual_input is not None:
+            return self.visual_input
+        return "view" if self.action_space == "lowlevel" else "pano_mean"
+
+    def required_obs(self) -> tuple:
+        vis = ("view_feat",) if self.visual == "view" else _PANO
+        cand = _CAND if self.action_space == "panoramic" else ()
+        return self._pixels(cand + vis)
+
+
+class Seq2Seq(Agent):
+    cfg: Seq2SeqConfig
+
+    def setup(self):
+        c = self.cfg
+        self.setup_common()
+        self.word_attn = layers.Attention(c.attention, c.hidden)
+        self.act_embed = nn.Dense(c.action_embed)
+        self.vis_proj = nn.Dense(c.img_proj)
+        self.lstm = nn.OptimizedLSTMCell(c.hidden)
+        self.out_proj = nn.Dense(c.hidden)
+        if c.action_space == "lowlevel":
+            self.action_head = nn.Dense(NUM_LOWLEVEL_ACTIONS)
+        else:
+            self.cand_enc = layers.CandidateEncoder(c.img_proj)
+            self.query_proj = nn.Dense(c.img_proj)
+
+    def encode(self, tokens, train: bool = False):
+        words, mask, summary = self.encode_words(tokens, train)
+        return Ctx(words, mask, self.word_attn.project_keys(words)), self.initial_lstm_carry(summary)
+
+    def visual_input(self, obs: Obs):
+        if self.cfg.visual == "view":
+            return self.current_view(obs)
+        return self.panorama(obs).mean(1)
+
+    def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
+        v = self.dropout(nn.relu(self.vis_proj(self.visual_input(obs))), train)
+        a = jnp.tanh(self.act_embed(prev_action_feat))
+        carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
+        c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
+        h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
+        if self.cfg.action_space == "lowlevel":
+            logits = self.action_head(h_tilde)
+        else:
+            raw, mask = self.candidates(obs)
+            g, gmask = self.cand_enc(raw, mask)
+            logits = layers.score_candidates(self.query_proj(h_tilde), g, gmask)
+        out = StepOut(
+            logits=logits,
+            value=self.value(h),
+            room_logits=self.room_logits(h, v, train),
+            text_attn=alpha,
+        )
+        return carry, out
+
+
+@dataclasses.dataclass(frozen=True)
+class FollowerConfig(AgentConfig):
+    pano_attention: str = "additive"  # attention over the 36 views
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.action_space != "panoramic":
+            raise ValueError(
+                f"the follower uses the panoramic action space; got action_space={self.action_space!r} "
+                f"(use 'seq2seq_lowlevel' or 'cma' for low-level actions)"
+            )
+        if self.pano_attention not in ("additive", "dot"):
+            # 'general' would need the (runtime) view feature size; 'dot' needs hidden == view size.
+            raise ValueError(f"FollowerConfig.pano_attention must be 'additive' or 'dot', got {self.pano_attention!r}")
+
+    def required_obs(self) -> tuple:
+        return self._pixels(_CAND + _PANO)
+
+
+class Follower(Agent):
+    cfg: FollowerConfig
+
+    def setup(self):
+        c = self.cfg
+        self.setup_common()
+        self.word_attn = layers.Attention(c.attention, c.hidden)
+        self.pano_attn = layers.Attention(c.pano_attention, c.hidden)
+        self.act_embed = nn.Dense(c.action_embed)
+        self.lstm = nn.OptimizedLSTMCell(c.hidden)
+        self.out_proj = nn.Dense(c.hidden)
+        self.cand_enc = layers.CandidateEncoder(c.img_proj)
+        self.query_proj = nn.Dense(c.img_proj)
+
+    def encode(self, tokens, train: bool = False):
+        words, mask, summary = self.encode_words(tokens, train)
+        return Ctx(words, mask, self.word_attn.project_keys(words)), self.initial_lstm_carry(summary)
+
+    def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
+        h_prev = carry[1]
+        pano = self.panorama(obs)
+        v, _ = self.pano_attn(h_prev, pano)
+        v = self.dropout(v, train)
+        a = jnp.tanh(self.act_embed(prev_action_feat))
+        carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
+        c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
+        h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
+        raw, mask = self.candidates(obs)
+        g, gmask = self.cand_enc(raw, mask)
+        logits = layers.score_candidates(self.query_proj(h_tilde), g, gmask)
+        out = StepOut(
+            logits=logits,
+            value=self.value(h),
+            room_logits=self.room_logits(h, v, train),
+            text_attn=alpha,
+        )
+        return carry, out
