@@ -157,8 +157,8 @@ def step(houses: Houses, state: EnvState, action, cfg: EnvConfig) -> EnvState:
         slot = jnp.clip(action, 0, k_max - 1)
         valid = houses.nbr_mask[hh, node, slot] & ~stop
         new_node = jnp.where(valid, houses.nbr[hh, node, slot], node)
-        heading, _ = neighbour_geometry(houses, hh, node)
-        move_heading = jnp.take_along_axis(heading, slot[..., None], -1)[..., 0]
+        p0, p1 = houses.vp_pos[hh, node], houses.vp_pos[hh, new_node]
+        move_heading = wrap(jnp.arctan2(p1[..., 0] - p0[..., 0], p1[..., 1] - p0[..., 1]))
         new_heading = jnp.where(valid, move_heading, state.heading)
         new_elev = state.elevation
     else:
