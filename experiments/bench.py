@@ -53,7 +53,8 @@ def _episode_batch(ep, batch, key):
 
 
 def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r", max_obs_batch=1 << 20):
-    ds = dataset.build(config, progress=True)
+    # graphs and episodes only: the observation table below is random, instructions are not used
+    ds = dataset.build(dataset.get_config(config, with_language=False, with_features=False), progress=True)
     houses = jax.tree.map(jnp.asarray, ds.houses)
     ep = jax.tree.map(jnp.asarray, ds.split("train"))
     cfg = nav.EnvConfig(max_steps=steps)
