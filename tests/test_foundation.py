@@ -88,6 +88,14 @@ def test_house_geometry_is_consistent():
     los = house.line_of_sight(a, b, h.wall_seg, h.obj_pos, h.obj_radius, h.obj_z[:, 1])
     assert np.diag(los).all()
     np.testing.assert_allclose(h.edge_len, np.linalg.norm(a - b, axis=1), rtol=1e-5)
+    rooms = [(bx, "x") for bx in h.room_box]
+    doors = [(c, tuple(p)) for c, p in zip(h.door_pos, h.door_rooms)]
+    assert house._walkable_segments(a, b, rooms, doors).all()  # no edge runs inside a wall
+    # two doorways on one wall: the segment between them runs inside the wall, not walkable
+    two = [(np.array([0.0, 0.0, 6.0, 3.0]), "x"), (np.array([0.0, 3.0, 6.0, 6.0]), "y")]
+    dd = [(np.array([1.0, 3.0]), (0, 1)), (np.array([4.0, 3.0]), (0, 1))]
+    got = house._walkable_segments(np.array([[1.0, 3.0], [1.0, 3.0]]), np.array([[4.0, 3.0], [1.0, 1.5]]), two, dd)
+    np.testing.assert_array_equal(got, [False, True])
     # a wall between two rooms without a door blocks sight: test the primitive on a hand case
     wall = np.array([[0.0, -1.0, 0.0, 1.0]], np.float32)
     los2 = house.line_of_sight(np.array([[-1.0, 0.0]]), np.array([[1.0, 0.0], [-0.5, 0.5]]), wall,

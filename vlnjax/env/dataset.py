@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from vlnjax.env import house as house_lib
+from vlnjax.env import speaker as speaker_lib
+from vlnjax.env import tokenizer as tok_lib
 from vlnjax.env.types import Episodes, Houses
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
@@ -39,6 +41,10 @@ class DatasetConfig:
     max_dist: float = 20.0
     length_tilt: float = 0.22  # per metre; sampling weight exp(-tilt * distance)
     house: house_lib.HouseConfig = house_lib.HouseConfig()
+    speaker: speaker_lib.SpeakerConfig = speaker_lib.SpeakerConfig()
+    with_language: bool = True  # generate instructions (template speaker) and tokens
+    with_features: bool = False  # precompute the [H, V, 36, F] view-feature table (perception)
+    feature_dim: int = 512
 
     def key(self) -> str:
         blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str) + CACHE_VERSION
@@ -77,6 +83,11 @@ class Dataset:
     houses: Houses  # NumPy leaves
     house_split: np.ndarray  # [H] str: train / val_unseen / test
     splits: dict[str, Episodes]  # NumPy leaves
+    instructions: dict[str, list[list[str]]] | None = None  # split -> N paths x 3 instructions
+    tokens: dict[str, np.ndarray] | None = None  # split -> [N, 3, max_len] int32 (0 = <pad>)
+    lengths: dict[str, np.ndarray] | None = None  # split -> [N, 3] int32
+    vocab: tok_lib.Vocab | None = None  # built on train instructions only
+    features: np.ndarray | None = None  # [H, V, 36, F] float16 view features (None: not computed)
 
     def split(self, name: str) -> Episodes:
         if name not in self.splits:
@@ -184,7 +195,22 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
     splits["val_unseen"] = sample_episodes(houses, np.nonzero(owner == "val_unseen")[0], cfg.val_unseen_episodes, rng, cfg, first_path_id=pid)
     pid += cfg.val_unseen_episodes
     splits["test"] = sample_episodes(houses, np.nonzero(owner == "test")[0], cfg.test_episodes, rng, cfg, first_path_id=pid)
-    return Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
+    ds = Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
+    if cfg.with_language:
+        from vlnjax.env import language
+
+        lang = language.attach_language(ds, cfg.speaker)
+        ds.instructions, ds.tokens, ds.lengths, ds.vocab = lang.instructions, lang.tokens, lang.lengths, lang.vocab
+    if cfg.with_features:
+        ds.features = _features(houses, cfg, progress)
+    return ds
+
+
+def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
+    from vlnjax.env import features as feat_lib
+
+    fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
+    return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)
 
 
 def default_cache_dir() -> Path:
@@ -196,6 +222,14 @@ def _save(ds: Dataset, path: Path) -> None:
     for s, ep in ds.splits.items():
         arrays.update({f"{s}.{k}": np.asarray(getattr(ep, k)) for k in Episodes.__dataclass_fields__})
     arrays["house_split"] = ds.house_split.astype("U16")
+    if ds.tokens is not None:
+        for sp in ds.tokens:
+            arrays[f"tokens.{sp}"] = ds.tokens[sp]
+            arrays[f"lengths.{sp}"] = ds.lengths[sp]
+        arrays["instructions"] = np.array(json.dumps(ds.instructions))
+        arrays["vocab"] = np.array(json.dumps(ds.vocab.to_json()))
+    if ds.features is not None:
+        arrays["features"] = ds.features
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, **arrays)
@@ -207,7 +241,15 @@ def _load(cfg: DatasetConfig, path: Path) -> Dataset:
         houses = Houses(**{k: z[f"houses.{k}"] for k in Houses.__dataclass_fields__})
         splits = {s: Episodes(**{k: z[f"{s}.{k}"] for k in Episodes.__dataclass_fields__}) for s in SPLITS}
         owner = z["house_split"]
-    return Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
+        ds = Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
+        if "vocab" in z:
+            ds.tokens = {s: z[f"tokens.{s}"] for s in SPLITS}
+            ds.lengths = {s: z[f"lengths.{s}"] for s in SPLITS}
+            ds.instructions = json.loads(str(z["instructions"]))
+            ds.vocab = tok_lib.Vocab.from_json(json.loads(str(z["vocab"])), source=str(path))
+        if "features" in z:
+            ds.features = z["features"]
+    return ds
 
 
 def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None = None, progress: bool = False) -> Dataset:
@@ -220,7 +262,7 @@ def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None =
     if path.exists():
         try:
             return _load(cfg, path)
-        except (OSError, KeyError, ValueError) as e:  # corrupt or stale: rebuild, don't trust it
+        except (OSError, KeyError, ValueError, EOFError) as e:  # corrupt or stale: rebuild, don't trust it
             print(f"vlnjax: ignoring unreadable dataset cache {path}: {e}")
     ds = _generate(cfg, progress)
     _save(ds, path)

@@ -376,6 +376,34 @@ def _connected(n: int, edges: np.ndarray) -> bool:
     return len({find(i) for i in range(n)}) == 1
 
 
+def _walkable_segments(a: np.ndarray, b: np.ndarray, rooms, doors, step: float = 0.1) -> np.ndarray:
+    """[N] bool: every sample along segment a_n-b_n lies inside a room's inset box or a doorway.
+
+    Face crossings are caught by ``line_of_sight``; this catches segments that run *inside* a wall's
+    thickness (e.g. between two doorway viewpoints on the same wall), which cross no face.
+    """
+    boxes = [np.array([b[0] + WALL_HALF, b[1] + WALL_HALF, b[2] - WALL_HALF, b[3] - WALL_HALF]) for b, _ in rooms]
+    half = DOOR_WIDTH / 2
+    for centre, (ra, _rb) in doors:
+        ba = rooms[ra][0]
+        on_x = abs(centre[0] - ba[0]) < 1e-6 or abs(centre[0] - ba[2]) < 1e-6  # door in a wall x = const
+        w = WALL_HALF + 0.02
+        if on_x:
+            boxes.append(np.array([centre[0] - w, centre[1] - half, centre[0] + w, centre[1] + half]))
+        else:
+            boxes.append(np.array([centre[0] - half, centre[1] - w, centre[0] + half, centre[1] + w]))
+    boxes = np.stack(boxes)  # [Bx, 4]
+    if len(a) == 0:
+        return np.zeros(0, bool)
+    n = int(np.ceil(np.linalg.norm(a - b, axis=-1).max() / step)) + 1
+    t = np.linspace(0.0, 1.0, max(n, 2))
+    pts = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # [N, S, 2]
+    x, y = pts[..., 0, None], pts[..., 1, None]
+    eps = 1e-4
+    inside = ((x >= boxes[:, 0] - eps) & (x <= boxes[:, 2] + eps) & (y >= boxes[:, 1] - eps) & (y <= boxes[:, 3] + eps))
+    return inside.any(-1).all(-1)
+
+
 def _prune_unreachable(adj: np.ndarray, xy: np.ndarray, hfov_deg: float) -> np.ndarray:
     """Keep edge (i, j) only if low-level FORWARD can take it both ways from the 30-degree heading
     lattice (episodes start on it): from some lattice heading, j must be the neighbour of i nearest
@@ -409,6 +437,10 @@ def generate_house(seed, cfg: HouseConfig = HouseConfig()) -> RawHouse:
         los = line_of_sight(xy, xy, walls, obj_pos, obj_radius, obj_z[:, 1])
         d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
         adj = los & (d <= cfg.max_edge) & ~np.eye(len(xy), dtype=bool)
+        ci, cj = np.nonzero(np.triu(adj, 1))
+        ok = _walkable_segments(xy[ci], xy[cj], rooms, doors)
+        adj[ci[~ok], cj[~ok]] = False
+        adj[cj[~ok], ci[~ok]] = False
         adj = _prune_unreachable(adj, xy, cfg.lowlevel_hfov)
         i, j = np.nonzero(np.triu(adj, 1))
         edges = np.stack([i, j], 1)

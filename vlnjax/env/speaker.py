@@ -41,6 +41,10 @@ import numpy as np
 
 from vlnjax.env import constants as C
 
+# Bump when the wording or the choices change: it is a SpeakerConfig field, so dataset cache keys
+# built from ``dataclasses.asdict(config)`` change with it and stale stored instructions are not reused.
+SPEAKER_VERSION = "1"
+
 # ----------------------------------------------------------------------------- lexicon
 
 # Surface forms per room category; the first is canonical. Used both to speak and to parse.
@@ -76,6 +80,7 @@ COLOUR_WORDS: dict[str, tuple[str, ...]] = {c: (c,) for c in C.COLOURS}
 COLOUR_WORDS["gray"] = ("gray", "grey")
 
 STOP_WORDS = ("stop", "wait", "halt")
+_CONTRACT = ("into", "down", "through", "past", "towards", "toward", "out", "across")
 MOVE_VERBS = ("walk", "go", "head", "proceed", "move")
 
 # parse tables: tuple of tokens -> category index
@@ -115,13 +120,16 @@ class SpeakerConfig:
     paraphrase: float | None = None  # default 0.3 + 0.7 * difficulty
     p_omit: float | None = None  # default 0.3 * difficulty
     p_distractor: float | None = None  # default 0.4 * difficulty
-    p_landmark: float = 0.5  # chance a segment with a candidate landmark mentions one
+    p_landmark: float = 0.4  # chance a segment with a candidate landmark mentions one
     num_instructions: int = 3
     min_words: int = 15
     max_words: int = 40
+    target_words: float = 29.5  # mean of the per-instruction length target (R2R: ~29 words)
+    target_spread: float = 6.0
     turn_deg: float = 40.0  # a change of direction at least this large starts a new segment
     landmark_radius: float = 1.6  # metres between the path and an object's surface
     goal_radius: float = 2.2  # metres between the goal and a stop landmark's surface
+    version: str = SPEAKER_VERSION  # part of the config so caches keyed on it follow speaker changes
 
     def __post_init__(self):
         def unit(name, v):
@@ -366,8 +374,10 @@ class _Voice:
         self.walked: set[int] = set()  # rooms already described as walked through
 
     def pick(self, options):
-        if self.verbosity <= -2:  # compressing: the shortest wording
-            return min(options, key=lambda s: len(s.split()))
+        if self.verbosity <= -2:  # compressing: one of the shortest wordings
+            n = min(len(s.split()) for s in options)
+            short = [s for s in options if len(s.split()) == n]
+            return short[0] if len(short) == 1 or self.rng.random() >= self.variety else short[self.rng.randrange(len(short))]
         if len(options) == 1 or self.rng.random() >= self.variety:
             return options[0]
         return options[self.rng.randrange(len(options))]
@@ -410,7 +420,7 @@ def _choose_object(v: _Voice, hs: _House, cands: list[int]) -> int | None:
     for o in cands:
         if hs.key_count[o] == 1:
             w.append(6.0)
-        elif sum(1 for p in cands if hs.key_count[p] and hs.obj_cls[p] == hs.obj_cls[o] and hs.obj_col[p] == hs.obj_col[o]) == 1:
+        elif sum(1 for p in cands if hs.obj_cls[p] == hs.obj_cls[o] and hs.obj_col[p] == hs.obj_col[o]) == 1:
             w.append(1.5)
         else:
             w.append(0.5)
@@ -433,7 +443,7 @@ def _turn_phrase(v: _Voice, deg: float, first: bool) -> str | None:
                        f"turn a little to the {side}", f"go slightly {side}"))
     if a < 140.0:
         return v.pick((f"turn {side}", f"make a {side}", f"take a {side}", f"turn to the {side}",
-                       f"make a {side} turn", f"turn to your {side}"))
+                       f"make a {side} turn", f"turn to your {side}", f"hang a {side}", f"take a {side} turn"))
     return v.pick(("turn around", "turn back", "turn all the way around", "turn around completely"))
 
 
@@ -450,11 +460,11 @@ def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: i
     if hs.obj_cls[o] == C.OBJECT_INDEX["rug"] and where == "past" and path.obj_edge_dist[o, k] <= 0.0:
         return v.pick((f"across {np_}", f"over {np_}"))
     if where == "towards":
-        return v.pick((f"towards {np_}", f"toward {np_}", f"on towards {np_}"))
+        return v.pick((f"towards {np_}", f"toward {np_}", f"on towards {np_}", f"until you reach {np_}"))
     side = _side_word(path.obj_side[o, k])
-    if v.verbosity >= 0 and v.chance(0.35):
+    if v.verbosity >= 0 and v.chance(0.25):
         return v.pick((f"past {np_} on your {side}", f"with {np_} on your {side}", f"keeping {np_} on your {side}"))
-    return v.pick((f"past {np_}", f"by {np_}", f"going past {np_}", f"straight past {np_}"))
+    return v.pick((f"past {np_}", f"by {np_}", f"past {np_}", f"alongside {np_}"))
 
 
 def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> tuple[str, bool]:
@@ -467,7 +477,7 @@ def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door:
 def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> str:
     hs = path.hs
     verb = v.verb()
-    p_lm = v.cfg.p_landmark * {-3: 0.0, -2: 0.0, -1: 0.4, 0: 1.0, 1: 1.6, 2: 2.0}[max(-3, min(2, v.verbosity))]
+    p_lm = v.cfg.p_landmark * {-3: 0.0, -2: 0.25, -1: 0.5, 0: 1.0, 1: 1.6, 2: 2.0}[max(-3, min(2, v.verbosity))]
     lm = ""
     if v.chance(p_lm):
         cands = path.seg_candidates(seg, v.cfg.landmark_radius)
@@ -495,7 +505,17 @@ def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: 
             if "outside" in opts[0]:
                 v.rooms.append(seg.room_b)
             return v.pick(opts)
-        if name_a and (not name_b or v.chance(0.4)):
+        if ta == hall and name_a and seg.e - seg.s >= 2 and seg.room_a not in v.walked and v.verbosity > -3:
+            v.walked.add(seg.room_a)  # a walk along the hallway that ends in a doorway
+            a = _room_np(v, hs, seg.room_a)
+            if name_b:
+                b = _room_np(v, hs, seg.room_b)
+                return v.pick((f"{verb} down {a}{lm} into {b}", f"{verb} down {a}{lm} and enter {b}",
+                               f"{verb} along {a}{lm} into {b}", f"continue down {a}{lm} into {b}"))
+            return v.pick((f"{verb} down {a}{lm} and through the doorway", f"{verb} along {a}{lm} and through the door"))
+        if ta == hall and not name_b:  # "exit the hallway" is not how people say it
+            return v.pick((f"{verb} through the doorway{lm}", f"{verb} through the door{lm}", f"{verb} into the next room{lm}"))
+        if name_a and ta != hall and (not name_b or v.chance(0.4)):
             a = _room_np(v, hs, seg.room_a)
             if name_b and v.chance(0.5):
                 b = _room_np(v, hs, seg.room_b)
@@ -519,7 +539,7 @@ def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: 
         a = _room_np(v, hs, seg.room_a)
         return v.pick((f"{verb} down {a}{lm}", f"{verb} along {a}{lm}", f"{verb} through {a}{lm}",
                        f"continue down {a}{lm}"))
-    if (ta >= 0 and ta != hall and (j == 0 or not lm) and seg.room_a not in v.walked
+    if (ta >= 0 and ta != hall and (j == 0 or not lm) and seg.room_a not in v.walked and v.verbosity > -3
             and _named(v, hs, seg.room_a, 0.45 if j == 0 else 0.25)):
         v.walked.add(seg.room_a)
         a = _room_np(v, hs, seg.room_a)
@@ -547,6 +567,12 @@ def _stop_clause(v: _Voice, path: _Path) -> tuple[str, bool]:
     last = path.segs[-1]
     entered = last.crossing and last.e == len(path.nodes) - 1 and path.goal_door < 0
     if path.goal_door >= 0 and gtype >= 0 and (o is None or v.chance(0.5)):
+        prev = path.rooms[-2]
+        other = [int(r) for r in hs.door_rooms[path.goal_door] if r != groom and hs.rtype(int(r)) >= 0]
+        if prev == groom and other:  # reached from inside the goal's labelled room: name where the door leads
+            r = _room_np(v, hs, other[0])
+            return v.pick((f"{stop} in the doorway to {r}", f"{stop} at the door to {r}",
+                           f"{stop} at the door leading to {r}", f"{stop} at the door into {r}")), hs.rtype(other[0]) == gtype
         r = _room_np(v, hs, groom)
         bare = r[4:]
         return v.pick((f"{stop} in the doorway of {r}", f"{stop} by the door of {r}", f"{stop} at {r} door",
@@ -590,7 +616,7 @@ def _render(sentences: list[list[str]], v: _Voice) -> str:
     for clauses in sentences:
         s = clauses[0]
         for c in clauses[1:]:
-            s += v.pick((", then ", " and ", ", ", " and then "))
+            s += v.rng.choice((", then ", " and ", ", ", ", then ", " and then "))
             s += c
         out.append(s[0].upper() + s[1:] + ".")
     return " ".join(out)
@@ -603,7 +629,7 @@ def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
     for j, seg in enumerate(segs):
         last = j == len(segs) - 1
         turn = _turn_phrase(v, seg.turn, first=(j == 0))
-        if v.verbosity <= -2 and turn is not None and abs(seg.turn) < 70.0 and j > 0:
+        if v.verbosity <= -3 and turn is not None and abs(seg.turn) < 70.0 and j > 0:
             turn = None
         move, filler = _move_phrase(v, path, j, seg, last and into_goal_door)
         if turn is None:
@@ -616,6 +642,15 @@ def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
             o = _choose_object(v, path.hs, cands)
             if o is not None:
                 at = _object_np(v, path.hs, o)
+        if filler and v.verbosity <= -3:
+            clauses.append((j, turn))
+            continue
+        words = move.split()
+        if (words[0] in MOVE_VERBS and len(words) > 1 and words[1] in _CONTRACT and turn.split()[-1] in ("left", "right")
+                and v.chance(0.6)):
+            move = " ".join(words[1:])  # "turn left into the kitchen"
+            clauses.append((j, f"{turn} at {at} {move}" if at else f"{turn} {move}"))
+            continue
         if at:
             clauses.append((j, v.pick((f"{turn} at {at} and {move}", f"at {at}, {turn} and {move}",
                                        f"{turn} at {at}, then {move}"))))
@@ -648,28 +683,45 @@ def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
 
 
 def _one(path: _Path, cfg: SpeakerConfig, rng_key: str) -> InstructionInfo:
-    """One instruction within [min_words, max_words], shortening / lengthening if needed."""
-    best, best_err = None, math.inf
-    schedule = (0, -1, 1, -2, 2, -3, -1, 1, -2, 2, -3)
-    for attempt, verbosity in enumerate(schedule):
-        v = _Voice(random.Random(f"{rng_key}/{attempt}"), cfg, verbosity)
+    """One instruction within [min_words, max_words], near a length target drawn per instruction.
+
+    The target ~ N(target_words, target_spread) clipped to the bounds; the speaker tries detail
+    levels (0, then shorter or longer) until one lands within 3 words of it, and keeps the closest
+    one inside the bounds (trying other random draws if none is).
+    """
+    target = random.Random(rng_key).gauss(cfg.target_words, cfg.target_spread)
+    target = min(max(target, cfg.min_words), cfg.max_words)
+    best, best_key = None, (math.inf, math.inf)
+
+    def attempt(level: int, variant: int):
+        nonlocal best, best_key
+        v = _Voice(random.Random(f"{rng_key}/{level}/{variant}"), cfg, level)
         text, names_goal = _speak(path, v)
         n = word_count(text)
         err = max(cfg.min_words - n, 0) + max(n - cfg.max_words, 0)
-        if err < best_err:
-            best_err = err
+        key = (err, abs(n - target))
+        if key < best_key:
+            best_key = key
             best = InstructionInfo(text=text, words=n, rooms=list(v.rooms), landmarks=list(v.objects),
                                    coloured=list(v.coloured), names_room=bool(v.rooms),
                                    names_landmark=any(v.coloured), final_names_goal_room=names_goal)
-        if err == 0:
+        return n, err
+
+    level, step, tried = 0, 0, set()
+    while level not in tried and -3 <= level <= 2:
+        tried.add(level)
+        n, err = attempt(level, 0)
+        if err == 0 and abs(n - target) <= 3:
             break
-        # when too long only try shorter, when too short only longer
-        if n > cfg.max_words:
-            schedule_ok = [s for s in schedule[attempt + 1:] if s < verbosity]
-        else:
-            schedule_ok = [s for s in schedule[attempt + 1:] if s > verbosity]
-        if not schedule_ok:
-            break
+        want = -1 if n > target else 1
+        if step and want != step and best_key[0] == 0:
+            break  # overshot: the closest so far is as good as it gets
+        step = want
+        level += want
+    variant = 1
+    while best_key[0] > 0 and variant <= 24:  # out of bounds everywhere so far: other draws, all levels
+        attempt((-3, -2, -1, 0, 1, 2)[variant % 6], variant)
+        variant += 1
     return best
 
 
