@@ -187,6 +187,10 @@ class ConvEncoder(nn.Module):
 
 def normalize_rgbd(pixels, depth_scale: float):
     """RGB-D [..., 4] (RGB in [0, 1], depth in metres) -> zero-centred RGB and depth / depth_scale."""
+    if pixels.shape[-1] != 4:
+        raise ValueError(f"pixels must be RGB-D [..., h, w, 4], got shape {pixels.shape}")
+    if not jnp.issubdtype(pixels.dtype, jnp.floating):
+        raise ValueError(f"pixels must be float (RGB in [0, 1], depth in metres), got dtype {pixels.dtype}")
     p = pixels.astype(jnp.float32)
     return jnp.concatenate([p[..., :3] * 2.0 - 1.0, p[..., 3:4] / depth_scale], -1)
 
