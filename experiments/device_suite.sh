@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# One GPU call: every benchmark suite that exists, rows to $OUT/*.json (merge locally with
+# `python -m experiments.bench merge FILE...`). Usage on the device tool: bash experiments/device_suite.sh [suites]
+set -u
+OUT=${OUT:-/tmp/out}
+mkdir -p "$OUT"
+nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.mem --format=csv > "$OUT/gpu.txt" 2>&1
+python -c "import jax; print(jax.__version__, jax.devices())" >> "$OUT/gpu.txt" 2>&1
+suites=${*:-env render train}
+for s in $suites; do
+  if [ "$s" = render ] && [ ! -f experiments/bench_render.py ]; then continue; fi
+  if [ "$s" = train ] && [ ! -f experiments/bench_train.py ]; then continue; fi
+  echo "== $s"
+  timeout 400 python -m experiments.bench "$s" --no-record --json-out "$OUT/bench_$s.json" 2>&1 | grep -v -i warning | tail -25
+done
+cat "$OUT/gpu.txt"
