@@ -2,8 +2,11 @@
 
     python -m experiments.quickstart [--config small] [--out runs/quickstart]
 
-Prints a Markdown table of the official R2R metrics on val_seen / val_unseen for the random baseline
-and the shortest-path oracle (SR = SPL = 1 by construction: a check of the metric pipeline).
+Prints a Markdown table of the official R2R metrics on val_seen / val_unseen for the random baseline,
+the shortest-path oracle (SR = SPL = 1 by construction: a check of the metric pipeline) and a
+Self-Monitoring agent with the room-classification head (``ht``), trained here (a few minutes on a
+laptop CPU at the default size; more iterations and the reference sizes on a GPU). Saves the
+training curves as a PNG. ``--iterations 0`` skips training.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import jax.numpy as jnp
 
 from vlnjax.agents import baselines
 from vlnjax.env import dataset, r2r
+from vlnjax.train import configs, plots, train
 
 
 def main(argv=None):
@@ -25,7 +29,12 @@ def main(argv=None):
     p.add_argument("--config", default="small", help=f"dataset config: {sorted(dataset.CONFIGS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/quickstart", help="where results.md / results.json go")
+    p.add_argument("--iterations", type=int, default=None, help="agent training iterations (default: 400 on CPU, "
+                   "3000 on GPU; 0 = baselines only)")
+    p.add_argument("overrides", nargs="*", help="TrainConfig overrides for the agent, e.g. model.hidden=256")
     args = p.parse_args(argv)
+    gpu = jax.devices()[0].platform != "cpu"
+    iters = args.iterations if args.iterations is not None else (3000 if gpu else 400)
 
     t0 = time.time()
     ds = dataset.build(args.config, progress=True)
@@ -39,10 +48,24 @@ def main(argv=None):
         for split in ("val_seen", "val_unseen"):
             ep = jax.tree.map(jnp.asarray, ds.split(split))
             rows[f"{name} / {split}"] = baselines.evaluate_agent(agent, houses, ep, jax.random.PRNGKey(args.seed))
+    out = Path(args.out)
+    if iters > 0:
+        # Small on CPU so it trains in minutes; the reference sizes (hidden 512) are the config defaults.
+        size = [] if gpu else ["model.hidden=128", "model.word_embed=64", "model.img_proj=128", "model.room_hidden=64"]
+        cfg = configs.get_config("smna_room_ht", [f"dataset={args.config}", f"iterations={iters}",
+                                                  f"eval_every={max(iters // 4, 1)}", f"log_every={max(iters // 40, 1)}",
+                                                  f"checkpoint_every={max(iters // 4, 1)}", f"seeds={args.seed}",
+                                                  "lr=1e-3", *size, *args.overrides])
+        t1 = time.time()
+        res = train.train_and_evaluate(cfg, out / "smna_room_ht", resume=False)
+        for split, r in res["final_eval"].items():
+            rows[f"SMNA + room head (ht) / {split}"] = r.mean
+        png = plots.training_curves([out / "smna_room_ht"], out / "training_curves.png", ["SMNA+room(ht)"],
+                                    title=f"SMNA + room head on {args.config}")
+        print(f"trained {iters} iterations in {time.time() - t1:.0f} s; curves: {png}")
     table = r2r.markdown_table(rows)
     print("## Results\n")
     print(table)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(table + "\n")
     (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")

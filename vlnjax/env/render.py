@@ -17,18 +17,24 @@ along x are a little darker), floors and ceilings the colour of the room contain
 darker; objects ``COLOUR_RGB`` (caps a little darker than sides). Door openings are gaps in the wall
 faces, so they see through; a cylinder with ``z0 > 0`` (a painting) shows the wall beneath it.
 
-How it is fast (2.5-D casting in the horizontal image coordinate xi): the horizontal part of the ray
+How it is computed (2.5-D casting in the horizontal image coordinate xi): the horizontal part of the ray
 through pixel ``(x, y)`` (image-plane coordinates) of a camera pitched by ``e`` is the ray of the
 *level* camera through ``xi = x / (cos e - y sin e)``. Every wall is full height, so which wall a ray
-meets first depends on xi alone, and along a wall 1/forward-distance is linear in xi. The view's
-xi range is cut into ``cfg.cells`` cells; per cell the walls that can be the nearest somewhere in the
-cell (they overlap it and are not behind a wall covering the whole cell) and the objects in front of
-that covering wall are selected once (``[C, W+O]`` work per view). Each pixel then intersects its ray
-exactly with the few candidates of its cell (``[h, w, K]``), the floor and ceiling planes and the room
-boxes. The result is exact whenever no cell has more candidates than ``cfg.wall_candidates`` /
-``cfg.object_candidates`` (``candidate_counts`` reports the counts; the defaults cover the generated
-houses, see tests). Shapes are static and all steps are elementwise, small reductions, ``top_k`` and
-small gathers, which XLA fuses.
+meets first depends on xi alone; the ray's height and depth then follow exactly from its vertical
+component. Two exact strategies (``RenderConfig.method``):
+
+- ``"cells"``: the view's xi range is cut into ``cfg.cells`` cells; per cell the walls that can be the
+  nearest somewhere in it (they overlap it and are not behind a wall covering all of it; along a wall
+  1/forward-distance is linear in xi, so the bounds are exact) and the objects in front of that wall
+  are selected once (``[C, W+O]`` work per view), nearest first, K of each. Each pixel intersects its
+  ray with its cell's candidates only (``[h, w, K]``). A pixel whose hit is not provably nearer than
+  every candidate left out is redone against all walls and objects (a few per view); ``render_stats``
+  counts them and any beyond that budget (``unresolved``: 0 means exact, as on every generated house
+  tested).
+- ``"brute"``: every pixel against every wall and object (``[h, w, W+O]``, fused into reductions).
+
+``"auto"`` (default) picks brute on CPU (about 2x faster there at 16-32 px) and cells on GPU. Shapes are
+static; the passes are elementwise maps, small reductions and small gathers, which XLA fuses.
 
 Poses must be inside some room box (x, y), strictly between floor and ceiling, and with
 ``|elevation| + vfov/2 < 90 deg``: ``pose_valid`` is the jittable mask, ``render`` the host-side
@@ -65,8 +71,6 @@ WALL_SHADE_X = 0.85  # walls whose normal points along x (segments along y); alo
 CAP_SHADE = 0.8  # top/bottom discs of objects; sides are 1.0
 NEAR = 1e-4  # metres: hits closer than this along the forward axis are ignored
 
-_BIG = 1e9
-
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
@@ -77,6 +81,9 @@ class RenderConfig:
     far: depth of sky pixels and clip distance (metres).
     cells: xi cells of the per-view candidate pass (default 2 * width).
     wall_candidates, object_candidates: candidates kept per cell (K); exact while no cell needs more.
+    method: "cells" (the candidate pass, then K candidates per pixel), "brute" (every pixel against every
+      wall and object: more arithmetic, fewer passes) or "auto" (brute on CPU, where XLA runs it about 2x
+      faster at 16-32 px; cells on accelerators). All are exact; they differ only in speed.
     """
 
     height: int = 32
@@ -86,8 +93,11 @@ class RenderConfig:
     cells: int | None = None
     wall_candidates: int = 6
     object_candidates: int = 6
+    method: str = "auto"
 
     def __post_init__(self):
+        if self.method not in ("auto", "cells", "brute"):
+            raise ValueError(f"RenderConfig.method must be 'auto', 'cells' or 'brute', got {self.method!r}")
         for name in ("height", "width"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
@@ -147,9 +157,9 @@ class Scene(NamedTuple):
 
 def scene_of(houses: Houses | Scene) -> Scene:
     """Only the arrays the renderer reads (so batched gathers never touch the V x V tables)."""
-    if isinstance(houses, Scene):
-        return houses
-    return Scene(**{k: getattr(houses, k) for k in Scene._fields})
+    if not isinstance(houses, Scene):
+        houses = Scene(**{k: getattr(houses, k) for k in Scene._fields})
+    return Scene(*(jnp.asarray(x) for x in houses))
 
 
 # ----------------------------------------------------------------------------- camera
@@ -223,16 +233,41 @@ def _cells(cfg: RenderConfig, alpha):
     return xi_max, step, a - m, b + m
 
 
-def _wall_candidates(s: Scene, cam, a, b, k):
-    """Per cell [C], the k walls that may be nearest somewhere in it. Returns (table [C,k,5], id [C,k], count [C])."""
+def _top_k(score, k: int):
+    """Top k along the last axis by k rounds of argmax (for small k this beats the full sort XLA's
+    ``top_k`` lowers to). Ties go to the lower index; values sorted descending."""
+    n = score.shape[-1]
+    iota = jnp.arange(n, dtype=jnp.int32)
+    vals, idxs = [], []
+    for _ in range(k):
+        i = jnp.argmax(score, -1).astype(jnp.int32)
+        vals.append(jnp.take_along_axis(score, i[..., None], -1)[..., 0])
+        idxs.append(i)
+        score = jnp.where(iota == i[..., None], -jnp.inf, score)
+    return jnp.stack(vals, -1), jnp.stack(idxs, -1)
+
+
+def _walls_in_camera(s: Scene, cam):
+    """Walls in level-camera coordinates (forward f, lateral l): params [W, 5] = (f0, l0, df, dl, cross), visible [W]."""
     cx, cy, hx, hy, rx, ry = cam
     p0, p1 = s.wall_seg[:, :2], s.wall_seg[:, 2:]
     q0x, q0y, q1x, q1y = p0[:, 0] - cx, p0[:, 1] - cy, p1[:, 0] - cx, p1[:, 1] - cy
     f0, l0 = q0x * hx + q0y * hy, q0x * rx + q0y * ry
     f1, l1 = q1x * hx + q1y * hy, q1x * rx + q1y * ry
     df, dl = f1 - f0, l1 - l0
-    cross0 = f0 * dl - l0 * df
+    params = jnp.stack([f0, l0, df, dl, f0 * dl - l0 * df], -1)
     vis = s.wall_mask & (jnp.maximum(f0, f1) > NEAR)
+    return params, vis, (f0, l0, f1, l1)
+
+
+def _wall_candidates(params, vis, ends, a, b, k):
+    """Per cell [C], the k walls that may be nearest somewhere in it (nearest first).
+
+    Returns table [C, k, 5], ids [C, k] (-1 unused), count [C] of walls needed, bound [C] (every ray of
+    the cell meets a wall at forward distance <= 1/bound) and next_inv [C] (1/forward lower bound of the
+    walls left out; 0 if none).
+    """
+    f0, l0, f1, l1 = ends
 
     def clip(fa, la, fb, lb):  # move endpoint a onto the near plane f = NEAR if behind it
         t = jnp.where(fa < NEAR, (NEAR - fa) / jnp.where(fb - fa > 0, fb - fa, 1.0), 0.0)
@@ -249,141 +284,182 @@ def _wall_candidates(s: Scene, cam, a, b, k):
     slope = jnp.where(flat, 0.0, (i_hi - i_lo) / jnp.where(flat, 1.0, span))
     i_lo = jnp.where(flat, jnp.maximum(ia, ib), i_lo)
     # [C, W]: 1/forward is linear in xi along a wall, so its extremes over a cell are at the clipped ends.
-    s0 = jnp.clip(a[:, None], lo, hi)
-    s1 = jnp.clip(b[:, None], lo, hi)
-    inv0 = i_lo + slope * (s0 - lo)
-    inv1 = i_lo + slope * (s1 - lo)
+    inv0 = i_lo + slope * (jnp.clip(a[:, None], lo, hi) - lo)
+    inv1 = i_lo + slope * (jnp.clip(b[:, None], lo, hi) - lo)
     near, far = jnp.maximum(inv0, inv1), jnp.minimum(inv0, inv1)
     over = vis & (lo <= b[:, None]) & (hi >= a[:, None])
     cover = vis & (lo <= a[:, None]) & (hi >= b[:, None])
-    bound = jnp.max(jnp.where(cover, far, 0.0), -1)  # [C] every ray of the cell meets a wall by 1/bound
+    bound = jnp.max(jnp.where(cover, far, 0.0), -1)
     cand = over & (near >= bound[:, None] * (1.0 - 1e-4))
     score = jnp.where(cand, near, -1.0)
-    k = min(k, score.shape[-1])
-    top, idx = jax.lax.top_k(score, k)
-    table = jnp.stack([f0, l0, df, dl, cross0], -1)[idx]  # [C, k, 5]
-    ids = jnp.where(top >= 0.0, idx, -1)
-    return table, ids, cand.sum(-1), bound
+    n = score.shape[-1]
+    k = min(k, n)
+    top, idx = _top_k(score, min(k + 1, n))
+    next_inv = jnp.maximum(top[:, k], 0.0) if n > k else jnp.zeros(top.shape[:1], top.dtype)
+    top, idx = top[:, :k], idx[:, :k]
+    return params[idx], jnp.where(top >= 0.0, idx, -1), cand.sum(-1), bound, next_inv
 
 
-def _object_candidates(s: Scene, cam, cz, a, b, bound, k):
-    """Per cell, the k nearest objects overlapping it in front of the covering wall."""
+def _objects_in_camera(s: Scene, cam, cz):
+    """Objects in level-camera coordinates: params [O, 5] = (fo, lo, fo^2+lo^2-r^2, z0-cz, z1-cz), usable [O]."""
     cx, cy, hx, hy, rx, ry = cam
     qx, qy = s.obj_pos[:, 0] - cx, s.obj_pos[:, 1] - cy
     fo, lo = qx * hx + qy * hy, qx * rx + qy * ry
     rho = s.obj_radius
     cq = fo * fo + lo * lo - rho * rho
-    ahead = fo > rho * (1.0 + 1e-6)
-    den = jnp.where(ahead, fo * fo - rho * rho, 1.0)
-    sq = rho * jnp.sqrt(jnp.maximum(cq, 0.0))
-    xlo = jnp.where(ahead, (fo * lo - sq) / den, -_BIG)  # tangent directions; unbounded when beside the camera
-    xhi = jnp.where(ahead, (fo * lo + sq) / den, _BIG)
-    vis = s.obj_mask & (fo > -rho) & (s.obj_z[:, 1] > s.obj_z[:, 0])
-    near = fo - rho
+    params = jnp.stack([fo, lo, cq, s.obj_z[:, 0] - cz, s.obj_z[:, 1] - cz], -1)
+    return params, s.obj_mask & (s.obj_z[:, 1] > s.obj_z[:, 0])
+
+
+def _object_candidates(params, usable, rho, a, b, bound, k):
+    """Per cell, the k objects nearest (by a forward lower bound) among those overlapping it in front
+    of the covering wall. Returns table [C, k, 5], ids [C, k], count [C], next_near [C] (forward lower
+    bound of the objects left out; inf if none)."""
+    fo, lo, cq = params[:, 0], params[:, 1], params[:, 2]
+    dist = jnp.sqrt(fo * fo + lo * lo)
+    # xi interval of the forward-facing part of the circle (tangent directions clipped to +-90 deg)
+    centre = jnp.arctan2(lo, fo)
+    half = jnp.where(cq > 0, jnp.arcsin(jnp.clip(rho / jnp.maximum(dist, 1e-12), 0.0, 1.0)), jnp.pi)
+    lim = jnp.pi / 2 - 1e-6
+    xlo = jnp.tan(jnp.clip(centre - half, -lim, lim))
+    xhi = jnp.tan(jnp.clip(centre + half, -lim, lim))
+    vis = usable & (centre + half > -jnp.pi / 2) & (centre - half < jnp.pi / 2)
+    # lower bound on the forward distance of circle points seen inside the cell
+    edge = jnp.maximum(jnp.abs(a), jnp.abs(b))[:, None]
+    near = jnp.maximum(fo - rho, (dist - rho) / jnp.sqrt(1.0 + edge * edge))  # [C, O]
     over = vis & (xlo <= b[:, None]) & (xhi >= a[:, None]) & (near * bound[:, None] < 1.0 + 1e-4)
     score = jnp.where(over, -near, -jnp.inf)
-    k = min(k, score.shape[-1])
-    top, idx = jax.lax.top_k(score, k)
-    table = jnp.stack([fo, lo, cq, s.obj_z[:, 0] - cz, s.obj_z[:, 1] - cz], -1)[idx]  # [C, k, 5]
-    ids = jnp.where(jnp.isfinite(top), idx, -1)
-    return table, ids, over.sum(-1)
+    n = score.shape[-1]
+    k = min(k, n)
+    top, idx = _top_k(score, min(k + 1, n))
+    next_near = -top[:, k] if n > k else jnp.full(top.shape[:1], jnp.inf, top.dtype)
+    top, idx = top[:, :k], idx[:, :k]
+    return params[idx], jnp.where(jnp.isfinite(top), idx, -1), over.sum(-1), next_near
 
 
-def _render(s: Scene, pose, cfg: RenderConfig):
-    cx, cy, cz, th, el = (pose[i] for i in range(5))
-    hx, hy = jnp.sin(th), jnp.cos(th)  # forward (level)
-    rx, ry = hy, -hx  # right
-    cam = (cx, cy, hx, hy, rx, ry)
-    xs_np, ys_np = pixel_grid(cfg)
-    xs, ys = jnp.asarray(xs_np), jnp.asarray(ys_np)
-    ce, se = jnp.cos(el), jnp.sin(el)
-    alpha = jnp.maximum(ce - ys * se, 1e-6)  # [h] forward component of the ray per unit of z-depth
-    vz = se + ys * ce  # [h] vertical component
-    xi = xs[None, :] / alpha[:, None]  # [h, w]
-    xi_max, step, a, b = _cells(cfg, alpha)
-
-    wtab, wid_c, wcount, bound = _wall_candidates(s, cam, a, b, cfg.wall_candidates)
-    otab, oid_c, ocount = _object_candidates(s, cam, cz, a, b, bound, cfg.object_candidates)
-    cell = jnp.clip(jnp.floor((xi + xi_max) / step), 0, cfg.num_cells - 1).astype(jnp.int32)  # [h, w]
-
-    # --- walls: exact 2-D intersection of the pixel's horizontal ray with the cell's candidates
-    W = wtab[cell]  # [h, w, k, 5]
-    wid = wid_c[cell]
-    xi_ = xi[..., None]
-    den = W[..., 3] - xi_ * W[..., 2]
+def _wall_f(x, p):
+    """Forward distance at which the level ray with horizontal coordinate x meets wall p (inf: misses)."""
+    f0, l0, df, dl, cross = p
+    den = dl - x * df
     okd = jnp.abs(den) > 1e-12
     inv = 1.0 / jnp.where(okd, den, 1.0)
-    f = W[..., 4] * inv
-    u = (xi_ * W[..., 0] - W[..., 1]) * inv
-    hit = (wid >= 0) & okd & (u >= 0.0) & (u <= 1.0) & (f > NEAR)
-    fw = jnp.where(hit, f, jnp.inf)
-    wbest = jnp.argmin(fw, -1)
-    f_wall = jnp.min(fw, -1)
-    wall_id = jnp.take_along_axis(wid, wbest[..., None], -1)[..., 0]
+    f = cross * inv
+    u = (x * f0 - l0) * inv
+    return jnp.where(okd & (u >= 0.0) & (u <= 1.0) & (f > NEAR), f, jnp.inf)
 
-    # --- objects: cylinder entry (side or cap) of the cell's candidates
-    O = otab[cell]  # [h, w, k, 5]
-    oid = oid_c[cell]
-    a2 = 1.0 + xi * xi  # [h, w]
-    bb = O[..., 0] + xi_ * O[..., 1]
-    disc = bb * bb - a2[..., None] * O[..., 2]
+
+def _object_f(x, a2, inv_a2, inv_rate, p):
+    """Forward distance of the ray's entry into cylinder p (inf: misses) and whether it enters by the side."""
+    fo, lo, cq, g0, g1 = p
+    bb = fo + x * lo
+    disc = bb * bb - a2 * cq
     sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    inv_a = 1.0 / a2[..., None]
-    f_in, f_out = (bb - sq) * inv_a, (bb + sq) * inv_a
-    vz_safe = jnp.where(vz >= 0, jnp.maximum(vz, 1e-9), jnp.minimum(vz, -1e-9))
-    inv_rate = (alpha / vz_safe)[:, None, None]  # forward distance per metre of height
-    za, zb = O[..., 3] * inv_rate, O[..., 4] * inv_rate
+    f_in, f_out = (bb - sq) * inv_a2, (bb + sq) * inv_a2
+    za, zb = g0 * inv_rate, g1 * inv_rate
     z_lo, z_hi = jnp.minimum(za, zb), jnp.maximum(za, zb)
     entry, exit_ = jnp.maximum(f_in, z_lo), jnp.minimum(f_out, z_hi)
-    ohit = (oid >= 0) & (disc >= 0.0) & (entry <= exit_) & (entry > NEAR)
-    fo_ = jnp.where(ohit, entry, jnp.inf)
-    obest = jnp.argmin(fo_, -1)
-    f_obj = jnp.min(fo_, -1)
-    obj_id = jnp.take_along_axis(oid, obest[..., None], -1)[..., 0]
-    side = jnp.take_along_axis(f_in >= z_lo, obest[..., None], -1)[..., 0]
+    ok = (disc >= 0.0) & (entry <= exit_) & (entry > NEAR)
+    return jnp.where(ok, entry, jnp.inf), f_in >= z_lo
 
-    # --- floor / ceiling planes, in z-depth units
-    vz2 = vz[:, None]
-    lam_floor = jnp.where(vz2 < -1e-9, -cz / jnp.minimum(vz2, -1e-9), jnp.inf)
-    lam_ceil = jnp.where(vz2 > 1e-9, (C.CEILING_HEIGHT - cz) / jnp.maximum(vz2, 1e-9), jnp.inf)
-    lam_plane = jnp.broadcast_to(jnp.minimum(lam_floor, lam_ceil), xi.shape)
-    is_floor = jnp.broadcast_to(vz2 < 0, xi.shape)
+
+def _ray_terms(xi, alpha, vz):
+    a2 = 1.0 + xi * xi
+    vz_safe = jnp.where(vz >= 0, jnp.maximum(vz, 1e-9), jnp.minimum(vz, -1e-9))
+    return a2, 1.0 / a2, alpha / vz_safe  # inv_rate: forward distance per metre of height
+
+
+def _hits_candidates(xi, alpha, vz, cell, wtab, wid, otab, oid):
+    """Nearest wall / object among the cell's candidates, per pixel.
+
+    wtab [C, K*5] and otab [C, L*5] (candidate-major packed parameters), wid [C, K], oid [C, L] ids
+    (-1 unused); xi, alpha, vz, cell [h, w]. One gather per table, then a running minimum unrolled over
+    the few candidates: elementwise, so XLA fuses the pass into one loop over pixels.
+    """
+    a2, inv_a2, inv_rate = _ray_terms(xi, alpha, vz)
+    wp, wi, op, oi = wtab[cell], wid[cell], otab[cell], oid[cell]  # [h, w, ...]
+    f_wall = jnp.full(xi.shape, jnp.inf, xi.dtype)
+    wall_id = jnp.full(xi.shape, -1, jnp.int32)
+    for k in range(wi.shape[-1]):
+        i = wi[..., k]
+        f = jnp.where(i >= 0, _wall_f(xi, tuple(wp[..., 5 * k + j] for j in range(5))), jnp.inf)
+        better = f < f_wall
+        f_wall, wall_id = jnp.where(better, f, f_wall), jnp.where(better, i, wall_id)
+    f_obj = jnp.full(xi.shape, jnp.inf, xi.dtype)
+    obj_id = jnp.full(xi.shape, -1, jnp.int32)
+    side = jnp.zeros(xi.shape, bool)
+    for k in range(oi.shape[-1]):
+        i = oi[..., k]
+        f, sd = _object_f(xi, a2, inv_a2, inv_rate, tuple(op[..., 5 * k + j] for j in range(5)))
+        f = jnp.where(i >= 0, f, jnp.inf)
+        better = f < f_obj
+        f_obj, obj_id, side = jnp.where(better, f, f_obj), jnp.where(better, i, obj_id), jnp.where(better, sd, side)
+    return f_wall, wall_id, f_obj, obj_id, side
+
+
+def _hits_all(xi, alpha, vz, wparams, wid, oparams, oid):
+    """Nearest wall / object among all of them for a few pixels xi [M] (reductions over [M, W] / [M, O])."""
+    a2, inv_a2, inv_rate = (t[:, None] for t in _ray_terms(xi, alpha, vz))
+    x = xi[:, None]
+    big = jnp.iinfo(jnp.int32).max
+
+    def first_min(f, ids):
+        fmin = f.min(-1)
+        i = jnp.min(jnp.where((f == fmin[:, None]) & (ids >= 0), ids, big), -1)
+        return fmin, jnp.where(jnp.isfinite(fmin), i, -1)
+
+    fw = jnp.where(wid >= 0, _wall_f(x, tuple(wparams[:, j] for j in range(5))), jnp.inf)
+    f_wall, wall_id = first_min(fw, wid)
+    fo, sd = _object_f(x, a2, inv_a2, inv_rate, tuple(oparams[:, j] for j in range(5)))
+    fo = jnp.where(oid >= 0, fo, jnp.inf)
+    f_obj, obj_id = first_min(fo, oid)
+    side = jnp.any(sd & (oid == obj_id[:, None]), -1)
+    return f_wall, wall_id, f_obj, obj_id, side
+
+
+def _surface(s: Scene, pal, cam, cz, xs, alpha, vz, hits, far):
+    """Resolve the nearest of wall / object / floor / ceiling per pixel ([...] leading shape)."""
+    cx, cy, hx, hy, rx, ry = cam
+    f_wall, wall_id, f_obj, obj_id, side = hits
+    lam_floor = jnp.where(vz < -1e-9, -cz / jnp.minimum(vz, -1e-9), jnp.inf)
+    lam_ceil = jnp.where(vz > 1e-9, (C.CEILING_HEIGHT - cz) / jnp.maximum(vz, 1e-9), jnp.inf)
+    lam_plane = jnp.minimum(lam_floor, lam_ceil)
+    is_floor = vz < 0
     lp = jnp.where(jnp.isfinite(lam_plane), lam_plane, 0.0)
-    al = alpha[:, None]
-    px = cx + lp * (al * hx + xs[None, :] * rx)
-    py = cy + lp * (al * hy + xs[None, :] * ry)
-    box = s.room_box
-    inside = s.room_mask & (px[..., None] >= box[:, 0]) & (px[..., None] <= box[:, 2])
-    inside &= (py[..., None] >= box[:, 1]) & (py[..., None] <= box[:, 3])
-    in_any = inside.any(-1)
-    rid = jnp.where(in_any, jnp.argmax(inside, -1), -1)
+    px = cx + lp * (alpha * hx + xs * rx)
+    py = cy + lp * (alpha * hy + xs * ry)
+    rid = jnp.full(xs.shape, -1, jnp.int32)  # first room (by index) whose box holds the hit point
+    for r in range(s.room_box.shape[0]):
+        x0, y0, x1, y1 = (s.room_box[r, j] for j in range(4))
+        inside = s.room_mask[r] & (px >= x0) & (px <= x1) & (py >= y0) & (py <= y1)
+        rid = jnp.where((rid < 0) & inside, r, rid)
+    rid = _barrier(rid)
+    in_any = rid >= 0
     rtype = jnp.where(in_any, s.room_type[jnp.maximum(rid, 0)], -1)
 
-    # --- resolve nearest surface
-    lam_wall = f_wall / al
-    lam_obj = f_obj / al
+    lam_wall, lam_obj = f_wall / alpha, f_obj / alpha
     obj_first = lam_obj < jnp.minimum(lam_wall, lam_plane)
     wall_first = ~obj_first & (lam_wall <= lam_plane) & jnp.isfinite(lam_wall)
     plane = ~obj_first & ~wall_first & jnp.isfinite(lam_plane)
     sky_ceiling = plane & ~is_floor & ((rtype < 0) | (rtype == OUTDOORS))
-    kind = jnp.full(xi.shape, SKY, jnp.int32)
+    kind = jnp.full(xs.shape, SKY, jnp.int32)
     kind = jnp.where(plane & is_floor, FLOOR, kind)
     kind = jnp.where(plane & ~is_floor & ~sky_ceiling, CEILING, kind)
     kind = jnp.where(wall_first, WALL, kind)
     kind = jnp.where(obj_first, OBJECT, kind)
     lam = jnp.where(obj_first, lam_obj, jnp.where(wall_first, lam_wall, lam_plane))
-    depth = jnp.where(kind == SKY, cfg.far, jnp.minimum(lam, cfg.far))
+    kind, lam = _barrier((kind, lam))
+    depth = jnp.where(kind == SKY, far, jnp.minimum(lam, far))
 
-    wall_type, wall_rgb, obj_rgb, room_rgb = _palettes(s)
+    wall_type, wall_rgb, obj_rgb, room_rgb = pal
     wall_id0, obj_id0 = jnp.maximum(wall_id, 0), jnp.maximum(obj_id, 0)
+    is_plane = (kind == FLOOR) | (kind == CEILING)
     floor_rgb = jnp.where(in_any[..., None], room_rgb[jnp.maximum(rid, 0)], jnp.asarray(VOID_RGB, jnp.float32))
     plane_shade = jnp.where(kind == FLOOR, FLOOR_SHADE, CEILING_SHADE)[..., None]
-    rgb = jnp.broadcast_to(jnp.asarray(SKY_RGB, jnp.float32), xi.shape + (3,))
-    rgb = jnp.where(((kind == FLOOR) | (kind == CEILING))[..., None], floor_rgb * plane_shade, rgb)
+    rgb = jnp.broadcast_to(jnp.asarray(SKY_RGB, jnp.float32), xs.shape + (3,))
+    rgb = jnp.where(is_plane[..., None], floor_rgb * plane_shade, rgb)
     rgb = jnp.where((kind == WALL)[..., None], wall_rgb[wall_id0], rgb)
-    obj_shade = jnp.where(side, 1.0, CAP_SHADE)[..., None]
-    rgb = jnp.where((kind == OBJECT)[..., None], obj_rgb[obj_id0] * obj_shade, rgb)
-    room = jnp.where(kind == WALL, wall_type[wall_id0], jnp.where((kind == FLOOR) | (kind == CEILING), rtype, -1))
+    rgb = jnp.where((kind == OBJECT)[..., None], obj_rgb[obj_id0] * jnp.where(side, 1.0, CAP_SHADE)[..., None], rgb)
+    room = jnp.where(kind == WALL, wall_type[wall_id0], jnp.where(is_plane, rtype, -1))
     view = View(
         rgb=rgb.astype(jnp.float32),
         depth=depth.astype(jnp.float32),
@@ -391,7 +467,92 @@ def _render(s: Scene, pose, cfg: RenderConfig):
         room=room.astype(jnp.int32),
         obj=jnp.where(kind == OBJECT, obj_id, -1).astype(jnp.int32),
     )
-    return view, (wcount, ocount)
+    # forward distance of the hit; a ray that crossed the ceiling plane outdoors meets nothing later
+    f_star = jnp.where(jnp.isfinite(lam), lam, jnp.inf) * alpha
+    return view, f_star
+
+
+def _render(s: Scene, pose, cfg: RenderConfig):
+    cx, cy, cz, th, el = (pose[i] for i in range(5))
+    hx, hy = jnp.sin(th), jnp.cos(th)  # forward (level)
+    cam = (cx, cy, hx, hy, hy, -hx)  # ..., right = (cos th, -sin th)
+    xs_np, ys_np = pixel_grid(cfg)
+    ce, se = jnp.cos(el), jnp.sin(el)
+    alpha_r = jnp.maximum(ce - jnp.asarray(ys_np) * se, 1e-6)  # [h] forward ray component per unit z-depth
+    shape = (cfg.height, cfg.width)
+    alpha = jnp.broadcast_to(alpha_r[:, None], shape)
+    vz = jnp.broadcast_to((se + jnp.asarray(ys_np) * ce)[:, None], shape)  # vertical ray component
+    xs = jnp.broadcast_to(jnp.asarray(xs_np)[None, :], shape)
+    xi = xs / alpha  # horizontal image coordinate of the level camera
+    xi_max, step, a, b = _cells(cfg, alpha_r)
+    pal = _palettes(s)
+
+    wparams, wvis, ends = _walls_in_camera(s, cam)
+    oparams, ousable = _objects_in_camera(s, cam, cz)
+    wid_all = jnp.where(wvis, jnp.arange(wparams.shape[0]), -1)
+    oid_all = jnp.where(ousable, jnp.arange(oparams.shape[0]), -1)
+    method = cfg.method if cfg.method != "auto" else ("brute" if jax.default_backend() == "cpu" else "cells")
+    if method == "brute":
+        hits = _hits_all(xi.reshape(-1), alpha.reshape(-1), vz.reshape(-1), wparams, wid_all, oparams, oid_all)
+        hits = _barrier(tuple(x.reshape(shape) for x in hits))
+        view, _ = _surface(s, pal, cam, cz, xs, alpha, vz, hits, cfg.far)
+        zero = jnp.zeros((), jnp.int32)
+        return view, (zero, zero, jnp.ones(shape, bool), zero)
+    wtab, wid_c, wcount, bound, w_next = _wall_candidates(wparams, wvis, ends, a, b, cfg.wall_candidates)
+    otab, oid_c, ocount, o_next = _object_candidates(oparams, ousable, s.obj_radius, a, b, bound, cfg.object_candidates)
+    cell = jnp.clip(jnp.floor((xi + xi_max) / step), 0, cfg.num_cells - 1).astype(jnp.int32)  # [h, w]
+    hits = _hits_candidates(xi, alpha, vz, cell, wtab.reshape(wtab.shape[0], -1), wid_c, otab.reshape(otab.shape[0], -1), oid_c)
+    hits = _barrier(hits)
+    view, f_star = _surface(s, pal, cam, cz, xs, alpha, vz, hits, cfg.far)
+
+    # Pixels not proven exact (a wall or object left out of their cell could be nearer): redo up to
+    # M of them against every wall and object.
+    proven = (f_star * w_next[cell] <= 1.0) & (f_star <= o_next[cell])
+    bad = ~proven.reshape(-1)
+    m = _fallback_pixels(cfg)
+    npix = bad.shape[0]
+    order = jnp.arange(npix, dtype=jnp.int32)
+    _, sel = _top_k(jnp.where(bad, npix - order, 0), m)  # the first m unproven pixels
+    take = bad[sel]
+    flat = lambda x: x.reshape(-1)[sel]  # noqa: E731
+    hits2 = _hits_all(flat(xi), flat(alpha), flat(vz), wparams, wid_all, oparams, oid_all)
+    view2, _ = _surface(s, pal, cam, cz, flat(xs), flat(alpha), flat(vz), hits2, cfg.far)
+    view2, sel, take = _barrier((view2, sel, take))
+
+    def patch(full, part):  # elementwise merge (no scatter): pixel sel[k] takes part[k]
+        for k in range(m):
+            hit = ((order == sel[k]) & take[k]).reshape(shape + (1,) * (full.ndim - 2))
+            full = jnp.where(hit, part[k], full)
+        return full
+
+    view = jax.tree_util.tree_map(patch, view, view2)
+    unresolved = jnp.maximum(bad.sum() - m, 0)
+    return view, (wcount, ocount, proven, unresolved)
+
+
+def _materialise_leaf(x):
+    if x.dtype == jnp.bool_:
+        return _materialise_leaf(x.astype(jnp.int8)).astype(jnp.bool_)
+    low = -jnp.inf if jnp.issubdtype(x.dtype, jnp.floating) else jnp.iinfo(x.dtype).min
+    return jnp.max(jnp.stack([x, jnp.full_like(x, low)]), 0)
+
+
+def _barrier(tree):
+    """Compute ``tree`` once and store it: XLA's CPU fusion otherwise duplicates a large elementwise
+    producer into every consumer (it drops ``optimization_barrier`` before fusing). A max against a
+    constant is the cheapest op it will not duplicate."""
+    if BARRIER_MODE == "none":
+        return tree
+    return jax.tree_util.tree_map(_materialise_leaf, tree)
+
+
+BARRIER_MODE = "reduce"  # "reduce" | "none"
+
+
+def _fallback_pixels(cfg: RenderConfig) -> int:
+    """Pixels per view redone against every wall and object (the generated houses need at most ~5 at
+    the default cells; see render_stats)."""
+    return max(4, (cfg.height * cfg.width) // 128)
 
 
 # ----------------------------------------------------------------------------- public API
@@ -402,13 +563,13 @@ def render_view(house: Houses | Scene, pose, cfg: RenderConfig = RenderConfig())
     return _render(scene_of(house), jnp.asarray(pose, jnp.float32), cfg)[0]
 
 
-def candidate_counts(house: Houses | Scene, pose, cfg: RenderConfig = RenderConfig()):
-    """Largest number of wall and object candidates any cell of the view needed: (walls, objects).
-
-    The view is exact when they are <= ``cfg.wall_candidates`` / ``cfg.object_candidates``.
-    """
-    _, (wc, oc) = _render(scene_of(house), jnp.asarray(pose, jnp.float32), cfg)
-    return wc.max(), oc.max()
+def render_stats(house: Houses | Scene, pose, cfg: RenderConfig = RenderConfig()) -> dict:
+    """Diagnostics of one view: the most wall / object candidates any cell needed, how many pixels the
+    candidate pass could not prove exact (they are redone against every wall and object), and how many
+    of those exceeded the redo budget (``unresolved``: 0 means the view is exact). Method "cells" only
+    (brute force is always exact and reports zeros)."""
+    _, (wc, oc, proven, unresolved) = _render(scene_of(house), jnp.asarray(pose, jnp.float32), cfg)
+    return {"wall_candidates": wc.max(), "object_candidates": oc.max(), "unproven": (~proven).sum(), "unresolved": unresolved}
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
@@ -444,6 +605,11 @@ def render_panorama_batch(houses: Houses | Scene, house_idx, xyz, cfg: RenderCon
     return jax.vmap(one)(house_idx, xyz)
 
 
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def _valid_batch(s, house_idx, poses, cfg):
+    return jax.vmap(lambda i, p: pose_valid(jax.tree_util.tree_map(lambda x: x[i], s), p, cfg))(house_idx, poses)
+
+
 def render(houses: Houses | Scene, house_idx, poses, cfg: RenderConfig = RenderConfig()) -> View:
     """Host-side wrapper of ``render_batch``: checks inputs, raises ``ValueError`` on poses outside
     every room (or at a bad height / elevation), returns a View with NumPy leaves.
@@ -453,17 +619,17 @@ def render(houses: Houses | Scene, house_idx, poses, cfg: RenderConfig = RenderC
     s = scene_of(houses)
     poses = np.asarray(poses, np.float32)
     single = poses.ndim == 1
-    poses = poses.reshape(-1, 5) if poses.size else poses.reshape(0, 5)
-    if poses.shape[-1:] != (5,):
-        raise ValueError(f"poses must be [..., 5] (x, y, z, heading, elevation), got shape {poses.shape}")
+    if poses.ndim not in (1, 2) or poses.shape[-1] != 5:
+        raise ValueError(f"poses must be [5] or [B, 5] (x, y, z, heading, elevation), got shape {poses.shape}")
+    poses = poses.reshape(-1, 5)
     idx = np.broadcast_to(np.asarray(house_idx, np.int32).reshape(-1), (len(poses),)).copy()
     n_houses = np.asarray(s.room_mask).shape[0]
     if len(idx) and (idx.min() < 0 or idx.max() >= n_houses):
         raise ValueError(f"house index out of range [0, {n_houses}): {idx[(idx < 0) | (idx >= n_houses)][:5].tolist()}")
     if len(poses) == 0:
         raise ValueError("render: empty batch of poses")
-    s_np = jax.tree_util.tree_map(np.asarray, s)
-    ok = np.asarray(jax.vmap(lambda i, p: pose_valid(jax.tree_util.tree_map(lambda x: x[i], s_np), p, cfg))(idx, poses))
+    s = jax.tree_util.tree_map(jnp.asarray, s)
+    ok = np.asarray(_valid_batch(s, jnp.asarray(idx), jnp.asarray(poses), cfg))
     if not ok.all():
         bad = np.nonzero(~ok)[0]
         i = int(bad[0])

@@ -1,0 +1,87 @@
+"""Evaluate a trained agent checkpoint on a split: leaderboard results JSON + the R2R metrics table.
+
+    python -m experiments.eval --checkpoint runs/smna/checkpoints/best --split val_unseen [--out results.json]
+
+``--checkpoint``: a training workdir (its best checkpoint, else the latest), ``<workdir>/checkpoints/<best|latest>``
+or ``.../<iteration>``. The data are rebuilt from the saved ``config.json`` (and ``vocab.json``). The results file
+is scored by ``r2r.score_results`` from disk, i.e. the same code as ``experiments.r2r_eval``; with several seeds in
+one checkpoint, ``--seed-index`` picks the model (default 0). ``--decode`` names the decoding strategy
+(``vlnjax.train.decode.DECODERS``). Exit status 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vlnjax.env import r2r
+from vlnjax.train import decode as decode_lib
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.eval", description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True, help="workdir, checkpoints/<best|latest>, or a step folder")
+    p.add_argument("--split", nargs="+", default=["val_unseen"], help="split(s) to decode")
+    p.add_argument("--out", default=None, help="results JSON (default <workdir>/results/<split>_<decode>.json); "
+                                               "with several splits, {split} in the name is replaced")
+    p.add_argument("--decode", default="greedy", choices=sorted(decode_lib.DECODERS), help="decoding strategy")
+    p.add_argument("--seed-index", type=int, default=0, help="which seed's model (multi-seed checkpoints)")
+    p.add_argument("--batch-size", type=int, default=None, help="episodes per decoding batch (default: config)")
+    p.add_argument("--metrics-out", default=None, help="also write the metrics JSON here")
+    return p.parse_args(argv)
+
+
+def evaluate(args) -> int:
+    import jax
+
+    from vlnjax.train import checkpoint as ckpt_lib
+    from vlnjax.train import evaluate as eval_lib
+    from vlnjax.train import train
+
+    cfg, data, fns, agent_cfg, state, meta = train.load_run(args.checkpoint)
+    workdir = ckpt_lib.locate(args.checkpoint)[0]
+    s = args.seed_index
+    if not 0 <= s < cfg.num_seeds:
+        print(f"error: --seed-index {s} out of range: the checkpoint holds {cfg.num_seeds} seed(s) {list(cfg.seeds)}",
+              file=sys.stderr)
+        return 2
+    params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
+    eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode)
+    tables = data.tables(cfg.blank_vision)
+    print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
+          f"decode {args.decode}")
+    per_split = {}
+    for split in args.split:
+        if split not in data.splits:
+            print(f"error: unknown split {split!r}; the data have {sorted(data.splits)}", file=sys.stderr)
+            return 2
+        arrays = data.arrays(split, cfg.blank_language)
+        traj, traj_len = eval_lib.decode_split(eval_fn, params, tables, arrays, args.batch_size or cfg.eval_batch_size)
+        if args.out:
+            out = Path(args.out.replace("{split}", split) if len(args.split) > 1 else args.out)
+        else:
+            out = workdir / "results" / f"{split}_{args.decode}.json"
+        eval_lib.write_results(out, data, split, traj[0], traj_len[0])
+        scored, report = eval_lib.score_results_file(out, data, split)
+        per_split.update(scored)
+        print(f"  {split}: wrote {out} ({data.split(split).size} trajectories; {report['scored'][split]} scored)")
+    print()
+    print(r2r.markdown_table(per_split))
+    if args.metrics_out:
+        r2r.write_metrics_json(args.metrics_out, per_split)
+        print(f"\nwrote {args.metrics_out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        return evaluate(args)
+    except (r2r.R2RFormatError, FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,444 @@
+"""``TrainConfig``: one frozen dataclass for a training run; named configs; ``key=value`` overrides.
+
+    cfg = get_config("smna_room_ht", ["model.hidden=128", "batch_size=32", "forcing=mixed", "seeds=0,1,2"])
+
+Fields (defaults follow the SMNA paper / DESIGN 4-5 unless noted):
+
+model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwargs`` are overrides of that model's
+                config (``model.<field>=value`` on the command line). ``vocab_size`` / ``max_len`` come from the data.
+dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
+                then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
+                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
+                visual features: candidates carry only angle features), "random" (noise; benchmarks only).
+max_steps       episode length limit (panoramic ~15; low-level needs ~40).
+forcing         which action the *training* rollout takes (labels are always the teacher's action):
+                "teacher" (teacher forcing), "student" (sample from the policy), "argmax" (the policy's best
+                action), "mixed" (per step and episode the teacher action with probability ``mixed_ratio``,
+                else a sample).
+loss            L = weight_action * CE(action) + weight_progress * MSE(progress) + weight_room * CE(room)
+                (+ rl_weight * A2C when ``rl``). A term is skipped when the model does not produce it (no
+                progress monitor / no room head) or its weight is 0; room CE ignores viewpoints of unknown room.
+rl              advantage actor-critic on a *sampled* rollout (the IL rollout itself when forcing="student",
+                else a second rollout), learned value baseline (the model's value head), discount ``gamma``:
+                A2C = -mean(log pi(a_t) * (G_t - V_t)) + value_coef * 0.5 * mean((G_t - V_t)^2)
+                      - entropy_coef * mean(entropy_t).
+reward          at a step that moves (or turns): ``reward_shaping`` "distance" -> d_t - d_{t+1} (metres of geodesic
+                distance to the goal gained), "sign" -> sign(d_t - d_{t+1}) (EnvDrop); at STOP: +success_reward if
+                the agent is within 3 m of the goal (SR), else -success_reward; running out of steps: no bonus.
+                Returns G_t are discounted to the episode end (no bootstrap).
+blank_language  Thomason et al. 2019 unimodal ablation: every instruction is the single token <unk>.
+blank_vision    the other one: visual features zeroed; the angle features of candidates/views are kept.
+seeds           independent models trained in one program (``jax.vmap`` over seeds).
+eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
+                checkpoints, and evaluates unless eval_every = 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import typing
+from typing import Any, Sequence
+
+FORCING = ("teacher", "student", "argmax", "mixed")
+FEATURES = ("auto", "none", "random")
+REWARD_SHAPING = ("distance", "sign")
+# Fields that may differ between a checkpoint's config and the run resuming it.
+RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size")
+
+
+class ConfigError(ValueError):
+    """A bad config value or override; the message names the field and the value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    name: str = "custom"
+    # model
+    model: str = "follower"
+    model_kwargs: tuple = ()  # sorted ((field, value), ...) overrides of the model's config
+    # data
+    dataset: str = "small"
+    features: str = "auto"
+    r2r_connectivity: str = ""
+    r2r_tasks: tuple[str, ...] = ()
+    r2r_features: str = ""
+    train_split: str = "train"
+    eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
+    # environment
+    max_steps: int = 15
+    # optimisation (SMNA: batch 64, Adam 1e-4)
+    batch_size: int = 64
+    iterations: int = 10000
+    lr: float = 1e-4
+    grad_clip: float = 40.0
+    weight_action: float = 0.5
+    weight_progress: float = 0.5
+    weight_room: float = 0.2
+    forcing: str = "student"
+    mixed_ratio: float = 0.5
+    # reinforcement learning (A2C)
+    rl: bool = False
+    rl_weight: float = 1.0
+    entropy_coef: float = 0.01
+    value_coef: float = 0.5
+    gamma: float = 0.9
+    success_reward: float = 3.0
+    reward_shaping: str = "distance"
+    # ablations
+    blank_language: bool = False
+    blank_vision: bool = False
+    # schedule / evaluation
+    eval_every: int = 1000
+    log_every: int = 100
+    checkpoint_every: int = 1000
+    eval_batch_size: int = 256
+    decode: str = "greedy"
+    seeds: tuple[int, ...] = (0,)
+
+    def __post_init__(self):
+        _validate(self)
+
+    # -- derived -----------------------------------------------------------------------------
+
+    @property
+    def model_overrides(self) -> dict:
+        return dict(self.model_kwargs)
+
+    @property
+    def real_r2r(self) -> bool:
+        return bool(self.r2r_connectivity)
+
+    @property
+    def num_seeds(self) -> int:
+        return len(self.seeds)
+
+    def agent_config(self, vocab_size: int = 1000, max_len: int = 80):
+        """The model's validated config (``registry.model_config``) for a vocabulary."""
+        from vlnjax.models import registry
+
+        kw = dict(self.model_kwargs)
+        kw.update(vocab_size=int(vocab_size), max_len=int(max_len))
+        return registry.model_config(self.model, **kw)
+
+    @property
+    def action_space(self) -> str:
+        return self.agent_config().action_space
+
+    def env_config(self):
+        from vlnjax.env import nav
+
+        return nav.EnvConfig(action_space=self.action_space, max_steps=self.max_steps)
+
+    # -- (de)serialisation -------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["model_kwargs"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.model_kwargs}
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "config") -> "TrainConfig":
+        if not isinstance(d, dict):
+            raise ConfigError(f"{source}: expected a JSON object of TrainConfig fields, got {type(d).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ConfigError(f"{source}: unknown TrainConfig field(s) {unknown}")
+        kw = {}
+        for k, v in d.items():
+            if k == "model_kwargs":
+                if not isinstance(v, dict):
+                    raise ConfigError(f"{source}: field 'model_kwargs' must be an object, got {v!r}")
+                kw[k] = _freeze_kwargs({a: tuple(b) if isinstance(b, list) else b for a, b in v.items()})
+            elif isinstance(v, list):
+                kw[k] = tuple(v)
+            else:
+                kw[k] = v
+        return cls(**kw)  # __post_init__ re-validates every value
+
+
+def _freeze_kwargs(kw: dict) -> tuple:
+    return tuple(sorted(kw.items()))
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _suggest(name: str, options) -> str:
+    close = difflib.get_close_matches(name, list(options), n=3)
+    return f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+
+
+def _validate(c: TrainConfig) -> None:
+    def choice(field, options):
+        v = getattr(c, field)
+        if v not in options:
+            raise ConfigError(f"TrainConfig.{field}={v!r} is not one of {list(options)}{_suggest(str(v), options)}")
+
+    def positive(field, allow_zero=False):
+        v = getattr(c, field)
+        if not isinstance(v, int) or isinstance(v, bool) or v < (0 if allow_zero else 1):
+            kind = "non-negative" if allow_zero else "positive"
+            raise ConfigError(f"TrainConfig.{field} must be a {kind} int, got {v!r}")
+
+    def nonneg(field):
+        v = getattr(c, field)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= 0:
+            raise ConfigError(f"TrainConfig.{field} must be a number >= 0, got {v!r}")
+
+    choice("forcing", FORCING)
+    choice("features", FEATURES)
+    choice("reward_shaping", REWARD_SHAPING)
+    for f in ("max_steps", "batch_size", "iterations", "eval_batch_size"):
+        positive(f)
+    for f in ("eval_every", "log_every", "checkpoint_every"):
+        positive(f, allow_zero=True)
+    for f in ("lr", "grad_clip", "weight_action", "weight_progress", "weight_room", "rl_weight", "entropy_coef",
+              "value_coef", "success_reward"):
+        nonneg(f)
+    if not isinstance(c.mixed_ratio, (int, float)) or not 0.0 <= c.mixed_ratio <= 1.0:
+        raise ConfigError(f"TrainConfig.mixed_ratio must be in [0, 1], got {c.mixed_ratio!r}")
+    if not isinstance(c.gamma, (int, float)) or not 0.0 <= c.gamma <= 1.0:
+        raise ConfigError(f"TrainConfig.gamma must be in [0, 1], got {c.gamma!r}")
+    for f in ("rl", "blank_language", "blank_vision"):
+        if not isinstance(getattr(c, f), bool):
+            raise ConfigError(f"TrainConfig.{f} must be true/false, got {getattr(c, f)!r}")
+    if not c.seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in c.seeds):
+        raise ConfigError(f"TrainConfig.seeds must be a non-empty list of non-negative ints, got {c.seeds!r}")
+    if len(set(c.seeds)) != len(c.seeds):
+        raise ConfigError(f"TrainConfig.seeds has duplicates: {c.seeds!r} (duplicate seeds train identical models)")
+    if not c.eval_splits:
+        raise ConfigError(f"TrainConfig.eval_splits must name at least one split, got {c.eval_splits!r}")
+    from vlnjax.train import decode as decode_lib
+
+    choice("decode", tuple(decode_lib.DECODERS))
+    # data source
+    if c.real_r2r:
+        if not c.r2r_tasks:
+            raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
+                              "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
+    else:
+        from vlnjax.env import dataset as dataset_lib
+
+        if c.dataset not in dataset_lib.CONFIGS:
+            raise ConfigError(f"TrainConfig.dataset={c.dataset!r} is not a synthetic dataset config "
+                              f"{sorted(dataset_lib.CONFIGS)}{_suggest(c.dataset, dataset_lib.CONFIGS)}")
+        if c.r2r_tasks or c.r2r_features:
+            raise ConfigError("TrainConfig.r2r_tasks / r2r_features need r2r_connectivity (real R2R mode)")
+    # model
+    from vlnjax.models import registry
+
+    if c.model not in registry.MODELS:
+        raise ConfigError(f"TrainConfig.model={c.model!r} is not a registered model {list(registry.MODEL_NAMES)}"
+                          f"{_suggest(c.model, registry.MODELS)}")
+    cfg_cls = registry.MODELS[c.model][1]
+    fields = {f.name for f in dataclasses.fields(cfg_cls)}
+    for k, _ in c.model_kwargs:
+        if k in ("vocab_size", "max_len"):
+            raise ConfigError(f"model.{k} is set from the data (vocabulary / token length), not by the config")
+        if k not in fields:
+            raise ConfigError(f"model.{k}: {cfg_cls.__name__} (model {c.model!r}) has no field {k!r}"
+                              f"{_suggest(k, fields)}")
+    try:
+        agent = c.agent_config()
+    except ValueError as e:
+        raise ConfigError(f"model {c.model!r} with model_kwargs {dict(c.model_kwargs)}: {e}") from None
+    # combinations
+    no_vision = c.features == "none" or (c.real_r2r and not c.r2r_features and c.features == "auto")
+    if agent.action_space == "lowlevel" and no_vision:
+        why = "features=none" if c.features == "none" else "real R2R mode without r2r_features"
+        raise ConfigError(
+            f"model {c.model!r} uses the low-level action space, which sees only the current view; {why} (the "
+            f"no-visual-features mode, panoramic-only: candidates carry only angle features) leaves it blind. "
+            f"Use a panoramic model or give visual features")
+    if agent.obs_mode != "features":
+        raise ConfigError(f"model.obs_mode={agent.obs_mode!r}: the trainer runs on per-viewpoint feature tables "
+                          f"(features mode); pixels mode needs the renderer in the rollout (not yet supported)")
+    if agent.action_space == "lowlevel" and c.max_steps < 10:
+        raise ConfigError(f"max_steps={c.max_steps} is too short for the low-level action space (turns and tilts "
+                          f"each spend a step; use ~40)")
+
+
+# ----------------------------------------------------------------------------- named configs
+
+_BASE = TrainConfig()
+TINY_MODEL = dict(word_embed=16, hidden=32, img_proj=32, action_embed=16, room_hidden=16, dropout=0.0)
+
+
+def _cfg(name, model, **kw) -> TrainConfig:
+    mk = kw.pop("model_kwargs", {})
+    return dataclasses.replace(_BASE, name=name, model=model, model_kwargs=_freeze_kwargs(mk), **kw)
+
+
+_NAMED = [
+    # Anderson et al. 2018 on panoramic actions (student forcing), and its original low-level form.
+    _cfg("seq2seq", "seq2seq"),
+    _cfg("seq2seq_lowlevel", "seq2seq_lowlevel", max_steps=40),
+    # Speaker-Follower follower (Fried et al. 2018): panoramic attention, student forcing.
+    _cfg("follower", "follower"),
+    # The follower trained with IL + A2C (EnvDrop-style: teacher-forced IL, sampled RL rollout).
+    _cfg("follower_rl", "follower", forcing="teacher", rl=True, weight_action=0.2),
+    # Self-Monitoring agent (Ma et al. 2019) with the progress monitor, and the room-classification variants.
+    _cfg("smna", "smna"),
+    _cfg("smna_room_ht", "smna", model_kwargs={"room_head": "ht"}),
+    _cfg("smna_room_img", "smna", model_kwargs={"room_head": "img"}),
+    _cfg("smna_room_img_ht", "smna", model_kwargs={"room_head": "img+ht"}),
+    # CMA (Krantz et al. 2020): low-level actions, teacher forcing as VLN-CE; and on panoramic actions.
+    _cfg("cma", "cma", max_steps=40, forcing="teacher"),
+    _cfg("cma_panoramic", "cma_panoramic"),
+]
+
+
+def tiny(cfg: TrainConfig) -> TrainConfig:
+    """Test-sized variant: the ``tiny`` dataset, hidden 32, batch 8, a handful of iterations."""
+    mk = dict(cfg.model_kwargs)
+    mk.update(TINY_MODEL)
+    if cfg.model.startswith("cma"):
+        mk["depth_proj"] = 16
+    return dataclasses.replace(
+        cfg, name=cfg.name + "_tiny", dataset="tiny", model_kwargs=_freeze_kwargs(mk), batch_size=8, iterations=20,
+        eval_every=10, log_every=5, checkpoint_every=10, eval_batch_size=64)
+
+
+CONFIGS: dict[str, TrainConfig] = {c.name: c for c in _NAMED}
+CONFIGS.update({tiny(c).name: tiny(c) for c in _NAMED})
+CONFIG_NAMES = tuple(CONFIGS)
+
+
+def get_config(name: str, overrides: Sequence[str] = ()) -> TrainConfig:
+    """A named config with ``key=value`` overrides applied (see ``apply_overrides``)."""
+    if name not in CONFIGS:
+        raise ConfigError(f"unknown config {name!r}{_suggest(name, CONFIGS)}; known: {', '.join(CONFIG_NAMES)}")
+    return apply_overrides(CONFIGS[name], overrides)
+
+
+# ----------------------------------------------------------------------------- overrides
+
+
+def _parse_bool(text: str, where: str) -> bool:
+    t = text.strip().lower()
+    if t in ("1", "true", "yes", "on"):
+        return True
+    if t in ("0", "false", "no", "off"):
+        return False
+    raise ConfigError(f"{where}: expected true/false, got {text!r}")
+
+
+def _parse_scalar_guess(text: str):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_value(text: str, typ, where: str) -> Any:
+    """Parse ``text`` as a value of the annotation ``typ`` (int, float, bool, str, Optional[X], tuple[X, ...])."""
+    origin = typing.get_origin(typ)
+    args = typing.get_args(typ)
+    if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
+        if type(None) in args and text.strip().lower() in ("none", "null", ""):
+            return None
+        rest = [a for a in args if a is not type(None)]
+        errs = []
+        for a in rest:
+            try:
+                return parse_value(text, a, where)
+            except ConfigError as e:
+                errs.append(str(e))
+        raise ConfigError(errs[0] if errs else f"{where}: cannot parse {text!r}")
+    if typ is tuple or origin is tuple:
+        items = [s.strip() for s in text.split(",") if s.strip()] if text.strip() else []
+        if args and args[0] is not Ellipsis:
+            return tuple(parse_value(s, args[0], where) for s in items)
+        return tuple(_parse_scalar_guess(s) for s in items)
+    if typ is bool:
+        return _parse_bool(text, where)
+    if typ is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected an integer, got {text!r}") from None
+    if typ is float:
+        try:
+            return float(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected a number, got {text!r}") from None
+    if typ is str:
+        return text
+    return _parse_scalar_guess(text)
+
+
+def apply_overrides(cfg: TrainConfig, overrides: Sequence[str]) -> TrainConfig:
+    """Apply ``key=value`` strings: any TrainConfig field, or ``model.<field>`` of the model's config.
+
+    ``model=<name>`` is applied first (so ``model.<field>`` is checked against the new model). Errors name the
+    override, the field and the value (with suggestions for misspelt names).
+    """
+    from vlnjax.models import registry
+
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    top: dict[str, str] = {}
+    nested: dict[str, str] = {}
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    for ov in overrides:
+        if "=" not in ov:
+            raise ConfigError(f"override {ov!r}: expected key=value (e.g. batch_size=32 or model.hidden=128)")
+        key, value = ov.split("=", 1)
+        key = key.strip()
+        if key.startswith("model."):
+            nested[key[len("model."):]] = value
+        elif key == "model_kwargs":
+            raise ConfigError(f"override {ov!r}: set model fields one by one as model.<field>=value")
+        elif key in names:
+            top[key] = value
+        else:
+            raise ConfigError(f"override {ov!r}: TrainConfig has no field {key!r}{_suggest(key, names | {'model.'})}"
+                              f" (fields: {', '.join(sorted(names - {'model_kwargs'}))}; "
+                              f"model fields as model.<field>)")
+    hints = typing.get_type_hints(TrainConfig)
+    kw = {k: parse_value(v, hints[k], f"override {k}={v}") for k, v in top.items()}
+    model = kw.get("model", cfg.model)
+    if model not in registry.MODELS:
+        raise ConfigError(f"override model={model}: not a registered model {list(registry.MODEL_NAMES)}"
+                          f"{_suggest(model, registry.MODELS)}")
+    cfg_cls = registry.MODELS[model][1]
+    mhints = typing.get_type_hints(cfg_cls)
+    mk = dict(cfg.model_kwargs)
+    for k, v in nested.items():
+        if k not in mhints:
+            raise ConfigError(f"override model.{k}={v}: {cfg_cls.__name__} (model {model!r}) has no field {k!r}"
+                              f"{_suggest(k, mhints)} (fields: {', '.join(sorted(mhints))})")
+        mk[k] = parse_value(v, mhints[k], f"override model.{k}={v}")
+    kw["model_kwargs"] = _freeze_kwargs(mk)
+    return dataclasses.replace(cfg, **kw)
+
+
+def check_resume(saved: TrainConfig, current: TrainConfig, where: str = "checkpoint") -> None:
+    """Raise ConfigError listing the fields (other than RESUME_FREE) in which two configs differ."""
+    a, b = saved.to_dict(), current.to_dict()
+    diff = [k for k in a if k not in RESUME_FREE and a[k] != b.get(k)]
+    if diff:
+        lines = "; ".join(f"{k}: checkpoint {a[k]!r} vs now {b[k]!r}" for k in diff)
+        raise ConfigError(f"{where} was written by another config ({saved.name!r}; differs in {lines}). "
+                          f"Use another workdir, or the same config (only {', '.join(RESUME_FREE)} may change)")
+
+
+def load_config_json(path) -> TrainConfig:
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        d = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: config file not found") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{p}: malformed JSON: {e}") from None
+    return TrainConfig.from_dict(d, str(p))

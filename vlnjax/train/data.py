@@ -1,0 +1,328 @@
+"""``NavData``: everything training and evaluation need, from a synthetic dataset or real R2R files.
+
+Host side (NumPy) until ``tables()`` / ``arrays(split)`` put it on the device:
+
+    houses       Houses [H, ...]                     navigation graphs (+ floor plans when synthetic)
+    features     [H, V, 36, F] float or None         per-viewpoint panorama features; None = no visual
+                                                     features (candidates carry only angle features)
+    room_label   [H, V] int32                        room category (constants.ROOM_TYPES) of each
+                                                     viewpoint, -1 where unknown (real scans, padding)
+    vocab        tokenizer.Vocab                     built on the train instructions only
+    scans        r2r.R2RScans                        scan / viewpoint names (synthetic: ``synthNNNNN``,
+                                                     ``synthNNNNN_vpMMM``, as ``r2r.export_connectivity``)
+    splits[s]    SplitData                           one row per *instruction* (R2R: 3 per path)
+
+``SplitData`` holds the instruction-level ``episodes [M]`` and ``tokens [M, 80]``, their ``instr_ids``
+(``f"{path_id}_{k}"``), ``episode_index [M]`` into the path-level ``tasks.episodes [N]``, ``goal_known [M]``
+and the path-level ``r2r.R2RTasks`` that ``r2r.score_results`` scores a results file against. So a
+trajectory batch turns into a leaderboard file with ``r2r.trajectories_to_results(data.houses, data.scans,
+split.episodes, split.instr_ids, traj, traj_len)`` and is scored exactly as ``experiments.r2r_eval`` does.
+
+In the device copies (``arrays``), episodes with an unknown goal (the real test split) get ``goal = start``
+and ``distance = 0`` so that every gather stays in range; ``goal_known`` masks them out of metrics.
+With no visual features the device table is a single constant-zero channel ``[H, V, 36, 1]`` so every
+model's input layers have an input (it carries no information); ``data.features`` stays None.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import warnings
+from typing import Optional, Sequence
+
+import flax.struct as struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vlnjax.env import r2r
+from vlnjax.env import tokenizer as tok_lib
+from vlnjax.env.types import Episodes, Houses, to_numpy
+
+FEATURE_MODES = ("auto", "none", "random")
+RANDOM_FEATURE_DIM = 512
+
+
+# ----------------------------------------------------------------------------- device pytrees
+
+
+@struct.dataclass
+class Tables:
+    """Per-house tables on the device (shared by every split)."""
+
+    houses: Houses
+    features: jax.Array  # [H, V, 36, F]
+    room_label: jax.Array  # [H, V] int32, -1 unknown
+
+
+@struct.dataclass
+class SplitArrays:
+    """One split's instruction-level rows on the device."""
+
+    episodes: Episodes  # [M] (unknown goals replaced by the start)
+    tokens: jax.Array  # [M, L] int32
+    goal_known: jax.Array  # [M] bool
+
+    @property
+    def size(self) -> int:
+        return self.tokens.shape[0]
+
+
+# ----------------------------------------------------------------------------- host containers
+
+
+@dataclasses.dataclass
+class SplitData:
+    name: str
+    episodes: Episodes  # [M] NumPy, one row per instruction (goal -1 where unknown)
+    tokens: np.ndarray  # [M, L] int32
+    instr_ids: list[str]  # [M]
+    episode_index: np.ndarray  # [M] row of tasks.episodes
+    goal_known: np.ndarray  # [M] bool
+    tasks: r2r.R2RTasks  # path-level, for r2r.score_results
+
+    @property
+    def size(self) -> int:
+        return len(self.instr_ids)
+
+
+@dataclasses.dataclass
+class NavData:
+    name: str
+    source: str  # "synthetic" | "r2r"
+    houses: Houses
+    features: Optional[np.ndarray]
+    room_label: np.ndarray
+    vocab: tok_lib.Vocab
+    scans: r2r.R2RScans
+    splits: dict[str, SplitData]
+
+    @property
+    def feature_dim(self) -> int:
+        """F of the visual features (0 without visual features)."""
+        return 0 if self.features is None else int(self.features.shape[-1])
+
+    @property
+    def max_len(self) -> int:
+        return int(next(iter(self.splits.values())).tokens.shape[1])
+
+    def split(self, name: str) -> SplitData:
+        if name not in self.splits:
+            raise KeyError(f"NavData {self.name!r}: unknown split {name!r}; have {sorted(self.splits)}")
+        return self.splits[name]
+
+    def tables(self, blank_vision: bool = False) -> Tables:
+        """Device tables. ``blank_vision``: visual features zeroed (angle features are computed by the env, kept)."""
+        hs = self.houses
+        if self.features is None:
+            feats = np.zeros(np.asarray(hs.vp_mask).shape + (36, 1), np.float16)
+        elif blank_vision:
+            feats = np.zeros_like(self.features)
+        else:
+            feats = self.features
+        return Tables(houses=jax.tree_util.tree_map(jnp.asarray, hs), features=jnp.asarray(feats),
+                      room_label=jnp.asarray(self.room_label, jnp.int32))
+
+    def arrays(self, split: str, blank_language: bool = False) -> SplitArrays:
+        """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``."""
+        s = self.split(split)
+        ep = s.episodes
+        known = s.goal_known
+        ep = ep.replace(
+            goal=np.where(known, ep.goal, ep.start).astype(np.int32),
+            distance=np.where(known, np.nan_to_num(ep.distance), 0.0).astype(np.float32),
+        )
+        tokens = blank_tokens(s.tokens) if blank_language else s.tokens
+        return SplitArrays(episodes=jax.tree_util.tree_map(jnp.asarray, ep), tokens=jnp.asarray(tokens, jnp.int32),
+                           goal_known=jnp.asarray(known))
+
+    def summary(self) -> str:
+        sp = ", ".join(f"{k} {v.size}" for k, v in self.splits.items())
+        return (f"{self.name} ({self.source}): {len(self.scans.scans)} houses, vocab {len(self.vocab)}, "
+                f"features {'none (angle-only)' if self.features is None else self.features.shape[-1]}; "
+                f"instructions: {sp}")
+
+
+def blank_tokens(tokens: np.ndarray) -> np.ndarray:
+    """The language ablation (Thomason et al. 2019): each instruction is the one token ``<unk>``."""
+    out = np.zeros_like(np.asarray(tokens))
+    out[:, 0] = tok_lib.UNK_ID
+    return out
+
+
+def room_labels(houses: Houses) -> np.ndarray:
+    """[H, V] room category of each viewpoint (room_type of vp_room); -1 where unknown or padded."""
+    hs = to_numpy(houses)
+    vr = np.asarray(hs.vp_room)
+    h = np.arange(vr.shape[0])[:, None]
+    safe = np.clip(vr, 0, hs.room_type.shape[1] - 1)
+    ok = (vr >= 0) & np.asarray(hs.vp_mask) & np.asarray(hs.room_mask)[h, safe]
+    return np.where(ok, np.asarray(hs.room_type)[h, safe], -1).astype(np.int32)
+
+
+def _take(eps: Episodes, rows) -> Episodes:
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], eps)
+
+
+def _split_data(tasks: r2r.R2RTasks, tokens: np.ndarray) -> SplitData:
+    eps, ids, _, rows = tasks.per_instruction()
+    if tokens.shape[0] != len(ids):
+        raise ValueError(f"split {tasks.split!r}: {tokens.shape[0]} token rows for {len(ids)} instructions")
+    return SplitData(name=tasks.split, episodes=eps, tokens=np.asarray(tokens, np.int32), instr_ids=ids,
+                     episode_index=np.asarray(rows, np.int64), goal_known=np.asarray(tasks.goal_known)[rows],
+                     tasks=tasks)
+
+
+# ----------------------------------------------------------------------------- synthetic
+
+
+def synthetic_scans(houses: Houses) -> r2r.R2RScans:
+    """Names of a synthetic stack, as ``r2r.export_connectivity(houses, dir)`` writes them."""
+    nreal = np.asarray(houses.vp_mask).sum(1)
+    names = [f"synth{h:05d}" for h in range(len(nreal))]
+    return r2r.R2RScans.build(names, [[f"{names[h]}_vp{v:03d}" for v in range(nreal[h])] for h in range(len(nreal))])
+
+
+def _check_features(feats, houses: Houses, where: str) -> np.ndarray:
+    feats = np.asarray(feats)
+    want = np.asarray(houses.vp_mask).shape + (36,)
+    if feats.ndim != 4 or feats.shape[:3] != want:
+        raise ValueError(f"{where}: features must be [H, V, 36, F] = {list(want)} + [F], got shape {list(feats.shape)}")
+    if not np.issubdtype(feats.dtype, np.floating):
+        raise ValueError(f"{where}: features must be a float array, got dtype {feats.dtype}")
+    return feats
+
+
+def random_features(houses: Houses, dim: int = RANDOM_FEATURE_DIM, seed: int = 0) -> np.ndarray:
+    """[H, V, 36, dim] float16 noise: the right shape for benchmarks, no information about the scene."""
+    rng = np.random.default_rng(seed)
+    shape = np.asarray(houses.vp_mask).shape + (36, dim)
+    return rng.standard_normal(shape, np.float32).astype(np.float16)
+
+
+def _synthetic_features(ds, mode):
+    if not isinstance(mode, str):
+        return _check_features(mode, ds.houses, "from_synthetic")
+    if mode not in FEATURE_MODES:
+        raise ValueError(f"from_synthetic: features must be one of {FEATURE_MODES} or an array, got {mode!r}")
+    if mode == "none":
+        return None
+    if mode == "random":
+        return random_features(ds.houses)
+    if getattr(ds, "features", None) is not None:
+        return _check_features(ds.features, ds.houses, f"dataset {ds.config.name!r}.features")
+    if not _features_available():
+        warnings.warn(
+            f"dataset {ds.config.name!r} has no view features and vlnjax.env.features is not available: "
+            "training without visual features (candidates carry only angle features)", stacklevel=3)
+        return None
+    from vlnjax.env import features as feat_lib  # the perception module (view features)
+
+    fcfg = feat_lib.FeatureConfig(dim=getattr(ds.config, "feature_dim", RANDOM_FEATURE_DIM), seed=ds.config.seed)
+    feats = np.asarray(feat_lib.compute_features(ds.houses, fcfg, progress=False), np.float16)
+    return _check_features(feats, ds.houses, "features.compute_features")
+
+
+def _features_available() -> bool:
+    return importlib.util.find_spec("vlnjax.env.features") is not None
+
+
+def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
+    """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
+    computed by the dataset (``with_features``, so it is cached with it) when the perception module exists;
+    otherwise it is not computed at all."""
+    from vlnjax.env import dataset as dataset_lib
+
+    cfg = dataset_lib.get_config(name, **overrides)
+    if hasattr(cfg, "with_features") and "with_features" not in overrides:
+        cfg = dataclasses.replace(cfg, with_features=features == "auto" and _features_available())
+    return dataset_lib.build(cfg, progress=progress)
+
+
+def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) -> NavData:
+    """NavData of a ``vlnjax.env.dataset.Dataset`` (or a dataset config name).
+
+    ``features``: "auto" (``ds.features``, else ``vlnjax.env.features.compute_features``, else none with a
+    warning), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
+    Instructions / vocabulary / tokens: ``ds.instructions`` / ``ds.vocab`` / ``ds.tokens`` when the dataset
+    has them, else generated here by ``vlnjax.env.language.attach_language`` (speaker + tokenizer).
+    """
+    if isinstance(ds, str):
+        ds = build_dataset(ds, features if isinstance(features, str) else "none")
+    houses = to_numpy(ds.houses)
+    if all(getattr(ds, f, None) is not None for f in ("instructions", "vocab", "tokens")):
+        instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
+    else:
+        from vlnjax.env import language, speaker
+
+        lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
+        instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens
+    scans = synthetic_scans(houses)
+    splits = {}
+    for s, ep in ds.splits.items():
+        ep = to_numpy(ep)
+        n = ep.house.shape[0]
+        ins = instructions[s]
+        tok = np.asarray(tokens[s])
+        if tok.ndim != 3 or tok.shape[0] != n:
+            raise ValueError(f"dataset {ds.config.name!r}: tokens[{s!r}] must be [N={n}, k, L], got {list(tok.shape)}")
+        k = tok.shape[1]
+        pids = [int(p) for p in ep.path_id]
+        tasks = r2r.R2RTasks(
+            episodes=ep,
+            instr_ids=[[f"{p}_{j}" for j in range(k)] for p in pids],
+            instructions=[list(x) for x in ins],
+            scans=[scans.scans[int(h)] for h in ep.house],
+            path_ids=pids,
+            goal_known=np.ones(n, bool),
+            split=s,
+            file=f"<synthetic {ds.config.name}/{s}>",
+        )
+        splits[s] = _split_data(tasks, tok.reshape(n * k, tok.shape[2]))
+    return NavData(name=ds.config.name, source="synthetic", houses=houses,
+                   features=_synthetic_features(ds, features), room_label=room_labels(houses), vocab=vocab,
+                   scans=scans, splits=splits)
+
+
+# ----------------------------------------------------------------------------- real R2R
+
+
+def from_r2r(connectivity_dir, task_files: Sequence, features_tsv=None, *, vocab: tok_lib.Vocab | None = None,
+             features: str = "auto", only_used_scans: bool = False, fill_missing_distance: bool = False,
+             min_count: int = 1, report: bool = True) -> NavData:
+    """NavData of real R2R files via ``vlnjax.env.r2r`` (connectivity folder + ``R2R_<split>.json`` files).
+
+    The vocabulary is built on the ``train`` task file (``R2R_train.json``) unless ``vocab`` is given (e.g. the
+    one saved with a checkpoint). ``features_tsv``: a features TSV (``[36, D]`` per viewpoint); without it the
+    candidates carry only angle/geometry features. ``features="random"`` replaces the table by noise (benchmarks).
+    """
+    if isinstance(task_files, (str, bytes)) or not task_files:
+        raise ValueError(f"from_r2r: task_files must be a non-empty list of R2R_<split>.json paths, got {task_files!r}")
+    houses, scans, tasks = r2r.load_r2r(connectivity_dir, list(task_files), only_used_scans=only_used_scans,
+                                        fill_missing_distance=fill_missing_distance)
+    houses = to_numpy(houses)
+    by_split = {t.split: t for t in tasks}
+    if len(by_split) != len(tasks):
+        raise ValueError(f"from_r2r: two task files have the same split name: {[t.split for t in tasks]}")
+    if vocab is None:
+        if "train" not in by_split:
+            raise ValueError(
+                f"from_r2r: no train split among the task files ({', '.join(str(f) for f in task_files)}): the "
+                "vocabulary is built on R2R_train.json (or pass vocab=, e.g. the one saved with a checkpoint)")
+        vocab = tok_lib.build_vocab(by_split["train"].instructions, min_count=min_count)
+    splits = {}
+    for t in tasks:
+        _, ids, texts, _ = t.per_instruction()
+        tok, _ = vocab.encode(texts, name=t.split, report=report)
+        splits[t.split] = _split_data(t, tok)
+    if features not in FEATURE_MODES:
+        raise ValueError(f"from_r2r: features must be one of {FEATURE_MODES}, got {features!r}")
+    feats = None
+    if features == "random":
+        feats = random_features(houses)
+    elif features == "auto" and features_tsv:
+        v_pad = np.asarray(houses.vp_mask).shape[1]
+        feats, _ = r2r.read_features_tsv(features_tsv, scans, max_viewpoints=v_pad, dtype=np.float16)
+    return NavData(name=f"r2r:{connectivity_dir}", source="r2r", houses=houses, features=feats,
+                   room_label=room_labels(houses), vocab=vocab, scans=scans, splits=splits)

@@ -1,0 +1,100 @@
+"""Evaluation: decode a whole split (batched, vmapped over seeds), R2R metrics, leaderboard results files.
+
+``make_eval_fn(fns, agent_cfg, env_cfg, decode="greedy")`` -> jitted ``(params [S], tables, episodes [B],
+tokens [B, L]) -> (traj [S, B, T + 1], traj_len [S, B])``. ``evaluate_split`` runs it over a split in batches
+(the last one padded, so it compiles once), scores every seed with ``vlnjax.env.metrics`` (episodes with an
+unknown goal masked out) and keeps the trajectories; ``write_results`` turns one seed's trajectories into the
+leaderboard JSON with ``r2r.trajectories_to_results`` + ``r2r.write_results``, which ``r2r.score_results`` /
+``experiments.r2r_eval`` score to the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vlnjax.env import metrics as metrics_lib
+from vlnjax.env import r2r
+from vlnjax.train import decode as decode_lib
+
+
+@dataclasses.dataclass
+class EvalResult:
+    split: str
+    per_seed: list  # [S] metrics.summarize dicts (rates as fractions, + "episodes")
+    mean: dict  # mean over seeds
+    traj: np.ndarray  # [S, M, T + 1]
+    traj_len: np.ndarray  # [S, M]
+    per_episode: dict  # {metric: [S, M]}
+
+
+def make_eval_fn(fns, agent_cfg, env_cfg, decode: str = "greedy", **options):
+    dec = decode_lib.make_decoder(decode, fns, agent_cfg, env_cfg, **options)
+    return jax.jit(jax.vmap(dec, in_axes=(0, None, None, None, None)))
+
+
+def decode_split(eval_fn, params, tables, arrays, batch_size: int, key=None):
+    """Trajectories of every row of a split: (traj [S, M, T + 1], traj_len [S, M]) NumPy."""
+    m = arrays.size
+    b = min(batch_size, m)
+    n_batches = -(-m // b)
+    key = jax.random.PRNGKey(0) if key is None else key
+    trajs, lens = [], []
+    for i in range(n_batches):
+        idx = np.arange(i * b, (i + 1) * b)
+        idx = np.where(idx < m, idx, m - 1)  # pad the last batch with the last row (dropped below)
+        idx = jnp.asarray(idx)
+        ep = jax.tree_util.tree_map(lambda x: x[idx], arrays.episodes)
+        t, tl = eval_fn(params, tables, ep, arrays.tokens[idx], jax.random.fold_in(key, i))
+        trajs.append(t)
+        lens.append(tl)
+    traj = np.concatenate(jax.device_get(trajs), 1)[:, :m]
+    traj_len = np.concatenate(jax.device_get(lens), 1)[:, :m]
+    return traj, traj_len
+
+
+def score(data, split: str, traj, traj_len, houses=None) -> tuple[list, dict]:
+    """Per-seed metrics.summarize of [S, M] trajectories (unknown goals masked) and per-episode metrics [S, M].
+
+    ``houses``: the device copy (``tables.houses``) to avoid re-uploading ``data.houses`` for every seed."""
+    s = data.split(split)
+    houses = data.houses if houses is None else houses
+    per_seed, per_ep = [], {}
+    for k in range(traj.shape[0]):
+        m = metrics_lib.batch_metrics(houses, s.episodes, traj[k], traj_len[k])
+        m = {n: np.asarray(v) for n, v in m.items()}
+        for n, v in m.items():
+            per_ep.setdefault(n, []).append(v)
+        per_seed.append(metrics_lib.summarize(m, mask=s.goal_known))
+    return per_seed, {n: np.stack(v) for n, v in per_ep.items()}
+
+
+def mean_over_seeds(per_seed: list) -> dict:
+    keys = per_seed[0].keys()
+    return {k: float(np.mean([d[k] for d in per_seed])) for k in keys}
+
+
+def evaluate_split(eval_fn, params, tables, data, arrays, split: str, batch_size: int) -> EvalResult:
+    traj, traj_len = decode_split(eval_fn, params, tables, arrays, batch_size)
+    per_seed, per_ep = score(data, split, traj, traj_len, tables.houses)
+    mean = mean_over_seeds(per_seed)
+    mean["episodes"] = per_seed[0]["episodes"]
+    return EvalResult(split=split, per_seed=per_seed, mean=mean, traj=traj, traj_len=traj_len, per_episode=per_ep)
+
+
+def results_of(data, split: str, traj, traj_len) -> dict:
+    """One model's [M, T + 1] trajectories -> ``{instr_id: [(viewpoint_id, heading, elevation), ...]}``."""
+    s = data.split(split)
+    return r2r.trajectories_to_results(data.houses, data.scans, s.episodes, s.instr_ids, traj, traj_len)
+
+
+def write_results(path, data, split: str, traj, traj_len) -> list[dict]:
+    return r2r.write_results(path, results_of(data, split, traj, traj_len))
+
+
+def score_results_file(path, data, split: str):
+    """Score a results file exactly as ``experiments.r2r_eval`` (``r2r.score_results``) -> (per_split, report)."""
+    return r2r.score_results(str(path), [data.split(split).tasks], data.houses, data.scans)

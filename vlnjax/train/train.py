@@ -1,0 +1,453 @@
+"""Training: one jitted function per iteration (rollout scan + loss + grad + Adam), vmapped over seeds.
+
+    data = data_lib.from_synthetic("tiny")
+    cfg = configs.get_config("follower_tiny")
+    fns, agent_cfg = make_agent(cfg, data)
+    tables, train = data.tables(cfg.blank_vision), data.arrays("train", cfg.blank_language)
+    state = init_train_state(cfg, data, fns, tables, train)          # TrainState with a leading seed axis [S]
+    train_step = make_train_step(cfg, data, fns)                      # jit(vmap(update over seeds))
+    state, metrics = train_step(state, tables, train)                 # metrics: {name: [S]} on device
+
+Purity: the batch of iteration i is a function of (seed, i) only (an epoch-wise permutation of the train rows
+drawn from ``fold_in(key, 1)``), and so is every other random draw (``fold_in(fold_in(key, 2), i)``), so a run
+restored from a checkpoint continues exactly as an uninterrupted one.
+
+Non-finite values: every iteration checks each loss term, the gradient norm and the updated parameters. If one
+is NaN/Inf the update is *not* applied (the state stays the last good one, ``step`` does not advance) and the
+state records ``bad_step`` (the iteration) and ``bad_term`` (index into ``TERMS``); the host loop notices at its
+next log/checkpoint/eval point and stops with ``NonFiniteError`` naming both, keeping the last good checkpoint.
+
+``train_and_evaluate(cfg, workdir)`` is the whole run: tqdm progress bar, metrics every ``log_every`` iterations
+to ``workdir/metrics.jsonl`` and TensorBoard, evaluation every ``eval_every`` (greedy decoding on
+``cfg.eval_splits``, R2R metrics, results JSON), Orbax checkpoints (latest every ``checkpoint_every``; best by
+val_unseen SPL, mean over seeds), resume from the latest checkpoint of ``workdir``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import flax.struct as struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from vlnjax.env import nav, r2r
+from vlnjax.models import base as mbase
+from vlnjax.models import registry
+from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import configs as configs_lib
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as eval_lib
+from vlnjax.train import logger as logger_lib
+from vlnjax.train import losses
+from vlnjax.train import rollout as rollout_lib
+
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
+BEST_SPLIT = "val_unseen"
+
+
+class NonFiniteError(FloatingPointError):
+    """A loss term, the gradient or the update became NaN/Inf; the message names the iteration and the term."""
+
+
+@struct.dataclass
+class TrainState:
+    params: Any
+    opt_state: Any
+    step: jax.Array  # int32: iterations applied
+    key: jax.Array  # PRNGKey (uint32[2]) of the seed; every draw is fold_in(key, ...) of the iteration
+    bad_step: jax.Array  # int32: first iteration with a non-finite loss/update, -1 if none
+    bad_term: jax.Array  # int32 index into TERMS, -1 if none
+
+
+# ----------------------------------------------------------------------------- pieces
+
+
+def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
+    """(AgentFns, agent config) of the config's model for the data's vocabulary."""
+    agent_cfg = cfg.agent_config(vocab_size=len(data.vocab), max_len=data.max_len)
+    model = registry.make_model(cfg.model, agent_cfg)
+    return mbase.functional(model), agent_cfg
+
+
+def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation:
+    adam = optax.adam(cfg.lr)
+    return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
+
+
+def batch_indices(key, iteration, num_rows: int, batch_size: int):
+    """Rows of iteration ``iteration``: consecutive slices of per-epoch permutations (pure in (key, iteration))."""
+    it = jnp.asarray(iteration, jnp.int32)
+    start = it * batch_size
+    g = start + jnp.arange(batch_size, dtype=jnp.int32)
+    e0 = start // num_rows
+    p0 = jax.random.permutation(jax.random.fold_in(key, e0), num_rows)
+    p1 = jax.random.permutation(jax.random.fold_in(key, e0 + 1), num_rows)
+    return jnp.where(g // num_rows == e0, p0[g % num_rows], p1[g % num_rows]).astype(jnp.int32)
+
+
+def _take(tree, idx):
+    return jax.tree_util.tree_map(lambda x: x[idx], tree)
+
+
+def _all_finite(tree):
+    leaves = jax.tree_util.tree_leaves(tree)
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves])) if leaves else jnp.array(True)
+
+
+def _check_sizes(cfg, data):
+    if cfg.train_split not in data.splits:
+        raise configs_lib.ConfigError(
+            f"train_split={cfg.train_split!r} is not a split of {data.name} ({sorted(data.splits)})")
+    m = data.split(cfg.train_split).size
+    if cfg.batch_size > m:
+        raise configs_lib.ConfigError(
+            f"batch_size={cfg.batch_size} exceeds the {m} training instructions of {data.name}/{cfg.train_split}")
+    missing = [s for s in cfg.eval_splits if s not in data.splits]
+    if missing:
+        raise configs_lib.ConfigError(f"eval_splits {missing} are not splits of {data.name} ({sorted(data.splits)})")
+    if not data.split(cfg.train_split).goal_known.all():
+        raise configs_lib.ConfigError(f"split {cfg.train_split!r} has episodes without a goal; it cannot train")
+
+
+# ----------------------------------------------------------------------------- init / update
+
+
+def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
+    tx = make_optimizer(cfg)
+
+    def init(key, tables, arrays):
+        b = min(2, arrays.size)
+        ep = _take(arrays.episodes, jnp.arange(b))
+        obs = mbase.observe(tables.houses, tables.features, nav.reset(tables.houses, ep), agent_cfg)
+        params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
+        return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
+                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32))
+
+    return init
+
+
+def seed_keys(seeds):
+    return jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
+
+
+# Jitted programs by what they compile from (model class + config, program-relevant TrainConfig fields), so that
+# runs in one process (a sweep, a resume, tests) trace and compile each program once.
+_PROGRAMS: dict = {}
+_MAX_PROGRAMS = 32
+
+
+def _program_key(kind: str, cfg: configs_lib.TrainConfig, fns, agent_cfg, *extra):
+    d = cfg.to_dict()
+    for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode"):
+        d.pop(k, None)
+    return (kind, type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg),
+            json.dumps(d, sort_keys=True, default=str)) + extra
+
+
+def _memo(key, build):
+    if key not in _PROGRAMS:
+        while len(_PROGRAMS) >= _MAX_PROGRAMS:
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        _PROGRAMS[key] = build()
+    return _PROGRAMS[key]
+
+
+def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None) -> TrainState:
+    """TrainState of every seed, stacked on a leading axis [S] (committed to the default device, like a
+    restored checkpoint, so both compile to the same train step)."""
+    agent_cfg = agent_cfg or fns.model.cfg
+    init = _memo(_program_key("init", cfg, fns, agent_cfg),
+                 lambda: jax.jit(jax.vmap(make_init(cfg, fns, agent_cfg), in_axes=(0, None, None))))
+    return jax.device_put(init(seed_keys(cfg.seeds), tables, arrays), jax.devices()[0])
+
+
+def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg):
+    """The single-seed iteration ``update(state, tables, arrays) -> (state, metrics)`` (pure, unjitted).
+
+    The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split)."""
+    env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
+    tx = make_optimizer(cfg)
+    common = dict(success_reward=cfg.success_reward, reward_shaping=cfg.reward_shaping, train=True)
+    il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, **common)
+    rl_cfg = rollout_lib.RolloutConfig(mode="student", **common)
+
+    def loss_fn(params, tables, ep, tok, k_il, k_rl):
+        ro = rollout_lib.rollout(fns, params, tables, ep, tok, k_il, agent_cfg=agent_cfg, env_cfg=env_cfg, cfg=il_cfg)
+        terms = {"action": losses.action_loss(ro.logits, ro.teacher, ro.live)}
+        total = cfg.weight_action * terms["action"]
+        if ro.progress is not None and cfg.weight_progress > 0:
+            terms["progress"] = losses.progress_loss(ro.progress, ro.progress_target, ro.live)
+            total = total + cfg.weight_progress * terms["progress"]
+        if ro.room_logits is not None and cfg.weight_room > 0:
+            terms["room"] = losses.room_loss(ro.room_logits, ro.room_target, ro.live)
+            total = total + cfg.weight_room * terms["room"]
+        aux = {"train_SR": ro.success(tables.houses).mean(), "train_steps": ro.final.t.mean().astype(jnp.float32)}
+        if cfg.rl:
+            rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
+                fns, params, tables, ep, tok, k_rl, agent_cfg=agent_cfg, env_cfg=env_cfg, cfg=rl_cfg)
+            a2c = losses.a2c_loss(rr.logits, rr.action, rr.value, rr.reward, rr.live, cfg.gamma)
+            terms.update(a2c)
+            total = total + cfg.rl_weight * (a2c["rl_policy"] + cfg.value_coef * a2c["rl_value"]
+                                             - cfg.entropy_coef * a2c["rl_entropy"])
+            aux["rl_SR"] = rr.success(tables.houses).mean()
+            aux["rl_return"] = (rr.reward.sum(0)).mean()
+        return total, (terms, aux)
+
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def update(state: TrainState, tables, arrays):
+        it = state.step
+        num_rows = arrays.tokens.shape[0]
+        if cfg.batch_size > num_rows:
+            raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
+        idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
+        ep, tok = _take(arrays.episodes, idx), arrays.tokens[idx]
+        k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
+        (loss, (terms, aux)), grads = grad_fn(state.params, tables, ep, tok, k_il, k_rl)
+        gnorm = optax.tree.norm(grads)
+        updates, opt_state = tx.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        checks = {t: jnp.isfinite(terms[t]) for t in TERMS if t in terms}
+        checks.update(loss=jnp.isfinite(loss), grad_norm=jnp.isfinite(gnorm), update=_all_finite(params))
+        names = [t for t in TERMS if t in checks]
+        flags = jnp.stack([checks[t] for t in names])
+        ok = jnp.all(flags) & (state.bad_step < 0)
+        first = jnp.asarray([TERMS.index(t) for t in names], jnp.int32)[jnp.argmin(flags)]
+        new_bad = (state.bad_step < 0) & ~jnp.all(flags)
+        good = state.replace(params=params, opt_state=opt_state, step=it + 1)
+        new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), good, state)
+        new = new.replace(bad_step=jnp.where(new_bad, it, state.bad_step),
+                          bad_term=jnp.where(new_bad, first, state.bad_term))
+        metrics = dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it)
+        return new, metrics
+
+    return update
+
+
+def make_train_step(cfg: configs_lib.TrainConfig, data: data_lib.NavData, fns, agent_cfg=None,
+                    max_traces: int | None = None):
+    """``train_step(state [S], tables, arrays) -> (state, metrics {name: [S]})``: one jitted program for all seeds.
+
+    ``max_traces``: fail (chex.assert_max_traces) if the iteration is traced more often, i.e. recompiles.
+    """
+    _check_sizes(cfg, data)
+    agent_cfg = agent_cfg or fns.model.cfg
+
+    def build():
+        update = make_update(cfg, fns, agent_cfg)
+        if max_traces is not None:
+            import chex
+
+            update = chex.assert_max_traces(update, n=max_traces)
+        return jax.jit(jax.vmap(update, in_axes=(0, None, None)), donate_argnums=(0,))
+
+    return _memo(_program_key("train_step", cfg, fns, agent_cfg, max_traces), build)
+
+
+def make_eval_fn(cfg: configs_lib.TrainConfig, fns, agent_cfg=None, decode: str | None = None):
+    agent_cfg = agent_cfg or fns.model.cfg
+    env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
+    decode = decode or cfg.decode
+    return _memo(("eval", type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg), repr(env_cfg), decode),
+                 lambda: eval_lib.make_eval_fn(fns, agent_cfg, env_cfg, decode))
+
+
+# ----------------------------------------------------------------------------- the run
+
+
+def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False) -> data_lib.NavData:
+    """The NavData a config names (synthetic dataset, or real R2R files)."""
+    if cfg.real_r2r:
+        return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
+                                 features=cfg.features)
+    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
+    return data_lib.from_synthetic(ds, features=cfg.features)
+
+
+def _host(tree):
+    return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
+
+
+def _mean_metrics(pending: list) -> tuple[dict, dict]:
+    """Mean over iterations and seeds of a list of {name: [S]} (host), and per-seed means."""
+    stacked = {k: np.stack([np.asarray(p[k], np.float64) for p in pending]) for k in pending[0] if k != "iteration"}
+    mean = {k: float(v.mean()) for k, v in stacked.items()}
+    per_seed = {k: v.mean(0).tolist() for k, v in stacked.items()}
+    return mean, per_seed
+
+
+def _nonfinite_message(cfg, state_host, pending_host, seeds, ckpt_note) -> str:
+    bad = np.asarray(state_host.bad_step)
+    s = int(np.argmax(bad >= 0))
+    it, term = int(bad[s]), TERMS[int(np.asarray(state_host.bad_term)[s])]
+    val = ""
+    for p in pending_host:
+        if int(np.asarray(p["iteration"])[s]) == it and term in p:
+            val = f" = {float(np.asarray(p[term])[s])}"
+            break
+    what = {"update": "the parameter update (params after the Adam step)", "grad_norm": "the gradient norm"}.get(
+        term, f"loss term {term!r}")
+    return (f"non-finite value at iteration {it} (seed {seeds[s]}): {what}{val}. Training stopped; the update of "
+            f"iteration {it} (counting from 0) was not applied. {ckpt_note} (config {cfg.name!r}: check lr={cfg.lr}, "
+            f"grad_clip={cfg.grad_clip}, the feature table and the loss weights)")
+
+
+def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.NavData | None = None,
+                       stop_after: int | None = None, progress: bool = True, resume: bool = True) -> dict:
+    """Train ``cfg`` in ``workdir`` (resuming from its latest checkpoint), evaluating and checkpointing.
+
+    ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
+    iterations are done (no final checkpoint/eval), for testing resume. ``resume=False`` deletes the workdir's
+    old checkpoints and starts over. Returns {"state", "final_eval",
+    "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
+    """
+    from tqdm.auto import tqdm
+
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    if not resume and (workdir / "checkpoints").exists():
+        import shutil
+
+        print(f"vlnjax: resume=False: removing the old checkpoints in {workdir / 'checkpoints'}")
+        shutil.rmtree(workdir / "checkpoints")
+    ck = ckpt_lib.Checkpoints(workdir)
+    start = ck.latest_step("latest")
+    saved_vocab = None
+    if start is not None:
+        cfg_file = workdir / "config.json"
+        if cfg_file.exists():
+            configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
+        if (workdir / "vocab.json").exists():
+            from vlnjax.env import tokenizer
+
+            saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+    data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
+    if saved_vocab is not None and saved_vocab != data.vocab:
+        raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the data's "
+                                      f"({len(saved_vocab)} vs {len(data.vocab)} words)")
+    _check_sizes(cfg, data)
+    fns, agent_cfg = make_agent(cfg, data)
+    tables = data.tables(cfg.blank_vision)
+    train_arrays = data.arrays(cfg.train_split, cfg.blank_language)
+    eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
+    state = init_train_state(cfg, data, fns, tables, train_arrays, agent_cfg)
+    best_spl, history = -math.inf, []
+    if start is not None:
+        state, meta = ck.restore("latest", state)
+        best_spl = meta.get("best_spl", -math.inf)
+        best_spl = -math.inf if best_spl is None else best_spl
+        start = int(np.asarray(state.step).reshape(-1)[0])
+    start = start or 0
+    ckpt_lib.save_run_files(workdir, cfg, data.vocab)
+    log = logger_lib.MetricsLogger(workdir, resume_from=start if start else None)
+    train_step = make_train_step(cfg, data, fns, agent_cfg)
+    eval_fn = make_eval_fn(cfg, fns, agent_cfg)
+    best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
+
+    def last_ckpt_note():
+        s = ck.latest_step("latest")
+        return f"Last good checkpoint: {ck.path('latest', s)}" if s is not None else "No checkpoint was written yet"
+
+    def evaluate(it, write_files: bool):
+        out = {}
+        for split in cfg.eval_splits:
+            res = eval_lib.evaluate_split(eval_fn, state.params, tables, data, eval_arrays[split], split,
+                                          cfg.eval_batch_size)
+            out[split] = res
+            per_seed = {k: [d[k] for d in res.per_seed] for k in res.per_seed[0]} if cfg.num_seeds > 1 else None
+            log.write(it, f"eval/{split}", res.mean, per_seed)
+            if write_files:
+                for si, seed in enumerate(cfg.seeds):
+                    suffix = "" if cfg.num_seeds == 1 else f"_seed{seed}"
+                    eval_lib.write_results(workdir / "results" / f"{split}{suffix}.json", data, split,
+                                           res.traj[si], res.traj_len[si])
+        return out
+
+    pending, final_eval, interrupted, it = [], None, False, start
+    t_last, it_last = time.time(), start
+    bar = tqdm(total=cfg.iterations, initial=start, desc=cfg.name, unit="it", disable=not progress, dynamic_ncols=True)
+    try:
+        while it < cfg.iterations:
+            state, m = train_step(state, tables, train_arrays)
+            pending.append(m)
+            it += 1
+            bar.update(1)
+            last = it == cfg.iterations
+            do_log = last or (cfg.log_every and it % cfg.log_every == 0)
+            do_ckpt = last or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
+            do_eval = bool(cfg.eval_every) and (last or it % cfg.eval_every == 0)
+            crash = stop_after is not None and it >= stop_after
+            if do_log or do_ckpt or do_eval or crash:
+                host_pending = _host(pending)
+                st_flags = _host(state.replace(params=None, opt_state=None))
+                if (np.asarray(st_flags.bad_step) >= 0).any():
+                    msg = _nonfinite_message(cfg, st_flags, host_pending, cfg.seeds, last_ckpt_note())
+                    log.write(it, "error", {"nonfinite": 1.0})
+                    raise NonFiniteError(msg)
+                mean, per_seed = _mean_metrics(host_pending)
+                now = time.time()
+                mean["ms_per_iteration"] = 1000.0 * (now - t_last) / max(it - it_last, 1)
+                t_last, it_last = now, it
+                log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
+                history.append({"iteration": it, **mean})
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", SR=f"{mean['train_SR']:.2f}")
+                pending = []
+            if crash:
+                interrupted = True
+                break
+            if do_eval:
+                final_eval = evaluate(it, write_files=last)
+                spl = final_eval[best_split].mean["SPL"]
+                if spl > best_spl:
+                    best_spl = spl
+                    ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
+                                            "metrics": r2r.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                t_last = time.time()
+            if do_ckpt:
+                ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
+                t_last = time.time()
+    finally:
+        bar.close()
+        log.close()
+        ck.close()
+    if final_eval is not None and not interrupted:
+        ckpt_lib.write_json(workdir / "final_metrics.json",
+                            r2r.metrics_json({k: v.mean for k, v in final_eval.items()}))
+    return {"state": state, "final_eval": final_eval, "best_spl": best_spl, "iterations": it,
+            "interrupted": interrupted, "workdir": workdir, "history": history, "data": data}
+
+
+def load_run(path, data: data_lib.NavData | None = None):
+    """Restore a checkpoint for evaluation: ``path`` is a workdir (its best checkpoint, else latest),
+    ``workdir/checkpoints/<latest|best>`` or ``.../<iteration>``.
+
+    Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
+    saved vocabulary (so token ids match the model).
+    """
+    from vlnjax.env import tokenizer
+
+    workdir, kind, step = ckpt_lib.locate(path)
+    cfg = configs_lib.load_config_json(workdir / "config.json")
+    vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+    data = data or build_data(cfg, vocab=vocab)
+    if data.vocab != vocab:
+        raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the "
+                                      f"data's ({len(vocab)} vs {len(data.vocab)} words)")
+    fns, agent_cfg = make_agent(cfg, data)
+    tables = data.tables(cfg.blank_vision)
+    arrays = data.arrays(cfg.train_split if cfg.train_split in data.splits else next(iter(data.splits)),
+                         cfg.blank_language)
+    template = jax.eval_shape(lambda: init_train_state(cfg, data, fns, tables, arrays, agent_cfg))
+    ck = ckpt_lib.Checkpoints(workdir)
+    try:
+        state, meta = ck.restore(kind, template, step)
+    finally:
+        ck.close()
+    return cfg, data, fns, agent_cfg, state, meta
