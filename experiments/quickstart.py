@@ -29,12 +29,12 @@ def main(argv=None):
     p.add_argument("--config", default="small", help=f"dataset config: {sorted(dataset.CONFIGS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/quickstart", help="where results.md / results.json go")
-    p.add_argument("--iterations", type=int, default=None, help="agent training iterations (default: 400 on CPU, "
+    p.add_argument("--iterations", type=int, default=None, help="agent training iterations (default: 1000 on CPU, "
                    "3000 on GPU; 0 = baselines only)")
     p.add_argument("overrides", nargs="*", help="TrainConfig overrides for the agent, e.g. model.hidden=256")
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
-    iters = args.iterations if args.iterations is not None else (3000 if gpu else 400)
+    iters = args.iterations if args.iterations is not None else (3000 if gpu else 1000)
 
     t0 = time.time()
     ds = dataset.build(args.config, progress=True)

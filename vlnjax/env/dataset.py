@@ -43,7 +43,7 @@ class DatasetConfig:
     house: house_lib.HouseConfig = house_lib.HouseConfig()
     speaker: speaker_lib.SpeakerConfig = speaker_lib.SpeakerConfig()
     with_language: bool = True  # generate instructions (template speaker) and tokens
-    with_features: bool = False  # precompute the [H, V, 36, F] view-feature table (perception)
+    with_features: bool = True  # precompute the [H, V, 36, F] view-feature table (perception)
     feature_dim: int = 512
 
     def key(self) -> str:
