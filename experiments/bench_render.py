@@ -50,8 +50,11 @@ def reference_views_per_s(houses, cfg: R.RenderConfig, n: int = 3, seed: int = 1
     return n / (time.perf_counter() - t0)
 
 
-def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: int = 1 << 16) -> list[dict]:
-    """Rows for each batch size in ``sizes``: views/s and rays/s at ``res`` x ``res``.
+def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: int = 1 << 16,
+        compare_methods: bool = True) -> list[dict]:
+    """Rows for each batch size in ``sizes``: views/s and rays/s at ``res`` x ``res`` with the default
+    ``RenderConfig`` (method "auto"), plus, if ``compare_methods``, views/s of the explicit "cells" and
+    "brute" methods at the largest batch not above ``max_chunk`` (rows ``render_views_RxR_<method>``).
 
     Batches above ``max_chunk`` views run as a ``lax.map`` over chunks inside one jitted call (bounded
     memory; the timing still covers the whole batch)."""
@@ -62,16 +65,20 @@ def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: in
     rows = [benchlib.row(f"render_numpy_reference_{res}x{res}", device_label, 1, ref, "views/s", 1.0,
                          note="render_ref.render_reference, one view at a time")]
 
-    @jax.jit
-    def fn(idx, ps):
-        n = idx.shape[0]
-        if n <= max_chunk:
-            v = R.render_batch(s, idx, ps, cfg)
-            return v.rgb, v.depth, v.kind
-        c = n // max_chunk
-        v = jax.lax.map(lambda a: R.render_batch(s, a[0], a[1], cfg), (idx.reshape(c, -1), ps.reshape(c, -1, 5)))
-        return v.rgb, v.depth, v.kind
+    def make(cfg):
+        @jax.jit
+        def fn(idx, ps):
+            n = idx.shape[0]
+            if n <= max_chunk:
+                v = R.render_batch(s, idx, ps, cfg)
+                return v.rgb, v.depth, v.kind, v.room, v.obj
+            c = n // max_chunk
+            v = jax.lax.map(lambda a: R.render_batch(s, a[0], a[1], cfg), (idx.reshape(c, -1), ps.reshape(c, -1, 5)))
+            return v.rgb, v.depth, v.kind, v.room, v.obj
 
+        return fn
+
+    fn = make(cfg)
     for b in sizes:
         if b > max_chunk and b % max_chunk:
             raise ValueError(f"batch {b} above max_chunk={max_chunk} must be a multiple of it")
@@ -81,6 +88,14 @@ def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: in
         vps = b / t
         rows.append(benchlib.row(f"render_views_{res}x{res}", device_label, b, vps, "views/s", vps / ref))
         rows.append(benchlib.row(f"render_rays_{res}x{res}", device_label, b, vps * res * res, "rays/s", vps / ref))
+    fitting = [b for b in sizes if b <= max_chunk]
+    if compare_methods and fitting:
+        b = max(fitting)
+        idx, ps = poses(houses, b, seed=2)
+        idx, ps = jax.device_put(jnp.asarray(idx)), jax.device_put(jnp.asarray(ps))
+        for method in ("cells", "brute"):
+            t = benchlib.time_fn(make(R.RenderConfig(height=res, width=res, method=method)), idx, ps, repeats=repeats, min_time=2.0)
+            rows.append(benchlib.row(f"render_views_{res}x{res}_{method}", device_label, b, b / t, "views/s", b / t / ref))
     return rows
 
 

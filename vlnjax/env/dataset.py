@@ -21,7 +21,7 @@ from vlnjax.env import tokenizer as tok_lib
 from vlnjax.env.types import Episodes, Houses
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
-CACHE_VERSION = "1"  # bump when generation changes so stale caches are not reused
+CACHE_VERSION = "2"  # bump when generation changes so stale caches are not reused
 
 
 @dataclasses.dataclass(frozen=True)

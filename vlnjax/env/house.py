@@ -319,7 +319,7 @@ def _objects(rng, rooms, doors, vp_xy, cfg: HouseConfig):
             for _attempt in range(30):
                 if name in WALL_OBJECTS:
                     side = rng.integers(4)
-                    inset = WALL_HALF + radius * 0.6
+                    inset = WALL_HALF + radius + 0.01  # flush with the face, never through the wall
                     if side < 2:
                         x = rng.uniform(box[0] + radius + 0.2, box[2] - radius - 0.2)
                         y = box[1] + inset if side == 0 else box[3] - inset
