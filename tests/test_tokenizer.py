@@ -102,7 +102,9 @@ def test_attach_language_vocab_from_train_only():
         n = lengths[s]
         rows = np.take_along_axis(tokens[s], (n - 1)[..., None], axis=-1)[..., 0]
         assert (rows == vocab.eos_id).all()
-        assert vocab.decode(tokens[s][0, 0]) == instructions[s][0][0].lower()
+        # words never seen in train decode as <unk> (val/test splits may hold some)
+        words = [w if w in vocab else "<unk>" for w in T.tokenize(instructions[s][0][0])]
+        assert vocab.decode(tokens[s][0, 0]) == T.detokenize(words)
     assert lang.stats["train"].unknown == 0 and lang.stats["train"].truncated == 0
 
 
