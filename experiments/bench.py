@@ -1,7 +1,9 @@
-"""Benchmarks: ``python -m experiments.bench {env,render,train,all} [--sizes ...] [--no-record]``.
+"""Benchmarks: ``python -m experiments.bench {env,render,train,scaling,all} [--sizes ...] [--no-record]``.
 
 Each suite measures the jitted code at several batch sizes and a plain NumPy/Python reference of the
-same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.md.
+same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.md. ``scaling``
+(``experiments.bench_scaling``) is the data-parallel train step at 1, 2, 4, 8 devices with a fixed per-device batch
+(``--sizes``: that batch); it is not part of ``all``.
 """
 
 from __future__ import annotations
@@ -122,7 +124,7 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("suite", choices=["env", "render", "train", "all", "merge"])
+    p.add_argument("suite", choices=["env", "render", "train", "scaling", "all", "merge"])
     p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add")
     p.add_argument("--json-out", default=None, help="also write this run's rows to this JSON file")
     p.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes")
@@ -152,6 +154,11 @@ def main(argv=None):
         from experiments import bench_train
 
         rows += bench_train.run(benchlib.device_label(), gpu=gpu)
+    if args.suite == "scaling":
+        from experiments import bench_scaling
+
+        rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],
+                                  repeats=args.repeats)
     if args.json_out:
         import json
 

@@ -6,7 +6,14 @@
 or ``.../<iteration>``. The data are rebuilt from the saved ``config.json`` (and ``vocab.json``). The results file
 is scored by ``r2r.score_results`` from disk, i.e. the same code as ``experiments.r2r_eval``; with several seeds in
 one checkpoint, ``--seed-index`` picks the model (default 0). ``--decode`` names the decoding strategy
-(``vlnjax.train.decode.DECODERS``). Exit status 2 on bad input.
+(``vlnjax.train.decode.DECODERS``: greedy, beam, progress) and ``-o key=value`` sets its options, e.g.
+
+    python -m experiments.eval --checkpoint runs/smna --decode beam -o beam_width=8 -o progress_weight=0.5
+    python -m experiments.eval --checkpoint runs/smna --decode progress -o threshold=0.1
+
+The decoder's per-episode extras are averaged into the printed / ``--metrics-out`` metrics (beam search:
+``TL_explored``, the length the search walks, besides ``TL`` of the chosen path; progress inference:
+``backtracks``; greedy with a room head: ``room_acc``). Exit status 2 on bad input.
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ def parse_args(argv=None):
     p.add_argument("--out", default=None, help="results JSON (default <workdir>/results/<split>_<decode>.json); "
                                                "with several splits, {split} in the name is replaced")
     p.add_argument("--decode", default="greedy", choices=sorted(decode_lib.DECODERS), help="decoding strategy")
+    p.add_argument("-o", "--decode-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="decoder option (repeatable), e.g. beam_width=8, progress_weight=0.5, threshold=0.1")
     p.add_argument("--seed-index", type=int, default=0, help="which seed's model (multi-seed checkpoints)")
     p.add_argument("--batch-size", type=int, default=None, help="episodes per decoding batch (default: config)")
     p.add_argument("--metrics-out", default=None, help="also write the metrics JSON here")
@@ -39,6 +48,7 @@ def evaluate(args) -> int:
     from vlnjax.train import evaluate as eval_lib
     from vlnjax.train import train
 
+    options = decode_lib.parse_options(args.decode, args.decode_option)  # bad options fail before loading
     cfg, data, fns, agent_cfg, state, meta = train.load_run(args.checkpoint)
     workdir = ckpt_lib.locate(args.checkpoint)[0]
     s = args.seed_index
@@ -47,27 +57,34 @@ def evaluate(args) -> int:
               file=sys.stderr)
         return 2
     params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
-    eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode)
+    eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode, **options)
     tables = data.tables(cfg.blank_vision)
     print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
-          f"decode {args.decode}")
+          f"decode {args.decode}{' ' + str(options) if options else ''}")
     per_split = {}
     for split in args.split:
         if split not in data.splits:
             print(f"error: unknown split {split!r}; the data have {sorted(data.splits)}", file=sys.stderr)
             return 2
         arrays = data.arrays(split, cfg.blank_language)
-        traj, traj_len = eval_lib.decode_split(eval_fn, params, tables, arrays, args.batch_size or cfg.eval_batch_size)
+        traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, tables, arrays,
+                                                       args.batch_size or cfg.eval_batch_size, return_extras=True)
         if args.out:
             out = Path(args.out.replace("{split}", split) if len(args.split) > 1 else args.out)
         else:
             out = workdir / "results" / f"{split}_{args.decode}.json"
         eval_lib.write_results(out, data, split, traj[0], traj_len[0])
         scored, report = eval_lib.score_results_file(out, data, split)
+        for e in eval_lib.summarize_extras(extras, data.split(split).goal_known):
+            scored[split].update(e)
         per_split.update(scored)
         print(f"  {split}: wrote {out} ({data.split(split).size} trajectories; {report['scored'][split]} scored)")
     print()
     print(r2r.markdown_table(per_split))
+    for split, d in per_split.items():
+        extra = {k: v for k, v in d.items() if k in ("TL_explored", "backtracks", "room_acc", "logprob", "score")}
+        if extra:
+            print(f"  {split}: " + ", ".join(f"{k} {v:.4g}" for k, v in extra.items()))
     if args.metrics_out:
         r2r.write_metrics_json(args.metrics_out, per_split)
         print(f"\nwrote {args.metrics_out}")

@@ -183,8 +183,9 @@ def test_eval_results_file_scores_like_the_in_memory_metrics(tmp_path, setup):
     assert [e["instr_id"] for e in entries] == data.split(split).instr_ids
     scored, report = eval_lib.score_results_file(path, data, split)
     assert report["scored"][split] == data.split(split).size
-    for k, v in res.mean.items():
-        assert scored[split][k] == pytest.approx(v, rel=1e-5, abs=1e-6), k
+    assert set(res.mean) - set(scored[split]) == {"logprob"}  # the greedy decoder's extra (not in a results file)
+    for k in scored[split]:
+        assert scored[split][k] == pytest.approx(res.mean[k], rel=1e-5, abs=1e-6), k
 
     # and through the experiments.r2r_eval CLI on exported files
     from experiments import r2r_eval
@@ -197,5 +198,5 @@ def test_eval_results_file_scores_like_the_in_memory_metrics(tmp_path, setup):
                         "--results", str(path), "--out", str(out)])
     assert rc == 0
     cli = json.loads(out.read_text())[split]
-    for k, v in res.mean.items():
-        assert cli[k] == pytest.approx(v, rel=1e-5, abs=1e-6), k
+    for k in scored[split]:
+        assert cli[k] == pytest.approx(res.mean[k], rel=1e-5, abs=1e-6), k

@@ -57,7 +57,7 @@ def test_overrides_top_level_and_nested_model_fields():
     (["dataset=huge"], r"dataset='huge' is not a synthetic dataset config"),
     (["r2r_tasks=a.json"], r"need r2r_connectivity"),
     (["model.obs_mode=pixels"], r"features mode"),
-    (["decode=beam"], r"decode='beam' is not one of"),
+    (["decode=beems"], r"decode=.beems. is not one of.*did you mean .beam."),
 ])
 def test_override_errors_name_the_field_and_value(overrides, match):
     with pytest.raises(ConfigError, match=match):

@@ -29,6 +29,10 @@ reward          at a step that moves (or turns): ``reward_shaping`` "distance" -
 blank_language  Thomason et al. 2019 unimodal ablation: every instruction is the single token <unk>.
 blank_vision    the other one: visual features zeroed; the angle features of candidates/views are kept.
 seeds           independent models trained in one program (``jax.vmap`` over seeds).
+num_devices     data parallelism (``vlnjax.train.parallel``): the episode batch is sharded over this many devices
+                (0 = all visible); ``mesh_seed_axis`` of them form the mesh's "seed" axis (seeds sharded over it
+                when they divide it). Results do not depend on either (up to float rounding); both may change on
+                resume. ``batch_size`` must divide by the number of batch shards.
 eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
                 checkpoints, and evaluates unless eval_every = 0.
 """
@@ -45,7 +49,8 @@ FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
 # Fields that may differ between a checkpoint's config and the run resuming it.
-RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size")
+RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
+               "mesh_seed_axis")
 
 
 class ConfigError(ValueError):
@@ -96,6 +101,9 @@ class TrainConfig:
     eval_batch_size: int = 256
     decode: str = "greedy"
     seeds: tuple[int, ...] = (0,)
+    # devices (data parallelism, vlnjax.train.parallel)
+    num_devices: int = 0  # 0 = all of jax.devices()
+    mesh_seed_axis: int = 1
 
     def __post_init__(self):
         _validate(self)
@@ -196,8 +204,9 @@ def _validate(c: TrainConfig) -> None:
     choice("reward_shaping", REWARD_SHAPING)
     for f in ("max_steps", "batch_size", "iterations", "eval_batch_size"):
         positive(f)
-    for f in ("eval_every", "log_every", "checkpoint_every"):
+    for f in ("eval_every", "log_every", "checkpoint_every", "num_devices"):
         positive(f, allow_zero=True)
+    positive("mesh_seed_axis")
     for f in ("lr", "grad_clip", "weight_action", "weight_progress", "weight_room", "rl_weight", "entropy_coef",
               "value_coef", "success_reward"):
         nonneg(f)

@@ -1,11 +1,14 @@
 """Evaluation: decode a whole split (batched, vmapped over seeds), R2R metrics, leaderboard results files.
 
-``make_eval_fn(fns, agent_cfg, env_cfg, decode="greedy")`` -> jitted ``(params [S], tables, episodes [B],
-tokens [B, L]) -> (traj [S, B, T + 1], traj_len [S, B])``. ``evaluate_split`` runs it over a split in batches
-(the last one padded, so it compiles once), scores every seed with ``vlnjax.env.metrics`` (episodes with an
-unknown goal masked out) and keeps the trajectories; ``write_results`` turns one seed's trajectories into the
-leaderboard JSON with ``r2r.trajectories_to_results`` + ``r2r.write_results``, which ``r2r.score_results`` /
-``experiments.r2r_eval`` score to the same numbers.
+``make_eval_fn(fns, agent_cfg, env_cfg, decode="greedy", **options)`` -> jitted ``(params [S], tables,
+episodes [B], tokens [B, L], key) -> (traj [S, B, T + 1], traj_len [S, B], extras {name: [S, B]})`` (``options``:
+the decoder's, see ``vlnjax.train.decode``). ``evaluate_split`` runs it over a split in batches (the last one padded,
+so it compiles once), scores every seed with ``vlnjax.env.metrics`` (episodes with an unknown goal masked out), keeps
+the trajectories and the decoder's extras, and adds their summaries to the per-seed metrics (``summarize_extras``:
+``room_acc`` = room-head accuracy over steps at viewpoints of known room, when the decoder reports it; other extras
+such as beam search's ``TL_explored`` as means over the scored episodes); ``write_results`` turns one seed's
+trajectories into the leaderboard JSON with ``r2r.trajectories_to_results`` + ``r2r.write_results``, which
+``r2r.score_results`` / ``experiments.r2r_eval`` score to the same numbers (beam search: the chosen path only).
 """
 
 from __future__ import annotations
@@ -29,31 +32,68 @@ class EvalResult:
     traj: np.ndarray  # [S, M, T + 1]
     traj_len: np.ndarray  # [S, M]
     per_episode: dict  # {metric: [S, M]}
+    extras: dict = dataclasses.field(default_factory=dict)  # the decoder's per-episode extras {name: [S, M]}
 
 
 def make_eval_fn(fns, agent_cfg, env_cfg, decode: str = "greedy", **options):
     dec = decode_lib.make_decoder(decode, fns, agent_cfg, env_cfg, **options)
-    return jax.jit(jax.vmap(dec, in_axes=(0, None, None, None, None)))
+
+    def run(params, tables, episodes, tokens, key):
+        out = dec(params, tables, episodes, tokens, key)
+        return tuple(out) if len(out) == 3 else (*out, {})
+
+    return jax.jit(jax.vmap(run, in_axes=(0, None, None, None, None)))
 
 
-def decode_split(eval_fn, params, tables, arrays, batch_size: int, key=None):
-    """Trajectories of every row of a split: (traj [S, M, T + 1], traj_len [S, M]) NumPy."""
+def decode_split(eval_fn, params, tables, arrays, batch_size: int, key=None, return_extras: bool = False):
+    """Trajectories of every row of a split: (traj [S, M, T + 1], traj_len [S, M]) NumPy, and with
+    ``return_extras`` the decoder's extras {name: [S, M]} as a third element."""
     m = arrays.size
     b = min(batch_size, m)
     n_batches = -(-m // b)
     key = jax.random.PRNGKey(0) if key is None else key
-    trajs, lens = [], []
+    trajs, lens, extras = [], [], []
     for i in range(n_batches):
         idx = np.arange(i * b, (i + 1) * b)
         idx = np.where(idx < m, idx, m - 1)  # pad the last batch with the last row (dropped below)
         idx = jnp.asarray(idx)
         ep = jax.tree_util.tree_map(lambda x: x[idx], arrays.episodes)
-        t, tl = eval_fn(params, tables, ep, arrays.tokens[idx], jax.random.fold_in(key, i))
-        trajs.append(t)
-        lens.append(tl)
+        out = eval_fn(params, tables, ep, arrays.tokens[idx], jax.random.fold_in(key, i))
+        trajs.append(out[0])
+        lens.append(out[1])
+        extras.append(out[2] if len(out) > 2 else {})
     traj = np.concatenate(jax.device_get(trajs), 1)[:, :m]
     traj_len = np.concatenate(jax.device_get(lens), 1)[:, :m]
-    return traj, traj_len
+    if not return_extras:
+        return traj, traj_len
+    extras = jax.device_get(extras)
+    ex = {k: np.concatenate([e[k] for e in extras], 1)[:, :m] for k in extras[0]}
+    return traj, traj_len, ex
+
+
+def summarize_extras(extras: dict, mask=None) -> list[dict]:
+    """Per-seed summaries of a decoder's extras {name: [S, M]}: ``room_acc`` = sum(room_correct) / sum(room_known)
+    (over every row: room labels do not need the goal), the rest as means over the rows of ``mask`` (the scored
+    episodes)."""
+    if not extras:
+        return []
+    s = next(iter(extras.values())).shape[0]
+    sel = None if mask is None else np.asarray(mask, bool)
+    out = []
+    for k in range(s):
+        d = {}
+        for name, v in extras.items():
+            if name in ("room_correct", "room_known"):
+                continue
+            x = np.asarray(v[k], np.float64)
+            x = x if sel is None else x[sel]
+            d[name] = float(x.mean()) if x.size else float("nan")
+        if "room_correct" in extras and "room_known" in extras:
+            known = float(np.asarray(extras["room_known"][k], np.float64).sum())
+            d["room_acc"] = float(np.asarray(extras["room_correct"][k], np.float64).sum()) / known if known else \
+                float("nan")
+        out.append(d)
+    return out
 
 
 def score(data, split: str, traj, traj_len, houses=None) -> tuple[list, dict]:
@@ -78,11 +118,14 @@ def mean_over_seeds(per_seed: list) -> dict:
 
 
 def evaluate_split(eval_fn, params, tables, data, arrays, split: str, batch_size: int) -> EvalResult:
-    traj, traj_len = decode_split(eval_fn, params, tables, arrays, batch_size)
+    traj, traj_len, extras = decode_split(eval_fn, params, tables, arrays, batch_size, return_extras=True)
     per_seed, per_ep = score(data, split, traj, traj_len, tables.houses)
+    for d, e in zip(per_seed, summarize_extras(extras, data.split(split).goal_known)):
+        d.update(e)
     mean = mean_over_seeds(per_seed)
     mean["episodes"] = per_seed[0]["episodes"]
-    return EvalResult(split=split, per_seed=per_seed, mean=mean, traj=traj, traj_len=traj_len, per_episode=per_ep)
+    return EvalResult(split=split, per_seed=per_seed, mean=mean, traj=traj, traj_len=traj_len, per_episode=per_ep,
+                      extras=extras)
 
 
 def results_of(data, split: str, traj, traj_len) -> dict:

@@ -17,6 +17,10 @@ is NaN/Inf the update is *not* applied (the state stays the last good one, ``ste
 state records ``bad_step`` (the iteration) and ``bad_term`` (index into ``TERMS``); the host loop notices at its
 next log/checkpoint/eval point and stops with ``NonFiniteError`` naming both, keeping the last good checkpoint.
 
+Devices: the step is data-parallel over a ("seed", "data") mesh of ``cfg.num_devices`` devices (all by default;
+see ``vlnjax.train.parallel``): the episode batch is sharded along "data", the state replicated (or sharded over
+"seed"), and the compiler averages the gradients. The batch does not depend on the device count.
+
 ``train_and_evaluate(cfg, workdir)`` is the whole run: tqdm progress bar, metrics every ``log_every`` iterations
 to ``workdir/metrics.jsonl`` and TensorBoard, evaluation every ``eval_every`` (greedy decoding on
 ``cfg.eval_splits``, R2R metrics, results JSON), Orbax checkpoints (latest every ``checkpoint_every``; best by
@@ -46,6 +50,7 @@ from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses
+from vlnjax.train import parallel
 from vlnjax.train import rollout as rollout_lib
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
@@ -159,19 +164,21 @@ def _memo(key, build):
     return _PROGRAMS[key]
 
 
-def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None) -> TrainState:
-    """TrainState of every seed, stacked on a leading axis [S] (committed to the default device, like a
-    restored checkpoint, so both compile to the same train step)."""
+def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None, mesh=None) -> TrainState:
+    """TrainState of every seed, stacked on a leading axis [S], placed with the train step's state sharding on
+    ``mesh`` (default ``parallel.mesh_for(cfg)``), as a checkpoint restored into it is."""
     agent_cfg = agent_cfg or fns.model.cfg
+    mesh = parallel.mesh_for(cfg, mesh)
     init = _memo(_program_key("init", cfg, fns, agent_cfg),
                  lambda: jax.jit(jax.vmap(make_init(cfg, fns, agent_cfg), in_axes=(0, None, None))))
-    return jax.device_put(init(seed_keys(cfg.seeds), tables, arrays), jax.devices()[0])
+    return jax.device_put(init(seed_keys(cfg.seeds), tables, arrays), parallel.state_sharding(mesh, cfg.num_seeds))
 
 
-def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg):
+def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     """The single-seed iteration ``update(state, tables, arrays) -> (state, metrics)`` (pure, unjitted).
 
-    The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split)."""
+    The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
+    (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
     tx = make_optimizer(cfg)
     common = dict(success_reward=cfg.success_reward, reward_shaping=cfg.reward_shaping, train=True)
@@ -209,6 +216,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg):
             raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
         idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
         ep, tok = _take(arrays.episodes, idx), arrays.tokens[idx]
+        if shard_batch is not None:
+            ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
         (loss, (terms, aux)), grads = grad_fn(state.params, tables, ep, tok, k_il, k_rl)
         gnorm = optax.tree.norm(grads)
@@ -232,31 +241,58 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg):
 
 
 def make_train_step(cfg: configs_lib.TrainConfig, data: data_lib.NavData, fns, agent_cfg=None,
-                    max_traces: int | None = None):
-    """``train_step(state [S], tables, arrays) -> (state, metrics {name: [S]})``: one jitted program for all seeds.
+                    max_traces: int | None = None, mesh=None):
+    """``train_step(state [S], tables, arrays) -> (state, metrics {name: [S]})``: one jitted program for all seeds,
+    data-parallel over ``mesh`` (default ``parallel.mesh_for(cfg)``, all devices): the batch is sharded along
+    "data", state and metrics have ``parallel.state_sharding``, tables and arrays are replicated (pass them through
+    ``parallel.put_replicated`` once to avoid a copy per call).
 
     ``max_traces``: fail (chex.assert_max_traces) if the iteration is traced more often, i.e. recompiles.
     """
     _check_sizes(cfg, data)
     agent_cfg = agent_cfg or fns.model.cfg
+    mesh = parallel.mesh_for(cfg, mesh)
+    parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
 
     def build():
-        update = make_update(cfg, fns, agent_cfg)
+        update = make_update(cfg, fns, agent_cfg, shard_batch=parallel.batch_constraint(mesh, cfg.num_seeds))
         if max_traces is not None:
             import chex
 
             update = chex.assert_max_traces(update, n=max_traces)
-        return jax.jit(jax.vmap(update, in_axes=(0, None, None)), donate_argnums=(0,))
+        state_sh, repl = parallel.state_sharding(mesh, cfg.num_seeds), parallel.replicated(mesh)
+        step = jax.vmap(update, in_axes=(0, None, None), spmd_axis_name=parallel.seed_spec(mesh, cfg.num_seeds))
+        return jax.jit(step, in_shardings=(state_sh, repl, repl), out_shardings=(state_sh, state_sh),
+                       donate_argnums=(0,))
 
-    return _memo(_program_key("train_step", cfg, fns, agent_cfg, max_traces), build)
+    return _memo(_program_key("train_step", cfg, fns, agent_cfg, max_traces, mesh), build)
 
 
-def make_eval_fn(cfg: configs_lib.TrainConfig, fns, agent_cfg=None, decode: str | None = None):
+def make_eval_fn(cfg: configs_lib.TrainConfig, fns, agent_cfg=None, decode: str | None = None, **options):
+    """The jitted evaluator (``evaluate.make_eval_fn``) of decoder ``decode`` (default ``cfg.decode``) with the
+    decoder's ``options`` (e.g. ``beam_width=8``), memoised so that each (model, decoder, options) compiles once."""
     agent_cfg = agent_cfg or fns.model.cfg
     env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
     decode = decode or cfg.decode
-    return _memo(("eval", type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg), repr(env_cfg), decode),
-                 lambda: eval_lib.make_eval_fn(fns, agent_cfg, env_cfg, decode))
+    key = ("eval", type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg), repr(env_cfg), decode,
+           tuple(sorted(options.items())))
+    return _memo(key, lambda: eval_lib.make_eval_fn(fns, agent_cfg, env_cfg, decode, **options))
+
+
+def evaluate_params(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, splits=None, decode: str | None = None,
+                    batch_size: int | None = None, fns=None, agent_cfg=None, **options) -> dict:
+    """``{split: EvalResult}`` of trained ``params`` (leading seed axis [S]) with any decoder and its options
+    (default: ``cfg.decode`` on ``cfg.eval_splits``), through the same memoised evaluator as training."""
+    if fns is None:
+        fns, agent_cfg = make_agent(cfg, data)
+    eval_fn = make_eval_fn(cfg, fns, agent_cfg, decode=decode, **options)
+    tables = data.tables(cfg.blank_vision)
+    out = {}
+    for split in splits or cfg.eval_splits:
+        arrays = data.arrays(split, cfg.blank_language)
+        out[split] = eval_lib.evaluate_split(eval_fn, params, tables, data, arrays, split,
+                                             batch_size or cfg.eval_batch_size)
+    return out
 
 
 # ----------------------------------------------------------------------------- the run
@@ -300,11 +336,13 @@ def _nonfinite_message(cfg, state_host, pending_host, seeds, ckpt_note) -> str:
 
 
 def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.NavData | None = None,
-                       stop_after: int | None = None, progress: bool = True, resume: bool = True) -> dict:
+                       stop_after: int | None = None, progress: bool = True, resume: bool = True,
+                       mesh=None) -> dict:
     """Train ``cfg`` in ``workdir`` (resuming from its latest checkpoint), evaluating and checkpointing.
 
     ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
-    iterations are done (no final checkpoint/eval), for testing resume. ``resume=False`` deletes the workdir's
+    iterations are done (no final checkpoint/eval), for testing resume. ``mesh``: the device mesh (default
+    ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
     """
@@ -333,11 +371,13 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the data's "
                                       f"({len(saved_vocab)} vs {len(data.vocab)} words)")
     _check_sizes(cfg, data)
+    mesh = parallel.mesh_for(cfg, mesh)
+    parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
-    tables = data.tables(cfg.blank_vision)
-    train_arrays = data.arrays(cfg.train_split, cfg.blank_language)
+    tables = parallel.put_replicated(data.tables(cfg.blank_vision), mesh)
+    train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
-    state = init_train_state(cfg, data, fns, tables, train_arrays, agent_cfg)
+    state = init_train_state(cfg, data, fns, tables, train_arrays, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore("latest", state)
@@ -347,7 +387,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     start = start or 0
     ckpt_lib.save_run_files(workdir, cfg, data.vocab)
     log = logger_lib.MetricsLogger(workdir, resume_from=start if start else None)
-    train_step = make_train_step(cfg, data, fns, agent_cfg)
+    train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
     eval_fn = make_eval_fn(cfg, fns, agent_cfg)
     best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
 

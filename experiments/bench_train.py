@@ -1,0 +1,65 @@
+"""Training benchmark rows: ms per iteration and agent-steps/s of one jitted train step, per model.
+
+An iteration = rollout scan over ``max_steps`` env steps + loss + grad + Adam update (``train.make_train_step``);
+agent-steps/s = batch x max_steps / seconds per iteration. Also compile time and peak device memory (where the
+backend reports it). CPU runs use hidden 128 so the suite finishes in minutes; GPU runs the reference sizes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+
+from experiments import benchlib
+from vlnjax.train import configs, train
+
+MODELS = ("seq2seq", "follower", "smna", "smna_room_ht", "cma_panoramic")
+
+
+def _peak_memory():
+    try:
+        stats = jax.devices()[0].memory_stats() or {}
+    except Exception:  # noqa: BLE001 -- CPU backends may not implement it
+        stats = {}
+    return stats.get("peak_bytes_in_use")
+
+
+def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small"):
+    batches = batches or ((64, 1024) if gpu else (64,))
+    size = [] if gpu else ["model.hidden=128", "model.word_embed=64", "model.img_proj=128"]
+    rows, data = [], None
+    for name in models:
+        for b in batches:
+            cfg = configs.get_config(name, [f"dataset={dataset}", f"batch_size={b}", "seeds=0", *size])
+            if data is None:
+                data = train.build_data(cfg)
+            fns, agent_cfg = train.make_agent(cfg, data)
+            tables = data.tables(False)
+            arrays = data.arrays(cfg.train_split, False)
+            state = train.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
+            step = train.make_train_step(cfg, data, fns, agent_cfg)
+            t0 = time.perf_counter()
+            state, m = step(state, tables, arrays)
+            jax.block_until_ready(m)
+            compile_s = time.perf_counter() - t0
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                state, m = step(state, tables, arrays)
+                jax.block_until_ready(m)
+                times.append(time.perf_counter() - t0)
+            sec = float(np.median(times))
+            steps_s = b * cfg.max_steps / sec
+            hidden = agent_cfg.hidden
+            notes = f"hidden {hidden}, T={cfg.max_steps}, {dataset}, compile {compile_s:.1f} s"
+            peak = _peak_memory()
+            if peak:
+                notes += f", peak {peak / 2**30:.2f} GiB"
+            rows.append(benchlib.row(f"train.{name}.agent_steps", device_label, b, steps_s, "agent-steps/s",
+                                     notes=notes, ms_per_iteration=1e3 * sec, compile_s=compile_s, peak_bytes=peak))
+            rows.append(benchlib.row(f"train.{name}.ms_per_iteration", device_label, b, 1e3 * sec, "ms/iteration",
+                                     notes=notes))
+            print(f"{name:16s} B={b:5d} {1e3 * sec:9.1f} ms/it {steps_s / 1e3:10.1f} k agent-steps/s  compile {compile_s:.1f} s")
+    return rows

@@ -1,0 +1,219 @@
+"""Hyper-parameter sweep: train every point of a grid, rank the points by val_unseen SPL (mean +- std over seeds).
+
+    python -m experiments.sweep --config smna --grid lr=1e-4,3e-4 model.hidden=256,512 --seeds 3 \\
+        [--set iterations=2000 batch_size=32 ...] [--workdir runs/sweep_smna]
+
+``--grid key=v1,v2,...`` (one or more): the cartesian product of the values is the set of points; keys are any
+``TrainConfig`` field or ``model.<field>`` (as ``experiments.train`` overrides). A value that is itself a list
+(``eval_splits``) separates its items with ``;``. ``--set key=value``: overrides shared by every point. ``--seeds N``
+trains seeds 0..N-1 of each point together (``jax.vmap`` inside one program, ``train_and_evaluate``); ``seeds`` may
+not be a grid key. Every point is a normal training run in ``workdir/<point>/`` (rerunning the sweep resumes or
+reuses them). Writes ``workdir/sweep.md`` (the table, best first, metrics of the final evaluation with greedy
+decoding; std is the sample standard deviation over seeds) and ``workdir/sweep.json`` (per-seed numbers).
+Exit status 2 on a bad grid or config.
+
+Points that differ only in fields outside the compiled program (``iterations``, ``eval_every``, ...) share one
+compiled training step; any other field (``lr``, model sizes, ...) compiles its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import re
+import sys
+import time
+from pathlib import Path
+
+RANK_SPLIT = "val_unseen"
+COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
+OTHER_COLUMNS = (("SPL", True), ("SR", True))  # of the other evaluated splits
+
+
+def parse_grid(items) -> list[tuple[str, list[str]]]:
+    """``["lr=1e-4,1e-3", "model.hidden=64,128"]`` -> ``[("lr", ["1e-4", "1e-3"]), ("model.hidden", [...])]``."""
+    grid, seen = [], set()
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--grid {item!r}: expected key=v1,v2,... (e.g. lr=1e-4,3e-4)")
+        key, values = (s.strip() for s in item.split("=", 1))
+        vals = [v.strip().replace(";", ",") for v in values.split(",") if v.strip()]
+        if not key or not vals:
+            raise ValueError(f"--grid {item!r}: needs a key and at least one value")
+        if key == "seeds":
+            raise ValueError("--grid seeds=...: seeds are not a hyper-parameter; use --seeds N (vmapped in each point)")
+        if key in seen:
+            raise ValueError(f"--grid: key {key!r} given twice")
+        seen.add(key)
+        grid.append((key, vals))
+    if not grid:
+        raise ValueError("--grid: give at least one key=v1,v2,...")
+    return grid
+
+
+def grid_points(grid) -> list[list[str]]:
+    """The cartesian product as lists of ``key=value`` overrides."""
+    keys = [k for k, _ in grid]
+    return [[f"{k}={v}" for k, v in zip(keys, combo)] for combo in itertools.product(*[v for _, v in grid])]
+
+
+def point_name(overrides) -> str:
+    """A folder name for a point: ``lr=0.001 model.hidden=64`` -> ``lr-0.001_model.hidden-64``."""
+    name = "_".join(o.replace("=", "-") for o in overrides)
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", name) or "default"
+
+
+def _stats(values) -> tuple[float, float]:
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    if not v:
+        return float("nan"), float("nan")
+    mean = sum(v) / len(v)
+    std = math.sqrt(sum((x - mean) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
+    return mean, std
+
+
+def fmt(mean: float, std: float, rate: bool, digits: int = 1) -> str:
+    if not math.isfinite(mean):
+        return "-"
+    k = 100.0 if rate else 1.0
+    d = digits if rate else digits + 1
+    return f"{k * mean:.{d}f} ± {k * std:.{d}f}"
+
+
+def _data_key(cfg):
+    return (cfg.dataset, cfg.features, cfg.r2r_connectivity, tuple(cfg.r2r_tasks), cfg.r2r_features)
+
+
+def build_point_configs(config: str, grid, seeds: int, fixed=()) -> list[tuple[list[str], object]]:
+    """(overrides, TrainConfig) of every point, all validated before anything trains."""
+    from vlnjax.train import configs
+
+    if not isinstance(seeds, int) or seeds < 1:
+        raise configs.ConfigError(f"--seeds must be a positive int, got {seeds!r}")
+    out = []
+    for ov in grid_points(grid):
+        cfg = configs.get_config(config, list(fixed) + ov + ["seeds=" + ",".join(str(s) for s in range(seeds))])
+        if not cfg.eval_every:
+            cfg = configs.apply_overrides(cfg, [f"eval_every={cfg.iterations}"])  # the final evaluation ranks it
+        cfg = configs.apply_overrides(cfg, [f"name={config}@{point_name(ov)}"])
+        out.append((ov, cfg))
+    return out
+
+
+def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=None, progress: bool = True) -> list:
+    """Train every point (``train_and_evaluate`` in ``workdir/<point>``) and return the rows, best first.
+
+    ``data``: a prebuilt NavData for every point (tests); otherwise one is built per distinct data config."""
+    from vlnjax.train import train as T
+
+    t0 = time.time()
+    points = build_point_configs(config, grid, seeds, fixed)
+    workdir = Path(workdir or Path("runs") / f"sweep_{config}")
+    workdir.mkdir(parents=True, exist_ok=True)
+    datas, rows = {}, []
+    for i, (ov, cfg) in enumerate(points):
+        print(f"[sweep {i + 1}/{len(points)}] {' '.join(ov)} (seeds {list(cfg.seeds)}, {cfg.iterations} iterations)")
+        d = data
+        if d is None:
+            k = _data_key(cfg)
+            if k not in datas:
+                datas[k] = T.build_data(cfg, progress=progress)
+            d = datas[k]
+        t = time.time()
+        out = T.train_and_evaluate(cfg, workdir / point_name(ov), data=d, progress=progress)
+        evals = out["final_eval"]
+        if evals is None:  # the run was already complete: evaluate its final state
+            evals = T.evaluate_params(cfg, d, out["state"].params)
+        row = {"point": ov, "name": point_name(ov), "workdir": str(workdir / point_name(ov)), "seeds": list(cfg.seeds),
+               "iterations": int(out["iterations"]), "wall_s": time.time() - t, "splits": {}}
+        for split, res in evals.items():
+            keys = [k for k in res.per_seed[0] if k != "episodes"]
+            row["splits"][split] = {
+                "per_seed": {k: [float(p[k]) for p in res.per_seed] for k in keys},
+                "mean": {k: _stats([p[k] for p in res.per_seed])[0] for k in keys},
+                "std": {k: _stats([p[k] for p in res.per_seed])[1] for k in keys},
+                "episodes": int(res.per_seed[0]["episodes"]),
+            }
+        rows.append(row)
+    rank = RANK_SPLIT if all(RANK_SPLIT in r["splits"] for r in rows) else next(iter(rows[0]["splits"]))
+    def spl(r):
+        v = r["splits"][rank]["mean"]["SPL"]
+        return v if math.isfinite(v) else -math.inf
+
+    rows.sort(key=spl, reverse=True)  # stable: ties keep the grid order
+    total = time.time() - t0
+    (workdir / "sweep.md").write_text(markdown(config, grid, rows, rank, seeds, fixed, total))
+    (workdir / "sweep.json").write_text(json.dumps({"config": config, "grid": grid, "fixed": list(fixed),
+                                                    "seeds": seeds, "rank_split": rank, "wall_s": total,
+                                                    "rows": rows}, indent=1, default=float))
+    return rows
+
+
+def markdown(config, grid, rows, rank_split, seeds, fixed, wall_s) -> str:
+    splits = [rank_split] + [s for s in rows[0]["splits"] if s != rank_split]
+    head = ["rank", "point"]
+    cols = {s: [(m, rate) for m, rate in (COLUMNS if s == rank_split else OTHER_COLUMNS)
+                if m in rows[0]["splits"][s]["mean"]] for s in splits}
+    for s in splits:
+        head += [f"{s} {m}{' (%)' if rate else ' (m)'}" for m, rate in cols[s]]
+    head += ["iterations", "wall (s)"]
+    axes = ", ".join(f"`{k}` in {{{', '.join(v)}}}" for k, v in grid)
+    lines = [
+        f"# Sweep: `{config}`",
+        "",
+        f"Grid: {axes}; fixed: "
+        f"{' '.join(f'`{o}`' for o in fixed) or 'none'}; {seeds} seed(s) per point (vmapped), "
+        f"ranked by {rank_split} SPL. Cells: mean ± sample std over seeds, final evaluation, greedy decoding. "
+        f"{time.strftime('%Y-%m-%d %H:%M')}, total wall-clock {wall_s:.0f} s.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|---:|---|" + "---:|" * (len(head) - 2),
+    ]
+    for i, r in enumerate(rows):
+        cells = [str(i + 1), "`" + " ".join(r["point"]) + "`"]
+        for s in splits:
+            d = r["splits"].get(s)
+            cells += [fmt(d["mean"][m], d["std"][m], rate) if d else "-" for m, rate in cols[s]]
+        cells += [str(r["iterations"]), f"{r['wall_s']:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--config", required=True, help="named config (python -m experiments.train --list)")
+    p.add_argument("--grid", nargs="+", required=True, metavar="KEY=V1,V2", help="grid axes")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="overrides shared by every point")
+    p.add_argument("--seeds", type=int, default=1, help="seeds per point, trained together (default 1)")
+    p.add_argument("--workdir", default=None, help="sweep folder (default runs/sweep_<config>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from vlnjax.env import r2r
+    from vlnjax.train import configs
+    from vlnjax.train import train as T
+
+    try:
+        grid = parse_grid(args.grid)
+        rows = run_sweep(args.config, grid, args.seeds, args.workdir, args.set, progress=not args.no_progress)
+    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except T.NonFiniteError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    workdir = Path(args.workdir or Path("runs") / f"sweep_{args.config}")
+    print()
+    print((workdir / "sweep.md").read_text())
+    print(f"wrote {workdir / 'sweep.md'} and {workdir / 'sweep.json'} ({len(rows)} points)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
