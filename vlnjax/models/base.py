@@ -161,8 +161,8 @@ class AgentConfig:
         return max_neighbours + 1 if self.action_space == "panoramic" else NUM_LOWLEVEL_ACTIONS
 
     def required_obs(self) -> tuple:
-        """Obs fields this configuration reads (override per model)."""
-        raise NotImplementedError
+        """Obs fields this configuration reads (each model's config overrides this)."""
+        raise TypeError(f"{type(self).__name__} must define required_obs(); use a model's own config class")
 
     def _pixels(self, fields) -> tuple:
         if self.obs_mode == "features":
@@ -279,10 +279,10 @@ class Agent(nn.Module):
     # -- the interface -------------------------------------------------------------------------
 
     def encode(self, tokens, train: bool = False):
-        raise NotImplementedError
+        raise TypeError(f"{type(self).__name__} is an abstract Agent: subclasses define encode()")
 
     def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
-        raise NotImplementedError
+        raise TypeError(f"{type(self).__name__} is an abstract Agent: subclasses define step()")
 
     def __call__(self, tokens, obs: Obs, train: bool = False):
         """encode + action_feature(START) + one step (creates every parameter: use for ``init``)."""
