@@ -169,8 +169,12 @@ def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None, mesh=None) 
     ``mesh`` (default ``parallel.mesh_for(cfg)``), as a checkpoint restored into it is."""
     agent_cfg = agent_cfg or fns.model.cfg
     mesh = parallel.mesh_for(cfg, mesh)
+    one = make_init(cfg, fns, agent_cfg)
+    # lax.map, not vmap, over the seeds: vmapped orthogonal initialisers (the LSTMs') become a batched QR, and
+    # jaxlib's CPU LAPACK kernels parallelise a batch on the intra-op pool they run on, which deadlocks when that
+    # pool has 2 threads (2-core machines; reference sizes, >= 2 seeds). Initialising seed by seed costs nothing.
     init = _memo(_program_key("init", cfg, fns, agent_cfg),
-                 lambda: jax.jit(jax.vmap(make_init(cfg, fns, agent_cfg), in_axes=(0, None, None))))
+                 lambda: jax.jit(lambda keys, t, a: jax.lax.map(lambda k: one(k, t, a), keys)))
     return jax.device_put(init(seed_keys(cfg.seeds), tables, arrays), parallel.state_sharding(mesh, cfg.num_seeds))
 
 
