@@ -153,7 +153,14 @@ def main(argv=None):
     if args.suite in ("train", "all"):
         from experiments import bench_train
 
-        rows += bench_train.run(benchlib.device_label(), gpu=gpu)
+        def sink(train_rows, done=list(rows)):
+            if args.json_out:
+                import json
+
+                with open(args.json_out, "w") as f:
+                    json.dump(done + train_rows, f, indent=1)
+
+        rows += bench_train.run(benchlib.device_label(), gpu=gpu, sink=sink)
     if args.suite == "scaling":
         from experiments import bench_scaling
 

@@ -26,7 +26,8 @@ def _peak_memory():
     return stats.get("peak_bytes_in_use")
 
 
-def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small"):
+def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small", sink=None):
+    """Rows per (model, batch); ``sink(rows)`` is called after each one so an interrupted run keeps what it measured."""
     batches = batches or ((64, 1024) if gpu else (64,))
     size = [] if gpu else ["model.hidden=128", "model.word_embed=64", "model.img_proj=128"]
     rows, data = [], None
@@ -61,5 +62,7 @@ def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int 
                                      notes=notes, ms_per_iteration=1e3 * sec, compile_s=compile_s, peak_bytes=peak))
             rows.append(benchlib.row(f"train.{name}.ms_per_iteration", device_label, b, 1e3 * sec, "ms/iteration",
                                      notes=notes))
+            if sink is not None:
+                sink(rows)
             print(f"{name:16s} B={b:5d} {1e3 * sec:9.1f} ms/it {steps_s / 1e3:10.1f} k agent-steps/s  compile {compile_s:.1f} s")
     return rows

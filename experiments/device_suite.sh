@@ -11,6 +11,9 @@ for s in $suites; do
   if [ "$s" = render ] && [ ! -f experiments/bench_render.py ]; then continue; fi
   if [ "$s" = train ] && [ ! -f experiments/bench_train.py ]; then continue; fi
   echo "== $s"
-  timeout 400 python -m experiments.bench "$s" --no-record --json-out "$OUT/bench_$s.json" 2>&1 | grep -v -i warning | tail -25
+  # per-suite limit (seconds): BENCH_TIMEOUT_<suite>, default 400; rows measured before a timeout are kept
+  lim_var="BENCH_TIMEOUT_$s"; lim=${!lim_var:-400}
+  PYTHONUNBUFFERED=1 timeout "$lim" python -m experiments.bench "$s" --no-record --json-out "$OUT/bench_$s.json" 2>&1 \
+    | grep -v -i warning | tee "$OUT/log_$s.txt" | tail -25
 done
 cat "$OUT/gpu.txt"

@@ -40,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 
+from experiments.report import cell, seed_numbers, stats
+
 VARIANTS = (("baseline", None), ("ht", "ht"), ("img", "img"), ("img+ht", "img+ht"))
 LABELS = {"baseline": "SMNA (baseline)", "ht": "+ room head (ht)", "img": "+ room head (img)",
           "img+ht": "+ room head (img+ht)"}
@@ -91,22 +93,6 @@ def variant_configs(config: str, seeds: int, iterations: int | None = None, over
 
 
 # ----------------------------------------------------------------------------- statistics
-
-
-def stats(values) -> tuple[float, float]:
-    """Mean and sample std (0 for one value) of the finite values."""
-    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
-    if not v:
-        return float("nan"), float("nan")
-    m = sum(v) / len(v)
-    return m, (math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0)
-
-
-def cell(mean, std, rate: bool) -> str:
-    if not math.isfinite(mean):
-        return "-"
-    k = 100.0 if rate else 1.0
-    return f"{k * mean:.1f} ± {k * std:.1f}" if rate else f"{mean:.2f} ± {std:.2f}"
 
 
 def gain_cell(diff, rate: bool, lower_better) -> str:
@@ -251,10 +237,7 @@ def summarize(cfgs, data, results) -> dict:
         for dec, per_split in results[tag].items():
             num["metrics"][tag][dec] = {}
             for split, res in per_split.items():
-                keys = [k for k in res.per_seed[0] if k != "episodes"]
-                num["metrics"][tag][dec][split] = {
-                    k: {"per_seed": [float(p[k]) for p in res.per_seed], "mean": stats([p[k] for p in res.per_seed])[0],
-                        "std": stats([p[k] for p in res.per_seed])[1]} for k in keys}
+                num["metrics"][tag][dec][split] = seed_numbers(res.per_seed)
         for split, res in results[tag]["greedy"].items():
             if "room_acc" in res.per_seed[0]:
                 acc = [p["room_acc"] for p in res.per_seed]

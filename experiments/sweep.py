@@ -27,6 +27,8 @@ import sys
 import time
 from pathlib import Path
 
+from experiments.report import cell, seed_numbers
+
 RANK_SPLIT = "val_unseen"
 COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
 OTHER_COLUMNS = (("SPL", True), ("SR", True))  # of the other evaluated splits
@@ -63,23 +65,6 @@ def point_name(overrides) -> str:
     """A folder name for a point: ``lr=0.001 model.hidden=64`` -> ``lr-0.001_model.hidden-64``."""
     name = "_".join(o.replace("=", "-") for o in overrides)
     return re.sub(r"[^A-Za-z0-9._+-]", "-", name) or "default"
-
-
-def _stats(values) -> tuple[float, float]:
-    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
-    if not v:
-        return float("nan"), float("nan")
-    mean = sum(v) / len(v)
-    std = math.sqrt(sum((x - mean) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
-    return mean, std
-
-
-def fmt(mean: float, std: float, rate: bool, digits: int = 1) -> str:
-    if not math.isfinite(mean):
-        return "-"
-    k = 100.0 if rate else 1.0
-    d = digits if rate else digits + 1
-    return f"{k * mean:.{d}f} ± {k * std:.{d}f}"
 
 
 def _data_key(cfg):
@@ -129,11 +114,11 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
         row = {"point": ov, "name": point_name(ov), "workdir": str(workdir / point_name(ov)), "seeds": list(cfg.seeds),
                "iterations": int(out["iterations"]), "wall_s": time.time() - t, "splits": {}}
         for split, res in evals.items():
-            keys = [k for k in res.per_seed[0] if k != "episodes"]
+            num = seed_numbers(res.per_seed)
             row["splits"][split] = {
-                "per_seed": {k: [float(p[k]) for p in res.per_seed] for k in keys},
-                "mean": {k: _stats([p[k] for p in res.per_seed])[0] for k in keys},
-                "std": {k: _stats([p[k] for p in res.per_seed])[1] for k in keys},
+                "per_seed": {k: v["per_seed"] for k, v in num.items()},
+                "mean": {k: v["mean"] for k, v in num.items()},
+                "std": {k: v["std"] for k, v in num.items()},
                 "episodes": int(res.per_seed[0]["episodes"]),
             }
         rows.append(row)
@@ -175,7 +160,7 @@ def markdown(config, grid, rows, rank_split, seeds, fixed, wall_s) -> str:
         cells = [str(i + 1), "`" + " ".join(r["point"]) + "`"]
         for s in splits:
             d = r["splits"].get(s)
-            cells += [fmt(d["mean"][m], d["std"][m], rate) if d else "-" for m, rate in cols[s]]
+            cells += [cell(d["mean"][m], d["std"][m], rate) if d else "-" for m, rate in cols[s]]
         cells += [str(r["iterations"]), f"{r['wall_s']:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -1,0 +1,276 @@
+"""The results table of the learned agents on one benchmark, with the unimodal ablations (docs/results.md).
+
+    python -m experiments.results [--dataset r2r] [--seeds 5] [--iterations N] [--only seq2seq,follower,...] \\
+        [--set key=value ...] [--workdir runs/results] [--out docs/results.md] [--merge FILE.json ...] \\
+        [--from-room-aux docs/results_room_aux.json]
+
+Trains every job below (each a named config of ``experiments.train`` with the seeds 0..N-1 trained together by
+``jax.vmap``, ``train_and_evaluate`` in ``workdir/<job>``; rerunning resumes), evaluates the random baseline (N seeds)
+and the shortest-path oracle, and writes a Markdown report: per split the official metrics, mean ± sample std over
+seeds, greedy decoding; the grounding check of Thomason et al. 2019 (the same agent trained with the instruction
+blanked and with the visual features blanked) and whether the benchmark is too easy (best val_unseen SR > 0.9, or
+the no-language agent within 5 SR points of the full agent). Every job's numbers are also in ``<out>.json``, written
+after each job, so a run cut short keeps the jobs it finished; ``--merge`` adds the jobs of earlier JSON files (e.g.
+from several GPU calls), ``--from-room-aux`` takes the SMNA baseline and room-head (ht) rows from the room
+classification study (``experiments.room_aux``, its greedy decoding), so the two studies need not train them twice.
+``--only`` restricts the jobs trained here (``--only none``: baselines and merged rows only).
+
+Shared overrides (``--set``) default to ``forcing=mixed lr=1e-3``: pure student forcing at lr 1e-4 did not learn to
+stop within the iteration budgets of a single GPU call (see the quickstart); every job gets the same ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from experiments.report import cell, seed_numbers
+
+# (job, named config, extra overrides, label)
+JOBS = (
+    ("seq2seq", "seq2seq", (), "Seq2Seq + attention (panoramic)"),
+    ("follower", "follower", (), "Speaker-Follower follower"),
+    ("smna", "smna", (), "Self-Monitoring (SMNA)"),
+    ("smna_room_ht", "smna_room_ht", (), "SMNA + room head (ht)"),
+    ("cma_panoramic", "cma_panoramic", (), "CMA (panoramic)"),
+    ("no_language", "smna_room_ht", ("blank_language=true",), "SMNA + room (ht), instruction blanked"),
+    ("no_vision", "smna_room_ht", ("blank_vision=true",), "SMNA + room (ht), vision blanked"),
+)
+FULL, NO_LANG, NO_VIS = "smna_room_ht", "no_language", "no_vision"
+ROOM_AUX_ROWS = {"baseline": "smna", "ht": "smna_room_ht"}
+DEFAULT_SET = ("forcing=mixed", "lr=1e-3")
+SPLITS = ("val_seen", "val_unseen")
+COLUMNS = (("TL", "TL (m)", False), ("NE", "NE (m)", False), ("oracle_error", "OE (m)", False),
+           ("SR", "SR (%)", True), ("OSR", "OSR (%)", True), ("SPL", "SPL (%)", True), ("nDTW", "nDTW (%)", True),
+           ("SDTW", "SDTW (%)", True), ("CLS", "CLS (%)", True), ("steps", "steps", False))
+TOO_EASY_SR = 0.9
+LANGUAGE_GAP = 0.05
+
+
+def split_numbers(per_seed: list) -> dict:
+    """[S] metric dicts -> {metric: {per_seed, mean, std}} plus ``episodes``."""
+    out = seed_numbers(per_seed)
+    out["episodes"] = int(per_seed[0].get("episodes", 0))
+    return out
+
+
+def job_configs(dataset: str, seeds: int, iterations=None, shared=DEFAULT_SET, only=None) -> list:
+    """[(job, TrainConfig, label)] of the selected jobs, all validated before anything trains."""
+    from vlnjax.train import configs
+
+    if not isinstance(seeds, int) or seeds < 1:
+        raise configs.ConfigError(f"--seeds must be a positive int, got {seeds!r}")
+    names = [j[0] for j in JOBS]
+    for o in only or ():
+        if o not in names:
+            raise configs.ConfigError(f"--only: unknown job {o!r}; jobs: {', '.join(names)}")
+    out = []
+    for job, config, extra, label in JOBS:
+        if only is not None and job not in only:
+            continue
+        ov = [f"dataset={dataset}", *shared, *extra, "seeds=" + ",".join(str(s) for s in range(seeds)),
+              f"name={config}@{job}"]
+        if iterations is not None:
+            ov.append(f"iterations={iterations}")
+        cfg = configs.get_config(config, ov)
+        if not cfg.eval_every or cfg.eval_every > cfg.iterations:
+            cfg = configs.apply_overrides(cfg, [f"eval_every={cfg.iterations}"])
+        out.append((job, cfg, label))
+    return out
+
+
+def baseline_rows(data, seeds: int) -> dict:
+    """The random baseline (``seeds`` keys) and the shortest-path oracle on each split."""
+    import jax
+    import jax.numpy as jnp
+
+    from vlnjax.agents import baselines
+
+    houses = jax.tree.map(jnp.asarray, data.houses)
+    rows = {}
+    for name, label, n in (("random", "Random baseline", seeds), ("shortest-path oracle", "Shortest-path oracle", 1)):
+        agent = baselines.AGENTS[name]
+        row = {"job": name, "label": label, "config": None, "iterations": 0, "wall_s": 0.0, "splits": {}}
+        for split in SPLITS:
+            ep = jax.tree.map(jnp.asarray, data.split(split).episodes)  # one row per instruction, as the agents
+            row["splits"][split] = split_numbers(
+                [baselines.evaluate_agent(agent, houses, ep, jax.random.PRNGKey(s)) for s in range(n)])
+        rows[name] = row
+    return rows
+
+
+def from_room_aux(path) -> dict:
+    """SMNA baseline / room-head (ht) rows out of a room_aux JSON (greedy decoding)."""
+    doc = json.loads(Path(path).read_text())
+    meta, rows = doc["meta"], {}
+    labels = {j: lab for j, _, _, lab in JOBS}
+    for tag, job in ROOM_AUX_ROWS.items():
+        per = doc["numbers"]["metrics"].get(tag, {}).get("greedy")
+        if per:
+            rows[job] = {"job": job, "label": labels[job], "config": f"room_aux {meta['config']} ({tag})",
+                         "iterations": meta["iterations"], "wall_s": None, "source": str(path),
+                         "splits": {s: dict(v) for s, v in per.items()}, "seeds": meta["seeds"]}
+    return rows
+
+
+def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, workdir=None, out=None, merge=(),
+        room_aux=None, progress=True) -> dict:
+    import jax
+
+    from vlnjax.train import train as T
+
+    t0 = time.time()
+    jobs = job_configs(dataset, seeds, iterations, shared, only)
+    workdir = Path(workdir or "runs/results")
+    out = Path(out or "docs/results.md")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"meta": {}, "rows": {}}
+    for f in merge:
+        doc["rows"].update(json.loads(Path(f).read_text())["rows"])
+    if room_aux:
+        doc["rows"].update(from_room_aux(room_aux))
+    device = jax.devices()[0]
+    doc["meta"] = dict(dataset=dataset, seeds=seeds, shared=list(shared), date=time.strftime("%Y-%m-%d %H:%M"),
+                       device=f"{device.platform} ({device.device_kind}, {os.cpu_count()} CPU cores)",
+                       merged=[str(f) for f in merge], room_aux=str(room_aux) if room_aux else None)
+    data = None
+    first = jobs[0][1] if jobs else None
+    if first is None:
+        from vlnjax.train import configs
+
+        first = configs.get_config("smna", [f"dataset={dataset}"])
+    data = T.build_data(first, progress=progress)
+    doc["meta"]["data"] = data.summary()
+    doc["rows"].update(baseline_rows(data, seeds))
+    write(doc, out)
+    for i, (job, cfg, label) in enumerate(jobs):
+        print(f"[results {i + 1}/{len(jobs)}] {job}: {cfg.model} seeds {list(cfg.seeds)}, {cfg.iterations} iterations")
+        t = time.time()
+        res = T.train_and_evaluate(cfg, workdir / job, data=data, progress=progress)
+        evals = res["final_eval"] or T.evaluate_params(cfg, data, res["state"].params, SPLITS)
+        doc["rows"][job] = {
+            "job": job, "label": label, "config": cfg.to_dict(), "iterations": int(res["iterations"]),
+            "wall_s": time.time() - t, "seeds": list(cfg.seeds),
+            "splits": {s: split_numbers(evals[s].per_seed) for s in SPLITS if s in evals}}
+        doc["meta"]["total_s"] = time.time() - t0
+        write(doc, out)
+        sr = doc["rows"][job]["splits"].get("val_unseen", {}).get("SR", {})
+        print(f"[results] {job}: val_unseen SR {cell(sr.get('mean'), sr.get('std'), True)} in {time.time() - t:.0f} s")
+    return doc
+
+
+def order(rows: dict) -> list[str]:
+    known = ["random", *[j[0] for j in JOBS], "shortest-path oracle"]
+    return [k for k in known if k in rows] + [k for k in rows if k not in known]
+
+
+def grounding(rows: dict) -> list[str]:
+    """The Thomason et al. check and the too-easy flags, as report lines (facts from the numbers only)."""
+    def sr(job, split="val_unseen"):
+        d = rows.get(job, {}).get("splits", {}).get(split, {}).get("SR")
+        return (d["mean"], d["std"]) if d else (float("nan"), float("nan"))
+
+    lines = ["## Does the benchmark measure language grounding?", ""]
+    full, nol, nov, rnd = sr(FULL), sr(NO_LANG), sr(NO_VIS), sr("random")
+    if not all(math.isfinite(x[0]) for x in (full, nol, nov)):
+        return lines + ["Not all of the full / no-language / no-vision runs are in this report.", ""]
+    lines += [f"val_unseen SR: full agent {cell(*full, True)}, instruction blanked {cell(*nol, True)}, vision blanked "
+              f"{cell(*nov, True)}, random {cell(*rnd, True)}.", ""]
+    learned = [j for j, _, _, _ in JOBS if j in rows and j not in (NO_LANG, NO_VIS)]
+    best = max(learned, key=lambda j: sr(j)[0])
+    gap = full[0] - nol[0]
+    lines.append(f"- Language: the full agent beats the no-language agent by {100 * gap:.1f} SR points "
+                 f"({'more' if gap > LANGUAGE_GAP else 'not more'} than the {100 * LANGUAGE_GAP:.0f}-point threshold).")
+    lines.append(f"- Vision: the full agent beats the no-vision agent by {100 * (full[0] - nov[0]):.1f} SR points.")
+    lines.append(f"- Ceiling: the best learned agent ({rows[best]['label']}) reaches val_unseen SR "
+                 f"{100 * sr(best)[0]:.1f}% ({'above' if sr(best)[0] > TOO_EASY_SR else 'below'} the "
+                 f"{100 * TOO_EASY_SR:.0f}% too-easy threshold).")
+    if full[0] - rnd[0] <= LANGUAGE_GAP:
+        verdict = ("inconclusive: the full agent is not clearly above the random baseline, so it has not learned "
+                   "enough for the ablations to say anything")
+    elif gap <= LANGUAGE_GAP or sr(best)[0] > TOO_EASY_SR:
+        verdict = "too easy or leaks the goal: an agent does well without what the instruction says"
+    else:
+        verdict = "the benchmark needs the instruction (and the agents learn from it)"
+    lines += ["", f"**Verdict: {verdict}.**", ""]
+    return lines
+
+
+def markdown(doc: dict) -> str:
+    meta, rows = doc["meta"], doc["rows"]
+    keys = order(rows)
+    L = ["# Results on the synthetic benchmark", "",
+         f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {meta['seeds']} seed(s) per learned agent, trained "
+         f"together (vmapped); shared overrides `{' '.join(meta['shared'])}`; greedy decoding; cells are mean ± sample "
+         f"std over seeds (rates in %). Device: {meta['device']}; {meta['date']}.", ""]
+    for split in SPLITS:
+        L += [f"## {split}", "", "| agent | iterations | " + " | ".join(c[1] for c in COLUMNS) + " |",
+              "|---|---:|" + "---:|" * len(COLUMNS)]
+        for k in keys:
+            r = rows[k]
+            d = r["splits"].get(split)
+            if not d:
+                continue
+            cells = [cell(d[m]["mean"], d[m]["std"], rate) if m in d else "-" for m, _, rate in COLUMNS]
+            L.append(f"| {r['label']} | {r['iterations'] or '-'} | " + " | ".join(cells) + " |")
+        L.append("")
+    L += grounding(rows)
+    L += ["## Runs", "", "| agent | config | iterations | wall-clock (s) | source |", "|---|---|---:|---:|---|"]
+    for k in keys:
+        r = rows[k]
+        cfg = r["config"]
+        name = cfg.get("name") if isinstance(cfg, dict) else (cfg or "-")
+        wall = f"{r['wall_s']:.0f}" if r.get("wall_s") else "-"
+        L.append(f"| {r['label']} | `{name}` | {r['iterations'] or '-'} | {wall} | {r.get('source', 'this run')} |")
+    L.append("")
+    return "\n".join(L)
+
+
+def write(doc: dict, out: Path) -> None:
+    out.with_suffix(".json").write_text(json.dumps(doc, indent=1, default=float))
+    out.write_text(markdown(doc))
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.results", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--dataset", default="r2r")
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--iterations", type=int, default=None, help="training iterations per job (default: the config's)")
+    p.add_argument("--only", default=None, help="comma-separated jobs to train here ('none': no training)")
+    p.add_argument("--set", nargs="*", default=list(DEFAULT_SET), metavar="KEY=VALUE", help="overrides for every job")
+    p.add_argument("--workdir", default="runs/results")
+    p.add_argument("--out", default="docs/results.md")
+    p.add_argument("--merge", nargs="*", default=[], help="results JSON files whose rows to include")
+    p.add_argument("--from-room-aux", default=None, help="a room_aux JSON: take its SMNA baseline and ht rows")
+    p.add_argument("--no-progress", action="store_true")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from vlnjax.env import r2r
+    from vlnjax.train import configs
+    from vlnjax.train import train as T
+
+    only = None if args.only is None else ([] if args.only == "none" else args.only.split(","))
+    try:
+        doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
+                  args.merge, args.from_room_aux, progress=not args.no_progress)
+    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except T.NonFiniteError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    print(markdown(doc))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
