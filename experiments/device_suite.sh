@@ -16,4 +16,6 @@ for s in $suites; do
   PYTHONUNBUFFERED=1 timeout "$lim" python -m experiments.bench "$s" --no-record --json-out "$OUT/bench_$s.json" 2>&1 \
     | grep -v -i warning | tee "$OUT/log_$s.txt" | tail -25
 done
+# leave the rows on the machine for a following call while it stays warm (device_study.sh reads them)
+mkdir -p /tmp/persist && cp "$OUT"/bench_*.json /tmp/persist/ 2>/dev/null
 cat "$OUT/gpu.txt"
