@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, seed_numbers
+from experiments.report import cell, cli_status, seed_numbers
 
 # (job, named config, extra overrides, label)
 JOBS = (
@@ -254,22 +254,14 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from vlnjax.env import r2r
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
-
     only = None if args.only is None else ([] if args.only == "none" else args.only.split(","))
-    try:
+
+    def go():
         doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
                   args.merge, args.from_room_aux, progress=not args.no_progress)
-    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except T.NonFiniteError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
-    print(markdown(doc))
-    return 0
+        print(markdown(doc))
+
+    return cli_status(go)
 
 
 if __name__ == "__main__":

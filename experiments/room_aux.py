@@ -40,7 +40,7 @@ import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, seed_numbers, stats
+from experiments.report import cell, cli_status, seed_numbers, stats
 
 VARIANTS = (("baseline", None), ("ht", "ht"), ("img", "img"), ("img+ht", "img+ht"))
 LABELS = {"baseline": "SMNA (baseline)", "ht": "+ room head (ht)", "img": "+ room head (img)",
@@ -497,26 +497,14 @@ def main(argv=None) -> int:
     if args.quick and "jax" not in sys.modules and "xla_backend_optimization_level" not in os.environ.get(
             "XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-    from vlnjax.env import r2r
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
-
     seeds = args.seeds or (QUICK["seeds"] if args.quick else 5)
     iterations = args.iterations or (QUICK["iterations"] if args.quick else None)
     overrides = list(args.set)
     if args.quick and not any(o.startswith(("log_every=", "eval_every=")) for o in overrides):
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
-    try:
-        run_study(args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick,
-                  beam_width=args.beam_width, progress_weight=args.progress_weight, threshold=args.threshold,
-                  maps=args.maps, progress=not args.no_progress)
-    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except T.NonFiniteError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
-    return 0
+    return cli_status(lambda: run_study(
+        args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
+        progress_weight=args.progress_weight, threshold=args.threshold, maps=args.maps, progress=not args.no_progress))
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, seed_numbers
+from experiments.report import cell, cli_status, seed_numbers
 
 RANK_SPLIT = "val_unseen"
 COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
@@ -180,19 +180,11 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from vlnjax.env import r2r
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
-
-    try:
-        grid = parse_grid(args.grid)
-        rows = run_sweep(args.config, grid, args.seeds, args.workdir, args.set, progress=not args.no_progress)
-    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except T.NonFiniteError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
+    rows = []
+    status = cli_status(lambda: rows.extend(run_sweep(args.config, parse_grid(args.grid), args.seeds, args.workdir,
+                                                      args.set, progress=not args.no_progress)))
+    if status:
+        return status
     workdir = Path(args.workdir or Path("runs") / f"sweep_{args.config}")
     print()
     print((workdir / "sweep.md").read_text())

@@ -199,8 +199,8 @@ def _static(cfg: FeatureConfig) -> FeatureConfig:
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def _descriptors(houses, house_idx, poses, cfg: FeatureConfig):
-    s = R.scene_of(houses)
+def _descriptors(houses: "_Fields", house_idx, poses, cfg: FeatureConfig):
+    s = houses.scene
     view = R.render_batch(s, house_idx, poses, cfg.render_config)
     return descriptor(view, jnp.asarray(houses.obj_class)[house_idx], s.obj_colour[house_idx])
 
@@ -217,8 +217,8 @@ def view_features(houses: Houses, house_idx, poses, cfg: FeatureConfig = Feature
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def _panorama_features(houses, house_idx, node, params, seed, cfg: FeatureConfig):
-    s = R.scene_of(houses)
+def _panorama_features(houses: "_Fields", house_idx, node, params, seed, cfg: FeatureConfig):
+    s = houses.scene
     xyz = jnp.asarray(houses.vp_pos)[house_idx, node]
     poses = R.panorama_poses(xyz)  # [B, 36, 5]
     b = house_idx.shape[0]
@@ -270,25 +270,15 @@ def compute_features(houses: Houses, cfg: FeatureConfig = FeatureConfig(), progr
 
 
 class _Fields(NamedTuple):
-    """The fields of Houses that feature computation reads."""
+    """What feature computation reads of Houses: the render scene plus viewpoints and object classes."""
 
+    scene: R.Scene
     vp_pos: jax.Array
     obj_class: jax.Array
-    room_box: jax.Array
-    room_type: jax.Array
-    room_mask: jax.Array
-    wall_seg: jax.Array
-    wall_room: jax.Array
-    wall_mask: jax.Array
-    obj_pos: jax.Array
-    obj_radius: jax.Array
-    obj_z: jax.Array
-    obj_colour: jax.Array
-    obj_mask: jax.Array
 
 
 def _fields_of(houses) -> _Fields:
-    return _Fields(**{k: getattr(houses, k) for k in _Fields._fields})
+    return _Fields(R.scene_of(houses), houses.vp_pos, houses.obj_class)
 
 
 def _store(out, res, part):
