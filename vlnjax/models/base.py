@@ -198,7 +198,27 @@ class Agent(nn.Module):
             self.room = layers.RoomHead(c.room_hidden, c.num_rooms)
         self.drop = nn.Dropout(c.dropout)
 
+    def setup_action_head(self):
+        """The policy head: a linear layer over the 6 low-level actions, or (panoramic) candidate encodings g_k
+        scored against a query projection of the decision state (``action_logits``)."""
+        c = self.cfg
+        if c.action_space == "lowlevel":
+            self.action_head = nn.Dense(NUM_LOWLEVEL_ACTIONS)
+        else:
+            self.cand_enc = layers.CandidateEncoder(c.img_proj)
+            self.query_proj = nn.Dense(c.img_proj)
+
     # -- shared pieces -------------------------------------------------------------------------
+
+    def action_logits(self, x, obs: "Obs", raw=None, mask=None):
+        """Logits ``[B, A]`` from the decision state ``x [B, D]``: low-level ``[B, 6]``; panoramic ``[B, K+1]``
+        over the candidates (``raw, mask``: their features ``[B, K, Fc]`` and mask, default ``candidates(obs)``)."""
+        if self.cfg.action_space == "lowlevel":
+            return self.action_head(x)
+        if raw is None:
+            raw, mask = self.candidates(obs)
+        g, gmask = self.cand_enc(raw, mask)
+        return layers.score_candidates(self.query_proj(x), g, gmask)
 
     def dropout(self, x, train: bool):
         return self.drop(x, deterministic=not train)

@@ -26,7 +26,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 
 from vlnjax.models import layers
-from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut, NUM_LOWLEVEL_ACTIONS
+from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,11 +67,7 @@ class CMA(Agent):
         self.s_attn = layers.Attention(c.attention, c.hidden)
         self.v_attn = layers.Attention(c.attention, c.img_proj)
         self.d_attn = layers.Attention(c.attention, c.depth_proj)
-        if c.action_space == "lowlevel":
-            self.action_head = nn.Dense(NUM_LOWLEVEL_ACTIONS)
-        else:
-            self.cand_enc = layers.CandidateEncoder(c.img_proj)
-            self.query_proj = nn.Dense(c.img_proj)
+        self.setup_action_head()
 
     def encode(self, tokens, train: bool = False):
         words, mask, _ = self.encode_words(tokens, train)
@@ -119,18 +115,12 @@ class CMA(Agent):
         d_hat, _ = self.d_attn(s_hat, dp, mask=d_mask)
         h2, _ = self.gru2(h2, jnp.concatenate([s_hat, v_hat, d_hat, a, h_attn], -1))
         x = self.dropout(h2, train)
-        if c.action_space == "lowlevel":
-            logits = self.action_head(x)
-        else:
-            if c.obs_mode == "pixels":  # reuse the encodings of V and D instead of encoding twice
-                raw = jnp.concatenate([v_set, d_set, self.need(obs, "cand_angle").astype(jnp.float32)], -1)
-                mask = v_mask
-            else:
-                raw, mask = self.candidates(obs)
-            g, gmask = self.cand_enc(raw, mask)
-            logits = layers.score_candidates(self.query_proj(x), g, gmask)
+        raw = mask = None
+        if c.action_space == "panoramic" and c.obs_mode == "pixels":  # reuse the V and D encodings, not twice
+            raw = jnp.concatenate([v_set, d_set, self.need(obs, "cand_angle").astype(jnp.float32)], -1)
+            mask = v_mask
         out = StepOut(
-            logits=logits,
+            logits=self.action_logits(x, obs, raw, mask),
             value=self.value(h2),
             room_logits=self.room_logits(h2, v_hat, train),
             text_attn=alpha,

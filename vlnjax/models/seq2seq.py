@@ -23,7 +23,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 
 from vlnjax.models import layers
-from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut, NUM_LOWLEVEL_ACTIONS
+from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut
 
 VISUAL_INPUTS = (None, "view", "pano_mean")
 
@@ -60,11 +60,7 @@ class Seq2Seq(Agent):
         self.vis_proj = nn.Dense(c.img_proj)
         self.lstm = nn.OptimizedLSTMCell(c.hidden)
         self.out_proj = nn.Dense(c.hidden)
-        if c.action_space == "lowlevel":
-            self.action_head = nn.Dense(NUM_LOWLEVEL_ACTIONS)
-        else:
-            self.cand_enc = layers.CandidateEncoder(c.img_proj)
-            self.query_proj = nn.Dense(c.img_proj)
+        self.setup_action_head()
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
@@ -81,14 +77,8 @@ class Seq2Seq(Agent):
         carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
         c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
         h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
-        if self.cfg.action_space == "lowlevel":
-            logits = self.action_head(h_tilde)
-        else:
-            raw, mask = self.candidates(obs)
-            g, gmask = self.cand_enc(raw, mask)
-            logits = layers.score_candidates(self.query_proj(h_tilde), g, gmask)
         out = StepOut(
-            logits=logits,
+            logits=self.action_logits(h_tilde, obs),
             value=self.value(h),
             room_logits=self.room_logits(h, v, train),
             text_attn=alpha,
@@ -126,8 +116,7 @@ class Follower(Agent):
         self.act_embed = nn.Dense(c.action_embed)
         self.lstm = nn.OptimizedLSTMCell(c.hidden)
         self.out_proj = nn.Dense(c.hidden)
-        self.cand_enc = layers.CandidateEncoder(c.img_proj)
-        self.query_proj = nn.Dense(c.img_proj)
+        self.setup_action_head()
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
@@ -142,11 +131,8 @@ class Follower(Agent):
         carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
         c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
         h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
-        raw, mask = self.candidates(obs)
-        g, gmask = self.cand_enc(raw, mask)
-        logits = layers.score_candidates(self.query_proj(h_tilde), g, gmask)
         out = StepOut(
-            logits=logits,
+            logits=self.action_logits(h_tilde, obs),
             value=self.value(h),
             room_logits=self.room_logits(h, v, train),
             text_attn=alpha,
