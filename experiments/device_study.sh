@@ -30,7 +30,7 @@ if fixed:
 try:
     rows = json.load(open("/tmp/persist/bench_train.json"))
 except OSError:
-    print(2000); sys.exit()
+    print(1500); sys.exit()
 ms, comp = {}, {}
 for r in rows:
     if r["name"].endswith(".ms_per_iteration"):
