@@ -57,6 +57,8 @@ timeout "$lim" python -m experiments.results --dataset r2r --seeds "$SEEDS" --it
   --only seq2seq,follower,cma_panoramic,no_language,no_vision --set $SET --workdir /tmp/rs \
   --out "$OUT/results.md" --no-progress > "$OUT/log_results.txt" 2>&1 &
 wait
-if [ -d /tmp/ra_out ]; then (cd /tmp/ra_out && tar czf "$OUT/room_aux.tgz" .); fi
 tail -3 "$OUT/log_room_aux.txt" "$OUT/log_results.txt"
-echo "total $(( $(date +%s) - t0 )) s"
+echo "total $(( $(date +%s) - t0 )) s" | tee -a "$OUT/log_plan.txt"
+# one archive (the tool returns at most 8 files): results.{md,json}, the room_aux report, PNGs and JSON, the logs
+mkdir -p /tmp/ra_out && cp "$OUT"/results.* "$OUT"/log_*.txt /tmp/ra_out/ 2>/dev/null
+(cd /tmp/ra_out && tar czf "$OUT/study.tgz" .) && rm -f "$OUT"/results.* "$OUT"/log_*.txt

@@ -18,4 +18,5 @@ for s in $suites; do
 done
 # leave the rows on the machine for a following call while it stays warm (device_study.sh reads them)
 mkdir -p /tmp/persist && cp "$OUT"/bench_*.json /tmp/persist/ 2>/dev/null
+(cd "$OUT" && tar czf logs_bench.tgz log_*.txt && rm -f log_*.txt)  # the tool returns at most 8 files
 cat "$OUT/gpu.txt"
