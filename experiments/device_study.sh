@@ -9,15 +9,16 @@ set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 DEADLINE=${DEADLINE:-540}
 SEEDS=${SEEDS:-5}
+export DATASET=${DATASET:-r2r}
 SET=${SET:-"forcing=mixed lr=1e-3"}
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.4
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 t0=$(date +%s)
 python - <<'PY' 2>&1 | grep -v -i warning | tee "$OUT/log_data.txt"
-import time
+import os, time
 t = time.time()
 from vlnjax.train import configs, train
-d = train.build_data(configs.get_config("smna", ["dataset=r2r"]))
+d = train.build_data(configs.get_config("smna", ["dataset=" + os.environ["DATASET"]]))
 print(f"data: {d.summary()} in {time.time() - t:.0f} s")
 PY
 build=$(( $(date +%s) - t0 ))
@@ -51,13 +52,13 @@ PY
 echo "data built in ${build}s; $left s left; N=$N iterations x $SEEDS seeds" | tee "$OUT/log_plan.txt"
 lim=$(( DEADLINE - build - 5 ))
 timeout "$lim" python -m experiments.room_aux --config smna --seeds "$SEEDS" --iterations "$N" \
-  --set dataset=r2r $SET --workdir /tmp/ra --out /tmp/ra_out/results_room_aux.md --no-progress \
+  --set dataset=$DATASET $SET --workdir /tmp/ra --out /tmp/ra_out/results_room_aux.md --no-progress \
   > "$OUT/log_room_aux.txt" 2>&1 &
-timeout "$lim" python -m experiments.results --dataset r2r --seeds "$SEEDS" --iterations "$N" \
+timeout "$lim" python -m experiments.results --dataset "$DATASET" --seeds "$SEEDS" --iterations "$N" \
   --only seq2seq,follower,cma_panoramic,no_language,no_vision --set $SET --workdir /tmp/rs \
   --out "$OUT/results.md" --no-progress > "$OUT/log_results.txt" 2>&1 &
 wait
-tail -3 "$OUT/log_room_aux.txt" "$OUT/log_results.txt"
+for f in "$OUT/log_room_aux.txt" "$OUT/log_results.txt"; do tail -n 4 "$f"; done
 echo "total $(( $(date +%s) - t0 )) s" | tee -a "$OUT/log_plan.txt"
 # one archive (the tool returns at most 8 files): results.{md,json}, the room_aux report, PNGs and JSON, the logs
 mkdir -p /tmp/ra_out && cp "$OUT"/results.* "$OUT"/log_*.txt /tmp/ra_out/ 2>/dev/null
