@@ -54,8 +54,11 @@ class MetricsLogger:
         self._f = open(self.path, "a", encoding="utf-8")
         self._tb = None
         if tensorboard:
-            from tensorboardX import SummaryWriter
-
+            try:
+                from tensorboardX import SummaryWriter
+            except ImportError:  # a declared dependency, but keep training where it is missing (say so once)
+                print("MetricsLogger: tensorboardX is not installed; writing metrics.jsonl only", flush=True)
+                return
             kw = {} if resume_from is None else {"purge_step": resume_from + 1}
             self._tb = SummaryWriter(str(self.workdir / "tb"), **kw)
 
