@@ -18,12 +18,16 @@ from vlnjax.train import configs, train
 MODELS = ("seq2seq", "follower", "smna", "smna_room_ht", "cma_panoramic")
 
 
-def _peak_memory():
+def _program_memory(step, *args):
+    """Device bytes of the compiled train step alone (arguments + outputs + temporaries, XLA's memory analysis),
+    or None where the backend does not report it. Unlike the allocator's peak it does not carry over from the
+    models measured before in the same process."""
     try:
-        stats = jax.devices()[0].memory_stats() or {}
-    except Exception:  # noqa: BLE001 -- CPU backends may not implement it
-        stats = {}
-    return stats.get("peak_bytes_in_use")
+        m = step.lower(*args).compile().memory_analysis()
+        return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+                   - getattr(m, "alias_size_in_bytes", 0))
+    except Exception:  # noqa: BLE001 -- not every backend / jax version implements it
+        return None
 
 
 def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small", sink=None):
@@ -55,9 +59,9 @@ def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int 
             steps_s = b * cfg.max_steps / sec
             hidden = agent_cfg.hidden
             notes = f"hidden {hidden}, T={cfg.max_steps}, {dataset}, compile {compile_s:.1f} s"
-            peak = _peak_memory()
+            peak = _program_memory(step, state, tables, arrays)
             if peak:
-                notes += f", peak {peak / 2**30:.2f} GiB"
+                notes += f", program {peak / 2**30:.2f} GiB"
             rows.append(benchlib.row(f"train.{name}.agent_steps", device_label, b, steps_s, "agent-steps/s",
                                      notes=notes, ms_per_iteration=1e3 * sec, compile_s=compile_s, peak_bytes=peak))
             rows.append(benchlib.row(f"train.{name}.ms_per_iteration", device_label, b, 1e3 * sec, "ms/iteration",
