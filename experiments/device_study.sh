@@ -4,13 +4,16 @@
 # processes sharing the GPU (compilation of one overlaps training of the other). The iteration count N is the
 # largest that fits DEADLINE seconds, from the train benchmark rows of an earlier call on this machine
 # (/tmp/persist/bench_train.json; device_suite.sh leaves them there) or ITERS when given / no rows exist.
+# PART=room_aux or PART=results runs one of the two alone (one process, the whole GPU; e.g. one call each).
 # Usage on the device tool: DEADLINE=540 bash experiments/device_study.sh
+#                           PART=room_aux ITERS=2000 DEADLINE=560 bash experiments/device_study.sh
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 DEADLINE=${DEADLINE:-540}
 SEEDS=${SEEDS:-5}
 export DATASET=${DATASET:-r2r}
 SET=${SET:-"forcing=mixed lr=1e-3"}
+PART=${PART:-both}
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.4
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 t0=$(date +%s)
@@ -51,14 +54,18 @@ PY
 )
 echo "data built in ${build}s; $left s left; N=$N iterations x $SEEDS seeds" | tee "$OUT/log_plan.txt"
 lim=$(( DEADLINE - build - 5 ))
+if [ "$PART" != results ]; then
 timeout "$lim" python -m experiments.room_aux --config smna --seeds "$SEEDS" --iterations "$N" \
   --set dataset=$DATASET $SET --workdir /tmp/ra --out /tmp/ra_out/results_room_aux.md --no-progress \
   > "$OUT/log_room_aux.txt" 2>&1 &
+fi
+if [ "$PART" != room_aux ]; then
 timeout "$lim" python -m experiments.results --dataset "$DATASET" --seeds "$SEEDS" --iterations "$N" \
   --only seq2seq,follower,cma_panoramic,no_language,no_vision --set $SET --workdir /tmp/rs \
   --out "$OUT/results.md" --no-progress > "$OUT/log_results.txt" 2>&1 &
+fi
 wait
-for f in "$OUT/log_room_aux.txt" "$OUT/log_results.txt"; do tail -n 4 "$f"; done
+for f in "$OUT"/log_room_aux.txt "$OUT"/log_results.txt; do [ -f "$f" ] && tail -n 4 "$f"; done
 echo "total $(( $(date +%s) - t0 )) s" | tee -a "$OUT/log_plan.txt"
 # one archive (the tool returns at most 8 files): results.{md,json}, the room_aux report, PNGs and JSON, the logs
 mkdir -p /tmp/ra_out && cp "$OUT"/results.* "$OUT"/log_*.txt /tmp/ra_out/ 2>/dev/null

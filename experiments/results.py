@@ -119,7 +119,7 @@ def from_room_aux(path) -> dict:
 
 
 def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, workdir=None, out=None, merge=(),
-        room_aux=None, progress=True) -> dict:
+        room_aux=None, progress=True, note: str = "") -> dict:
     import jax
 
     from vlnjax.train import train as T
@@ -137,7 +137,7 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     device = jax.devices()[0]
     doc["meta"] = dict(dataset=dataset, seeds=seeds, shared=list(shared), date=time.strftime("%Y-%m-%d %H:%M"),
                        device=f"{device.platform} ({device.device_kind}, {os.cpu_count()} CPU cores)",
-                       merged=[str(f) for f in merge], room_aux=str(room_aux) if room_aux else None)
+                       merged=[str(f) for f in merge], room_aux=str(room_aux) if room_aux else None, note=note)
     data = None
     first = jobs[0][1] if jobs else None
     if first is None:
@@ -208,6 +208,8 @@ def markdown(doc: dict) -> str:
          f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {meta['seeds']} seed(s) per learned agent, trained "
          f"together (vmapped); shared overrides `{' '.join(meta['shared'])}`; greedy decoding; cells are mean ± sample "
          f"std over seeds (rates in %). Device: {meta['device']}; {meta['date']}.", ""]
+    if meta.get("note"):
+        L += [meta["note"], ""]
     for split in SPLITS:
         L += [f"## {split}", "", "| agent | iterations | " + " | ".join(c[1] for c in COLUMNS) + " |",
               "|---|---:|" + "---:|" * len(COLUMNS)]
@@ -248,6 +250,7 @@ def parse_args(argv=None):
     p.add_argument("--out", default="docs/results.md")
     p.add_argument("--merge", nargs="*", default=[], help="results JSON files whose rows to include")
     p.add_argument("--from-room-aux", default=None, help="a room_aux JSON: take its SMNA baseline and ht rows")
+    p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
@@ -258,7 +261,7 @@ def main(argv=None) -> int:
 
     def go():
         doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
-                  args.merge, args.from_room_aux, progress=not args.no_progress)
+                  args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
         print(markdown(doc))
 
     return cli_status(go)
