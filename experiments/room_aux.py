@@ -88,7 +88,10 @@ def variant_configs(config: str, seeds: int, iterations: int | None = None, over
     for tag, head in VARIANTS:
         name = base.name.replace("_room_img_ht", "").replace("_room_img", "").replace("_room_ht", "")
         name = name if head is None else f"{name}+room_{_tag(tag)}"
-        out[tag] = configs.apply_overrides(base, fix + [f"model.room_head={head or 'none'}", f"name={name}"])
+        # no explicit room_head=none on a base without one: the baseline then has the named config's own model
+        # kwargs, so its runs (e.g. experiments.results' smna job) resume / are reused here
+        head_ov = [f"model.room_head={head or 'none'}"] if head or "room_head" in dict(base.model_kwargs) else []
+        out[tag] = configs.apply_overrides(base, fix + head_ov + [f"name={name}"])
     return out
 
 

@@ -20,6 +20,12 @@ def test_variant_configs():
     assert heads == [None, "ht", "img", "img+ht"]
     assert all(c.seeds == (0, 1, 2) and c.iterations == 7 and c.lr == 0.001 for c in cfgs.values())
     assert cfgs["baseline"].name == "smna_tiny" and cfgs["img+ht"].name == "smna_tiny+room_img_ht"
+    # from a base without a room head, the baseline keeps the named config's model kwargs exactly, so a run of
+    # that config (e.g. experiments.results' smna job) resumes in its workdir without a config mismatch
+    plain = room_aux.variant_configs("smna_tiny", 2, iterations=7)
+    same = configs.get_config("smna_tiny", ["seeds=0,1", "iterations=7"])
+    assert plain["baseline"].model_kwargs == same.model_kwargs
+    configs.check_resume(same, plain["baseline"])
     with pytest.raises(configs.ConfigError, match="Self-Monitoring"):
         room_aux.variant_configs("follower_tiny", 2)
 
