@@ -155,13 +155,55 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
         evals = res["final_eval"] or T.evaluate_params(cfg, data, res["state"].params, SPLITS)
         doc["rows"][job] = {
             "job": job, "label": label, "config": cfg.to_dict(), "iterations": int(res["iterations"]),
-            "wall_s": time.time() - t, "seeds": list(cfg.seeds),
+            "wall_s": time.time() - t, "seeds": list(cfg.seeds), "workdir": str(workdir / job),
             "splits": {s: split_numbers(evals[s].per_seed) for s in SPLITS if s in evals}}
         doc["meta"]["total_s"] = time.time() - t0
         write(doc, out)
         sr = doc["rows"][job]["splits"].get("val_unseen", {}).get("SR", {})
         print(f"[results] {job}: val_unseen SR {cell(sr.get('mean'), sr.get('std'), True)} in {time.time() - t:.0f} s")
+    png = plot_curves(doc["rows"], Path(f"{out.with_suffix('')}_curves.png"))
+    if png is not None:
+        doc["meta"]["curves"] = png.name
+        write(doc, out)
     return doc
+
+
+def plot_curves(rows: dict, path: Path):
+    """val_unseen SR and SPL of the periodic evaluations against iteration, one line per trained job (seed mean,
+    min-max band over seeds), from each job's metrics.jsonl; None when no job has one here."""
+    import numpy as np
+
+    from vlnjax.train import logger as logger_lib
+
+    runs = [(k, Path(rows[k]["workdir"]) / "metrics.jsonl") for k in order(rows) if rows[k].get("workdir")]
+    runs = [(k, f) for k, f in runs if f.exists()]
+    if not runs:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for k, f in runs:
+        ev = [r for r in logger_lib.read_jsonl(f) if r.get("kind") == "eval/val_unseen"]
+        for ax, key in zip(axes, ("SR", "SPL")):
+            if not ev or key not in ev[0]:
+                continue
+            its = np.array([r["iteration"] for r in ev])
+            line, = ax.plot(its, [r[key] for r in ev], marker="o", ms=3, label=rows[k]["label"])
+            per = [r.get("per_seed", {}).get(key) for r in ev]
+            if all(p is not None for p in per):
+                ax.fill_between(its, np.min(per, 1), np.max(per, 1), color=line.get_color(), alpha=0.15)
+    for ax, key in zip(axes, ("SR", "SPL")):
+        ax.set(xlabel="iteration", ylabel=key, ylim=(0, 1), title=f"val_unseen {key} (mean, min-max over seeds)")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def order(rows: dict) -> list[str]:
@@ -221,6 +263,8 @@ def markdown(doc: dict) -> str:
             cells = [cell(d[m]["mean"], d[m]["std"], rate) if m in d else "-" for m, _, rate in COLUMNS]
             L.append(f"| {r['label']} | {r['iterations'] or '-'} | " + " | ".join(cells) + " |")
         L.append("")
+    if meta.get("curves"):
+        L += [f"![val_unseen SR / SPL during training]({meta['curves']})", ""]
     L += grounding(rows)
     L += ["## Runs", "", "| agent | config | iterations | wall-clock (s) | source |", "|---|---|---:|---:|---|"]
     for k in keys:

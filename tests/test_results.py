@@ -93,6 +93,7 @@ def test_results_end_to_end_tiny(tmp_path):
     assert len(doc["rows"]["random"]["splits"]["val_unseen"]["SR"]["per_seed"]) == 2
     md = out.read_text()
     assert "instruction blanked" in md and "Random baseline" in md and "Not all of the full" in md
+    assert (tmp_path / "results_curves.png").stat().st_size > 1000 and "results_curves.png" in md
     # --merge keeps earlier rows; --only none trains nothing
     rc = results.main(["--dataset", "tiny", "--seeds", "2", "--only", "none", "--merge", str(out.with_suffix(".json")),
                        "--out", str(tmp_path / "merged.md"), "--no-progress"])
