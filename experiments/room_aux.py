@@ -161,7 +161,7 @@ def logged_train_seconds(run_dir: Path) -> float:
 
 def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = None, workdir=None, out=None,
               overrides=(), quick: bool = False, data=None, beam_width: int | None = None, progress_weight: float = 0.0,
-              threshold: float = 0.1, maps: int = 3, progress: bool = True) -> dict:
+              threshold: float = 0.1, maps: int = 3, progress: bool = True, note: str = "") -> dict:
     """Train the four variants, evaluate every decoder, write the report; returns the numbers (also ``<out>.json``)."""
     import jax
     import numpy as np
@@ -215,7 +215,7 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
                 weights=dict(action=base.weight_action, progress=base.weight_progress, room=base.weight_room),
                 decoders=options, device=f"{device.platform} ({device.device_kind}, {jax.device_count()} device(s), "
                                          f"{os.cpu_count()} CPU cores)",
-                date=time.strftime("%Y-%m-%d %H:%M"), timing=timing, workdir=str(workdir), quick=quick,
+                date=time.strftime("%Y-%m-%d %H:%M"), timing=timing, workdir=str(workdir), quick=quick, note=note,
                 xla_flags=os.environ.get("XLA_FLAGS", ""))
     out.write_text(markdown(meta, numbers, curves_png, map_info, out))
     Path(f"{stem}.json").write_text(json.dumps({"meta": meta, "numbers": numbers, "maps": map_info}, indent=1,
@@ -417,6 +417,7 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
         f"checkpoints count only the remaining work). Training iterations per variant (from metrics.jsonl, also "
         f"across resumes): " + ", ".join(f"{LABELS[k]} {v:.0f} s" for k, v in t["logged_train_s"].items()) + ".",
         "",
+        *([meta["note"], ""] if meta.get("note") else []),
         f"- Data: {meta['dataset']}.",
         f"- Model: SMNA (`{meta['config']}`, {meta['model'] or 'reference sizes'}), trained {meta['iterations']} "
         f"iterations, batch {meta['batch_size']}, {meta['forcing']} forcing, loss weights {meta['weights']} "
@@ -491,6 +492,7 @@ def parse_args(argv=None):
     p.add_argument("--threshold", type=float, default=0.1, help="progress inference: step back on a larger drop")
     p.add_argument("--maps", type=int, default=3, help="trajectory maps to draw (default 3)")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: _tiny config, 2 seeds, 4 iterations")
+    p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p.parse_args(argv)
 
@@ -507,7 +509,8 @@ def main(argv=None) -> int:
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
     return cli_status(lambda: run_study(
         args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
-        progress_weight=args.progress_weight, threshold=args.threshold, maps=args.maps, progress=not args.no_progress))
+        progress_weight=args.progress_weight, threshold=args.threshold, maps=args.maps, progress=not args.no_progress,
+        note=args.note))
 
 
 if __name__ == "__main__":
