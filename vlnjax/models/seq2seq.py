@@ -49,30 +49,35 @@ class Seq2SeqConfig(AgentConfig):
         return self._pixels(cand + vis)
 
 
-class Seq2Seq(Agent):
-    cfg: Seq2SeqConfig
+class _AttentionLSTM(Agent):
+    """The decoder both Seq2Seq and the follower share (Anderson et al. 2018; Fried et al. 2018): an LSTM over
+    [previous action, visual feature], soft attention over the words from its state h_t, and
+    h~_t = tanh(W [c_t; h_t]) scoring the actions. Subclasses say what the visual feature is
+    (``visual_feature``) and set up what it needs (``setup_visual``)."""
 
     def setup(self):
         c = self.cfg
         self.setup_common()
         self.word_attn = layers.Attention(c.attention, c.hidden)
         self.act_embed = nn.Dense(c.action_embed)
-        self.vis_proj = nn.Dense(c.img_proj)
         self.lstm = nn.OptimizedLSTMCell(c.hidden)
         self.out_proj = nn.Dense(c.hidden)
         self.setup_action_head()
+        self.setup_visual()
+
+    def setup_visual(self):
+        raise TypeError(f"{type(self).__name__} must define setup_visual()")
+
+    def visual_feature(self, carry, obs: Obs, train: bool):
+        """[B, D] visual input of this step (may attend with the previous LSTM state ``carry[1]``)."""
+        raise TypeError(f"{type(self).__name__} must define visual_feature()")
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
         return Ctx(words, mask, self.word_attn.project_keys(words)), self.initial_lstm_carry(summary)
 
-    def visual_input(self, obs: Obs):
-        if self.cfg.visual == "view":
-            return self.current_view(obs)
-        return self.panorama(obs).mean(1)
-
     def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
-        v = self.dropout(nn.relu(self.vis_proj(self.visual_input(obs))), train)
+        v = self.visual_feature(carry, obs, train)
         a = jnp.tanh(self.act_embed(prev_action_feat))
         carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
         c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
@@ -84,6 +89,21 @@ class Seq2Seq(Agent):
             text_attn=alpha,
         )
         return carry, out
+
+
+class Seq2Seq(_AttentionLSTM):
+    cfg: Seq2SeqConfig
+
+    def setup_visual(self):
+        self.vis_proj = nn.Dense(self.cfg.img_proj)
+
+    def visual_input(self, obs: Obs):
+        if self.cfg.visual == "view":
+            return self.current_view(obs)
+        return self.panorama(obs).mean(1)
+
+    def visual_feature(self, carry, obs: Obs, train: bool):
+        return self.dropout(nn.relu(self.vis_proj(self.visual_input(obs))), train)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,36 +125,13 @@ class FollowerConfig(AgentConfig):
         return self._pixels(_CAND + _PANO)
 
 
-class Follower(Agent):
+class Follower(_AttentionLSTM):
     cfg: FollowerConfig
 
-    def setup(self):
-        c = self.cfg
-        self.setup_common()
-        self.word_attn = layers.Attention(c.attention, c.hidden)
-        self.pano_attn = layers.Attention(c.pano_attention, c.hidden)
-        self.act_embed = nn.Dense(c.action_embed)
-        self.lstm = nn.OptimizedLSTMCell(c.hidden)
-        self.out_proj = nn.Dense(c.hidden)
-        self.setup_action_head()
+    def setup_visual(self):
+        self.pano_attn = layers.Attention(self.cfg.pano_attention, self.cfg.hidden)
 
-    def encode(self, tokens, train: bool = False):
-        words, mask, summary = self.encode_words(tokens, train)
-        return Ctx(words, mask, self.word_attn.project_keys(words)), self.initial_lstm_carry(summary)
+    def visual_feature(self, carry, obs: Obs, train: bool):
+        v, _ = self.pano_attn(carry[1], self.panorama(obs))  # attend over the 36 views with h_{t-1}
+        return self.dropout(v, train)
 
-    def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
-        h_prev = carry[1]
-        pano = self.panorama(obs)
-        v, _ = self.pano_attn(h_prev, pano)
-        v = self.dropout(v, train)
-        a = jnp.tanh(self.act_embed(prev_action_feat))
-        carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
-        c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
-        h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
-        out = StepOut(
-            logits=self.action_logits(h_tilde, obs),
-            value=self.value(h),
-            room_logits=self.room_logits(h, v, train),
-            text_attn=alpha,
-        )
-        return carry, out
