@@ -4,8 +4,9 @@
     python -m experiments.bench_scaling [--per-device-batch 16] [--devices 1 2 4]
     XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m experiments.bench_scaling   # fake CPU devices
 
-``run(device_label)`` trains the follower (teacher forcing; tiny model and the ``tiny`` dataset with random
-8-dim features on CPU, the default model on the ``small`` dataset with random 512-dim features on accelerators)
+``run(device_label)`` trains, with teacher forcing, the follower's tiny model on the ``tiny`` dataset with random
+8-dim features on CPU, and on accelerators the Self-Monitoring agent at the reference sizes (hidden 512) on the
+``r2r`` dataset (14k training rows, enough for 8 x 1,024) with random 512-dim features, 1,024 episodes per device
 on meshes of the first n devices (``parallel.make_mesh(n)``), global batch = n x per-device batch, and times the
 jitted step. agent-steps/s = global batch x max_steps / seconds per iteration (the rollout length is fixed, so
 this counts every scanned agent step, finished episodes included). ``ratio_to_reference``: the rate over the
@@ -26,8 +27,8 @@ from vlnjax.train import train as T
 
 def _setup(gpu: bool):
     if gpu:
-        cfg = configs.get_config("follower", ["dataset=small", "forcing=teacher", "eval_every=0"])
-        dim, name = 512, "small"
+        cfg = configs.get_config("smna", ["dataset=r2r", "forcing=teacher", "eval_every=0"])
+        dim, name = 512, "r2r"
     else:
         cfg = configs.get_config("follower_tiny", ["forcing=teacher", "eval_every=0"])
         dim, name = 8, "tiny"
@@ -38,7 +39,7 @@ def _setup(gpu: bool):
 def run(device_label: str, per_device_batch: int | None = None, device_counts=(1, 2, 4, 8), repeats: int = 5,
         gpu: bool | None = None) -> list[dict]:
     gpu = jax.devices()[0].platform != "cpu" if gpu is None else gpu
-    per_device_batch = per_device_batch or (64 if gpu else 16)
+    per_device_batch = per_device_batch or (1024 if gpu else 16)
     base, data = _setup(gpu)
     rows_available = data.split(base.train_split).size
     counts = [n for n in device_counts if n <= jax.device_count()]
