@@ -131,6 +131,8 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
     p.add_argument("--config", default="r2r", help="dataset config for the env suite")
+    p.add_argument("--models", default=None,
+                   help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     rows = []
@@ -160,7 +162,11 @@ def main(argv=None):
                 with open(args.json_out, "w") as f:
                     json.dump(done + train_rows, f, indent=1)
 
-        rows += bench_train.run(benchlib.device_label(), gpu=gpu, sink=sink)
+        models = tuple(args.models.split(",")) if args.models else bench_train.MODELS
+        unknown = sorted(set(models) - set(bench_train.MODELS))
+        if unknown:
+            p.error(f"--models: unknown {unknown}; choose from {', '.join(bench_train.MODELS)}")
+        rows += bench_train.run(benchlib.device_label(), gpu=gpu, models=models, sink=sink)
     if args.suite == "scaling":
         from experiments import bench_scaling
 
