@@ -95,7 +95,8 @@ def baseline_rows(data, seeds: int) -> dict:
     rows = {}
     for name, label, n in (("random", "Random baseline", seeds), ("shortest-path oracle", "Shortest-path oracle", 1)):
         agent = baselines.AGENTS[name]
-        row = {"job": name, "label": label, "config": None, "iterations": 0, "wall_s": 0.0, "splits": {}}
+        row = {"job": name, "label": label, "config": None, "iterations": 0, "wall_s": 0.0, "splits": {},
+               "seeds": list(range(n))}
         for split in SPLITS:
             ep = jax.tree.map(jnp.asarray, data.split(split).episodes)  # one row per instruction, as the agents
             row["splits"][split] = split_numbers(
@@ -243,25 +244,34 @@ def grounding(rows: dict) -> list[str]:
     return lines
 
 
+def n_seeds(row: dict):
+    """How many seeds a row's numbers are over (rows merged from other runs may differ from this run's)."""
+    s = row.get("seeds")
+    return len(s) if isinstance(s, (list, tuple)) else s
+
+
 def markdown(doc: dict) -> str:
     meta, rows = doc["meta"], doc["rows"]
     keys = order(rows)
+    counts = {n_seeds(rows[k]) for k in keys if rows[k].get("config") is not None}
+    per = (f"{meta['seeds']} seed(s) per learned agent" if counts <= {meta["seeds"]}
+           else "seeds per learned agent as in the `seeds` column")
     L = ["# Results on the synthetic benchmark", "",
-         f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {meta['seeds']} seed(s) per learned agent, trained "
+         f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {per}, trained "
          f"together (vmapped); shared overrides `{' '.join(meta['shared'])}`; greedy decoding; cells are mean ± sample "
          f"std over seeds (rates in %). Device: {meta['device']}; {meta['date']}.", ""]
     if meta.get("note"):
         L += [meta["note"], ""]
     for split in SPLITS:
-        L += [f"## {split}", "", "| agent | iterations | " + " | ".join(c[1] for c in COLUMNS) + " |",
-              "|---|---:|" + "---:|" * len(COLUMNS)]
+        L += [f"## {split}", "", "| agent | seeds | iterations | " + " | ".join(c[1] for c in COLUMNS) + " |",
+              "|---|---:|---:|" + "---:|" * len(COLUMNS)]
         for k in keys:
             r = rows[k]
             d = r["splits"].get(split)
             if not d:
                 continue
             cells = [cell(d[m]["mean"], d[m]["std"], rate) if m in d else "-" for m, _, rate in COLUMNS]
-            L.append(f"| {r['label']} | {r['iterations'] or '-'} | " + " | ".join(cells) + " |")
+            L.append(f"| {r['label']} | {n_seeds(r) or '-'} | {r['iterations'] or '-'} | " + " | ".join(cells) + " |")
         L.append("")
     if meta.get("curves"):
         L += [f"![val_unseen SR / SPL during training]({meta['curves']})", ""]

@@ -73,8 +73,13 @@ def test_room_aux_rows_and_markdown(tmp_path):
     assert set(rows) == {"smna", "smna_room_ht"} and rows["smna"]["iterations"] == 99
     md = results.markdown({"meta": {"dataset": "tiny", "seeds": 2, "shared": ["lr=0.001"], "device": "cpu",
                                     "date": "today"}, "rows": rows})
-    line = next(x for x in md.splitlines() if x.startswith("| SMNA + room head (ht) | 99"))
+    line = next(x for x in md.splitlines() if x.startswith("| SMNA + room head (ht) | 2 | 99"))
     assert "60.0 ± 14.0" in line and "50.0 ± 14.0" in line
+    assert "2 seed(s) per learned agent" in md
+    # rows over another number of seeds than this run's (merged from elsewhere): the header says so
+    md5 = results.markdown({"meta": {"dataset": "tiny", "seeds": 5, "shared": [], "device": "cpu", "date": "today"},
+                            "rows": rows})
+    assert "as in the `seeds` column" in md5 and "5 seed(s)" not in md5
 
 
 def test_results_end_to_end_tiny(tmp_path):
