@@ -4,7 +4,8 @@
 # processes sharing the GPU (compilation of one overlaps training of the other). The iteration count N is the
 # largest that fits DEADLINE seconds, from the train benchmark rows of an earlier call on this machine
 # (/tmp/persist/bench_train.json; device_suite.sh leaves them there) or ITERS when given / no rows exist.
-# PART=room_aux or PART=results runs one of the two alone (one process, the whole GPU; e.g. one call each).
+# PART=room_aux or PART=results runs one of the two alone (one process, the whole GPU; e.g. one call each);
+# ONLY=job,job,... picks the results jobs (experiments.results JOBS; default: those room_aux does not train).
 # Usage on the device tool: DEADLINE=540 bash experiments/device_study.sh
 #                           PART=room_aux ITERS=2000 DEADLINE=560 bash experiments/device_study.sh
 set -u
@@ -61,7 +62,7 @@ timeout "$lim" python -m experiments.room_aux --config smna --seeds "$SEEDS" --i
 fi
 if [ "$PART" != room_aux ]; then
 timeout "$lim" python -m experiments.results --dataset "$DATASET" --seeds "$SEEDS" --iterations "$N" \
-  --only seq2seq,follower,cma_panoramic,no_language,no_vision --set $SET --workdir /tmp/rs \
+  --only "${ONLY:-seq2seq,follower,cma_panoramic,no_language,no_vision}" --set $SET --workdir /tmp/rs \
   --out "$OUT/results.md" --no-progress > "$OUT/log_results.txt" 2>&1 &
 fi
 wait
