@@ -116,6 +116,8 @@ def from_room_aux(path) -> dict:
             rows[job] = {"job": job, "label": labels[job], "config": f"room_aux {meta['config']} ({tag})",
                          "iterations": meta["iterations"], "wall_s": None, "source": str(path),
                          "splits": {s: dict(v) for s, v in per.items()}, "seeds": meta["seeds"]}
+            if meta.get("workdir"):  # room_aux trains each variant in workdir/<tag>: its curves join the plot
+                rows[job]["workdir"] = str(Path(meta["workdir"]) / tag)
     return rows
 
 

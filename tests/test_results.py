@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import math
 
 import pytest
@@ -71,6 +72,10 @@ def test_room_aux_rows_and_markdown(tmp_path):
     path.write_text(json.dumps(doc))
     rows = results.from_room_aux(path)
     assert set(rows) == {"smna", "smna_room_ht"} and rows["smna"]["iterations"] == 99
+    assert "workdir" not in rows["smna"]  # none recorded: no curves to look for
+    doc["meta"]["workdir"] = "runs/ra"
+    path.write_text(json.dumps(doc))
+    assert results.from_room_aux(path)["smna_room_ht"]["workdir"] == str(Path("runs/ra/ht"))
     md = results.markdown({"meta": {"dataset": "tiny", "seeds": 2, "shared": ["lr=0.001"], "device": "cpu",
                                     "date": "today"}, "rows": rows})
     line = next(x for x in md.splitlines() if x.startswith("| SMNA + room head (ht) | 2 | 99"))
