@@ -257,7 +257,7 @@ def markdown(doc: dict) -> str:
     keys = order(rows)
     counts = {n_seeds(rows[k]) for k in keys if rows[k].get("config") is not None}
     per = (f"{meta['seeds']} seed(s) per learned agent" if counts <= {meta["seeds"]}
-           else "seeds per learned agent as in the `seeds` column")
+           else "Seeds per learned agent as in the `seeds` column")
     L = ["# Results on the synthetic benchmark", "",
          f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {per}, trained "
          f"together (vmapped); shared overrides `{' '.join(meta['shared'])}`; greedy decoding; cells are mean ± sample "
