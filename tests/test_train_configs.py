@@ -23,6 +23,10 @@ def test_every_named_config_is_valid_and_has_a_tiny_variant():
     assert configs.get_config("cma").action_space == "lowlevel" and configs.get_config("cma").max_steps == 40
     d = configs.get_config("smna")
     assert (d.lr, d.batch_size, d.weight_action, d.weight_progress, d.weight_room) == (1e-4, 64, 0.5, 0.5, 0.2)
+    # the benchmarks' reference configs: SMNA, hidden 512, batch 64; r2r for 20,000 iterations
+    r, s = configs.get_config("r2r"), configs.get_config("small")
+    assert (r.model, r.dataset, r.iterations, r.batch_size, r.agent_config().hidden) == ("smna", "r2r", 20000, 64, 512)
+    assert (s.model, s.dataset, s.agent_config().room_head) == ("smna", "small", None)
 
 
 def test_overrides_top_level_and_nested_model_fields():

@@ -316,6 +316,11 @@ def tiny(cfg: TrainConfig) -> TrainConfig:
 
 CONFIGS: dict[str, TrainConfig] = {c.name: c for c in _NAMED}
 CONFIGS.update({tiny(c).name: tiny(c) for c in _NAMED})
+# The reference Self-Monitoring training of each synthetic benchmark, by the benchmark's name (the "`r2r` config" of
+# the targets: hidden 512, batch 64, 20,000 iterations; the base of ``room_aux --config r2r``, which swaps the room
+# head per variant). No _tiny variants: ``smna_tiny`` is that.
+CONFIGS.update({c.name: c for c in (_cfg("r2r", "smna", dataset="r2r", iterations=20000),
+                                    _cfg("small", "smna", dataset="small"))})
 CONFIG_NAMES = tuple(CONFIGS)
 
 
