@@ -161,7 +161,8 @@ def logged_train_seconds(run_dir: Path) -> float:
 
 def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = None, workdir=None, out=None,
               overrides=(), quick: bool = False, data=None, beam_width: int | None = None, progress_weight: float = 0.0,
-              threshold: float = 0.1, maps: int = 3, progress: bool = True, note: str = "") -> dict:
+              threshold: float = 0.1, maps: int = 3, progress: bool = True, note: str = "",
+              length_penalty: float = 0.0) -> dict:
     """Train the four variants, evaluate every decoder, write the report; returns the numbers (also ``<out>.json``)."""
     import jax
     import numpy as np
@@ -178,7 +179,8 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
     workdir = Path(workdir or ("runs/room_aux_quick" if quick else "runs/room_aux"))
     out = Path(out or (workdir / "results_room_aux.md" if quick else "docs/results_room_aux.md"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    options = {"greedy": {}, "beam": {"beam_width": beam_width, "progress_weight": progress_weight},
+    options = {"greedy": {}, "beam": {"beam_width": beam_width, "progress_weight": progress_weight,
+                                      "length_penalty": length_penalty},
                "progress": {"threshold": threshold}}
     data = data or T.build_data(base, progress=progress)
     print(f"room_aux: {data.summary()}")
@@ -425,7 +427,8 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
         f"- Variants: room head (two-layer MLP, 11 classes) on `ht` (action LSTM state), `img` (grounded visual "
         f"feature), `img+ht` (both).",
         f"- Decoders: greedy; beam search (width {dec['beam']['beam_width']}, progress weight "
-        f"{dec['beam']['progress_weight']}; *TL expl.* = the length the search walks, visiting every expanded "
+        f"{dec['beam']['progress_weight']}, length penalty {dec['beam'].get('length_penalty', 0.0)}; *TL expl.* = "
+        f"the length the search walks, visiting every expanded "
         f"viewpoint); progress inference (step back when the progress estimate drops by more than "
         f"{dec['progress']['threshold']}).",
         "- Cells: mean ± sample std over seeds (final iteration). Rates in %. *gain*: variant mean - baseline mean "
@@ -489,6 +492,8 @@ def parse_args(argv=None):
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides for every variant")
     p.add_argument("--beam-width", type=int, default=None, help="beam search width (default 4; --quick 2)")
     p.add_argument("--progress-weight", type=float, default=0.0, help="beam search: weight of the progress monitor")
+    p.add_argument("--length-penalty", type=float, default=0.0,
+                   help="beam search: rank finished paths by logprob / n_actions ** this (0 = summed logprob)")
     p.add_argument("--threshold", type=float, default=0.1, help="progress inference: step back on a larger drop")
     p.add_argument("--maps", type=int, default=3, help="trajectory maps to draw (default 3)")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: _tiny config, 2 seeds, 4 iterations")
@@ -509,7 +514,7 @@ def main(argv=None) -> int:
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
     return cli_status(lambda: run_study(
         args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
-        progress_weight=args.progress_weight, threshold=args.threshold, maps=args.maps, progress=not args.no_progress,
+        progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold, maps=args.maps, progress=not args.no_progress,
         note=args.note))
 
 

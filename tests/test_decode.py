@@ -92,6 +92,21 @@ def test_beam_search_scores_at_least_greedy_and_walks_graph_edges(smna):
     assert (ex["TL_explored"] >= tl - 1e-3).all() and (ex["TL_explored"] > tl + 1e-3).any()
 
 
+def test_beam_length_penalty_scores_normalised_paths(smna):
+    _, g_len, g_ex = smna["greedy"]
+    traj, traj_len, ex = smna["run"]("beam", beam_width=4, length_penalty=1.0)
+    n = traj_len.astype(np.float64)
+    # the search score of the result is its log-probability per action (progress_weight 0) ...
+    np.testing.assert_allclose(ex["score"], ex["logprob"] / n, rtol=1e-5, atol=1e-6)
+    # ... and, the greedy path being kept, at least the greedy path's per-action log-probability
+    assert (ex["score"] >= g_ex["logprob"] / g_len - 1e-4).all()
+    _assert_graph_path(smna["data"].houses, jax.device_get(smna["arrays"].episodes), traj, traj_len)
+    _, plain_len, _ = smna["run"]("beam", beam_width=4)
+    assert traj_len.mean() >= plain_len.mean()  # the penalty undoes the bias towards early STOPs
+    with pytest.raises(ValueError, match="length_penalty"):
+        decode_lib.make_decoder("beam", smna["fns"], smna["agent_cfg"], CFG.env_config(), length_penalty=-1.0)
+
+
 def test_progress_inference_with_infinite_threshold_is_greedy(smna):
     g_traj, g_len, _ = smna["greedy"]
     traj, traj_len, ex = smna["run"]("progress", threshold=math.inf)

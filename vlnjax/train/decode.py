@@ -129,7 +129,8 @@ def greedy(fns, agent_cfg, env_cfg):
 
 
 @register("beam")
-def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 0.0, keep_greedy: bool = True):
+def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 0.0, keep_greedy: bool = True,
+         length_penalty: float = 0.0):
     """Beam search over the viewpoint graph (panoramic action space), batched and jittable.
 
     Every episode keeps ``W = beam_width`` partial paths; each carries its own recurrent carry, previous-action
@@ -143,8 +144,13 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
       progress term is the one of the viewpoint it left, the last the model scored);
     * finished paths go to a pool of the W best finished (kept with their score, never pushed out by live beams).
 
+    ``length_penalty`` alpha > 0 ranks finished paths by ``logprob sum / n ** alpha + progress term`` (n = actions
+    taken, STOP included): a summed log-probability only falls with every step, so without it the search prefers
+    paths that stop early. Live beams at one step all have the same length, so their ranking is unchanged.
+
     An episode's search ends when no beam is live or no live beam can still beat the best finished path (a live
-    score can only fall, by log-probabilities, except for the progress term, bounded by ``progress_weight * 1``);
+    score can only fall, by log-probabilities, except for the progress term, bounded by ``progress_weight * 1``;
+    with a length penalty a live sum s can at best finish as s / (max_steps + 1) ** alpha);
     after that nothing of it moves. The result is the pool's best path.
 
     ``keep_greedy`` (default): the greedy path is never pruned (if the argmax expansion of the beam that holds the
@@ -165,8 +171,11 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
         raise ValueError(f"beam decoding: beam_width must be a positive int, got {beam_width!r}")
     if not isinstance(progress_weight, (int, float)) or not math.isfinite(progress_weight) or progress_weight < 0:
         raise ValueError(f"beam decoding: progress_weight must be a finite number >= 0, got {progress_weight!r}")
+    if not isinstance(length_penalty, (int, float)) or not math.isfinite(length_penalty) or length_penalty < 0:
+        raise ValueError(f"beam decoding: length_penalty must be a finite number >= 0, got {length_penalty!r}")
     W = beam_width
     lam = float(progress_weight)
+    alpha = float(length_penalty)
 
     def decode(params, tables, episodes, tokens, key):
         houses, features = tables.houses, tables.features
@@ -242,7 +251,10 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
             fin = valid & (is_stop | forced)
             fin_traj = jnp.where(is_stop[..., None], p_traj, n_traj)
             fin_len = jnp.where(is_stop, p_env.t.reshape(b, W), n_env.t.reshape(b, W)) + 1
-            all_rank = jnp.concatenate([c["pool_rank"], jnp.where(fin, sel_rank, NEG)], 1)
+            fin_rank = sel_rank  # sel_rank - sel_logp: the progress term
+            if alpha > 0:
+                fin_rank = sel_rank - sel_logp + sel_logp / fin_len.astype(jnp.float32) ** alpha
+            all_rank = jnp.concatenate([c["pool_rank"], jnp.where(fin, fin_rank, NEG)], 1)
             _, keep = jax.lax.top_k(all_rank, W)
             pool_rank = take(all_rank, keep)
             pool_logp = take(jnp.concatenate([c["pool_logp"], sel_logp], 1), keep)
@@ -257,7 +269,7 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
             last = take(ch, jnp.maximum(n_mv - 1, 0)[:, None])[:, 0]
             pos = jnp.where(n_mv > 0, last, c["pos"])
             # can a live beam still beat the best finished path?
-            bound = jnp.where(n_alive, sel_logp + lam, NEG).max(1)
+            bound = jnp.where(n_alive, sel_logp / float(t_max + 1) ** alpha + lam, NEG).max(1)
             done = c["done"] | ~n_alive.any(1) | (pool_rank.max(1) >= bound)
             new = dict(
                 env=n_env, carry=p_carry, paf=n_paf, score=jnp.where(n_alive, sel_logp, NEG), alive=n_alive,
