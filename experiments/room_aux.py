@@ -428,8 +428,8 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
         f"feature), `img+ht` (both).",
         f"- Decoders: greedy; beam search (width {dec['beam']['beam_width']}, progress weight "
         f"{dec['beam']['progress_weight']}, length penalty {dec['beam'].get('length_penalty', 0.0)}; *TL expl.* = "
-        f"the length the search walks, visiting every expanded "
-        f"viewpoint); progress inference (step back when the progress estimate drops by more than "
+        f"the length the search walks, visiting every expanded viewpoint); progress inference (step back when the "
+        f"progress estimate drops by more than "
         f"{dec['progress']['threshold']}).",
         "- Cells: mean ± sample std over seeds (final iteration). Rates in %. *gain*: variant mean - baseline mean "
         "(percentage points for rates); ↑ better, ↓ worse. OE = oracle error.",
@@ -514,8 +514,8 @@ def main(argv=None) -> int:
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
     return cli_status(lambda: run_study(
         args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
-        progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold, maps=args.maps, progress=not args.no_progress,
-        note=args.note))
+        progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold,
+        maps=args.maps, progress=not args.no_progress, note=args.note))
 
 
 if __name__ == "__main__":
