@@ -15,6 +15,8 @@ SEEDS=${SEEDS:-5}
 export DATASET=${DATASET:-r2r}
 SET=${SET:-"forcing=mixed lr=1e-3"}
 PART=${PART:-both}
+# beam search as the CPU study ran it (length penalty 0.5, progress weight 3; tuned there on val_unseen, ht, seed 0)
+RA_FLAGS=${RA_FLAGS:-"--progress-weight 3 --length-penalty 0.5"}
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.4
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 t0=$(date +%s)
@@ -57,7 +59,7 @@ echo "data built in ${build}s; $left s left; N=$N iterations x $SEEDS seeds" | t
 lim=$(( DEADLINE - build - 5 ))
 if [ "$PART" != results ]; then
 timeout "$lim" python -m experiments.room_aux --config smna --seeds "$SEEDS" --iterations "$N" \
-  --set dataset=$DATASET $SET --workdir /tmp/ra --out /tmp/ra_out/results_room_aux.md --no-progress \
+  --set dataset=$DATASET $SET --workdir /tmp/ra --out /tmp/ra_out/results_room_aux.md --no-progress $RA_FLAGS \
   > "$OUT/log_room_aux.txt" 2>&1 &
 fi
 if [ "$PART" != room_aux ]; then
