@@ -133,6 +133,8 @@ def main(argv=None):
     p.add_argument("--config", default="r2r", help="dataset config for the env suite")
     p.add_argument("--models", default=None,
                    help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="for train: config overrides for every model (e.g. scan_unroll=3); the rows' names carry them")
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     rows = []
@@ -166,7 +168,8 @@ def main(argv=None):
         unknown = sorted(set(models) - set(bench_train.MODELS))
         if unknown:
             p.error(f"--models: unknown {unknown}; choose from {', '.join(bench_train.MODELS)}")
-        rows += bench_train.run(benchlib.device_label(), gpu=gpu, models=models, sink=sink)
+        rows += bench_train.run(benchlib.device_label(), gpu=gpu, models=models, batches=args.sizes,
+                                repeats=args.repeats, sink=sink, overrides=args.set)
     if args.suite == "scaling":
         from experiments import bench_scaling
 

@@ -30,14 +30,18 @@ def _program_memory(step, *args):
         return None
 
 
-def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small", sink=None):
-    """Rows per (model, batch); ``sink(rows)`` is called after each one so an interrupted run keeps what it measured."""
+def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small", sink=None,
+        overrides=()):
+    """Rows per (model, batch); ``sink(rows)`` is called after each one so an interrupted run keeps what it measured.
+
+    ``overrides`` (``key=value`` config overrides, e.g. ``scan_unroll=3``) apply to every model; the rows are then
+    named ``train.<model>@<key=value+...>`` so they sit beside, not over, the plain rows."""
     batches = batches or ((64, 1024) if gpu else (64,))
     size = [] if gpu else ["model.hidden=128", "model.word_embed=64", "model.img_proj=128"]
     rows, data = [], None
     for name in models:
         for b in batches:
-            cfg = configs.get_config(name, [f"dataset={dataset}", f"batch_size={b}", "seeds=0", *size])
+            cfg = configs.get_config(name, [f"dataset={dataset}", f"batch_size={b}", "seeds=0", *size, *overrides])
             if data is None:
                 data = train.build_data(cfg)
             fns, agent_cfg = train.make_agent(cfg, data)
@@ -62,11 +66,12 @@ def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int 
             peak = _program_memory(step, state, tables, arrays)
             if peak:
                 notes += f", program {peak / 2**30:.2f} GiB"
-            rows.append(benchlib.row(f"train.{name}.agent_steps", device_label, b, steps_s, "agent-steps/s",
+            tag = name + ("@" + "+".join(overrides).replace(".", "_") if overrides else "")
+            rows.append(benchlib.row(f"train.{tag}.agent_steps", device_label, b, steps_s, "agent-steps/s",
                                      notes=notes, ms_per_iteration=1e3 * sec, compile_s=compile_s, peak_bytes=peak))
-            rows.append(benchlib.row(f"train.{name}.ms_per_iteration", device_label, b, 1e3 * sec, "ms/iteration",
+            rows.append(benchlib.row(f"train.{tag}.ms_per_iteration", device_label, b, 1e3 * sec, "ms/iteration",
                                      notes=notes))
             if sink is not None:
                 sink(rows)
-            print(f"{name:16s} B={b:5d} {1e3 * sec:9.1f} ms/it {steps_s / 1e3:10.1f} k agent-steps/s  compile {compile_s:.1f} s")
+            print(f"{tag:16s} B={b:5d} {1e3 * sec:9.1f} ms/it {steps_s / 1e3:10.1f} k agent-steps/s  compile {compile_s:.1f} s")
     return rows

@@ -108,6 +108,20 @@ def test_vmapped_seeds_equal_separate_runs(setup):
     assert any(not np.allclose(x, y) for x, y in zip(a, b))
 
 
+def test_scan_unroll_changes_speed_not_results(setup):
+    s = setup
+    data, tables, arrays = s["data"], s["tables"], s["arrays"]
+    cfg3 = dataclasses.replace(CFG, scan_unroll=4)  # 4 does not divide max_steps: the remainder path runs too
+    assert CFG.max_steps % 4
+    step3 = T.make_train_step(cfg3, data, s["fns"], s["agent_cfg"])
+    a = T.init_train_state(CFG, data, s["fns"], tables, arrays, s["agent_cfg"])
+    a, ha = _run(s["step"], a, tables, arrays, 3)
+    b = T.init_train_state(cfg3, data, s["fns"], tables, arrays, s["agent_cfg"])
+    b, hb = _run(step3, b, tables, arrays, 3)
+    np.testing.assert_allclose([h["loss"] for h in ha], [h["loss"] for h in hb], rtol=1e-5)
+    chex.assert_trees_all_close(a.params, b.params, rtol=1e-4, atol=1e-6)
+
+
 def test_batch_order_is_a_function_of_seed_and_iteration():
     key = jax.random.PRNGKey(4)
     f = jax.jit(T.batch_indices, static_argnums=(2, 3))

@@ -33,6 +33,8 @@ num_devices     data parallelism (``vlnjax.train.parallel``): the episode batch 
                 (0 = all visible); ``mesh_seed_axis`` of them form the mesh's "seed" axis (seeds sharded over it
                 when they divide it). Results do not depend on either (up to float rounding); both may change on
                 resume. ``batch_size`` must divide by the number of batch shards.
+scan_unroll     env steps per iteration of the rollout's ``lax.scan`` (``unroll``): a speed knob only (fewer, larger
+                kernels per step on a GPU; longer compiles); the same results up to float rounding.
 eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
                 checkpoints, and evaluates unless eval_every = 0.
 """
@@ -50,7 +52,7 @@ FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
-               "mesh_seed_axis")
+               "mesh_seed_axis", "scan_unroll")
 
 
 class ConfigError(ValueError):
@@ -104,6 +106,7 @@ class TrainConfig:
     # devices (data parallelism, vlnjax.train.parallel)
     num_devices: int = 0  # 0 = all of jax.devices()
     mesh_seed_axis: int = 1
+    scan_unroll: int = 1  # lax.scan unroll of the rollout (speed only)
 
     def __post_init__(self):
         _validate(self)
@@ -207,6 +210,7 @@ def _validate(c: TrainConfig) -> None:
     for f in ("eval_every", "log_every", "checkpoint_every", "num_devices"):
         positive(f, allow_zero=True)
     positive("mesh_seed_axis")
+    positive("scan_unroll")
     for f in ("lr", "grad_clip", "weight_action", "weight_progress", "weight_room", "rl_weight", "entropy_coef",
               "value_coef", "success_reward"):
         nonneg(f)

@@ -44,6 +44,7 @@ class RolloutConfig:
     train: bool = True  # dropout on (needs a key per step)
     success_reward: float = 3.0
     reward_shaping: str = "distance"  # "distance" | "sign"
+    unroll: int = 1  # lax.scan unroll (speed only)
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -135,7 +136,7 @@ def rollout(fns: mbase.AgentFns, params, tables, episodes, tokens, key, *, agent
         return (new_state, carry, paf), rec
 
     keys = jax.random.split(k_steps, env_cfg.max_steps)
-    (final, _, _), rec = jax.lax.scan(body, (state0, carry0, paf0), keys)
+    (final, _, _), rec = jax.lax.scan(body, (state0, carry0, paf0), keys, unroll=cfg.unroll)
     nodes = rec.pop("node")
     traj = jnp.concatenate([state0.node[None], nodes], 0).T
     traj_len = final.t - final.stopped.astype(jnp.int32) + 1

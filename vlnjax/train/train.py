@@ -185,7 +185,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
     tx = make_optimizer(cfg)
-    common = dict(success_reward=cfg.success_reward, reward_shaping=cfg.reward_shaping, train=True)
+    common = dict(success_reward=cfg.success_reward, reward_shaping=cfg.reward_shaping, train=True,
+                  unroll=cfg.scan_unroll)
     il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, **common)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", **common)
 
