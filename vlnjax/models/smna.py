@@ -26,6 +26,7 @@ from vlnjax.models.base import _CAND, Agent, AgentConfig, Ctx, Obs, StepOut
 class SMNAConfig(AgentConfig):
     attention: str = "general"  # the paper's grounding is bilinear: (W h)^T x
     progress_monitor: bool = True
+    text_pe: bool = True  # add the sinusoidal positional encoding to the word states before textual grounding
 
     def __post_init__(self):
         super().__post_init__()
@@ -55,7 +56,9 @@ class SMNA(Agent):
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
-        pe_words = words + layers.positional_encoding(words.shape[1], words.shape[2], words.dtype)[None]
+        pe_words = words
+        if self.cfg.text_pe:
+            pe_words = words + layers.positional_encoding(words.shape[1], words.shape[2], words.dtype)[None]
         keys = self.txt_attn.project_keys(pe_words)
         return Ctx(words, mask, keys), self.initial_lstm_carry(summary)
 

@@ -1,0 +1,144 @@
+"""Profile one training iteration: wall time per batch size and, with ``--trace``, where the device time goes.
+
+    python -m experiments.profile_train --config smna_room_ht --batches 64 1024 --trace /tmp/prof [--set k=v ...]
+
+For each batch: compile time, median ms per iteration and agent-steps/s of the jitted train step
+(``train.make_train_step``, the program training runs). With ``--trace DIR`` the last batch is traced with
+``jax.profiler`` (a Perfetto trace) and summarised from it: device kernels per iteration, device-busy time against
+wall time (the gap is launch latency and host work), and the kernels that take the most time, grouped by name.
+Variants that need a fresh process (``XLA_FLAGS``, ``JAX_DEFAULT_MATMUL_PRECISION``) are separate invocations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import gzip
+import json
+import os
+import re
+import time
+from collections import defaultdict
+
+import jax
+import numpy as np
+
+from vlnjax.train import configs, train
+
+
+def _kernel_summary(trace_dir: str, iterations: int, wall_ms: float, top: int = 25) -> str:
+    files = glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)
+    if not files:
+        return f"no perfetto trace under {trace_dir}"
+    with gzip.open(max(files, key=os.path.getmtime), "rt") as f:
+        tr = json.load(f)
+    events = tr["traceEvents"] if isinstance(tr, dict) else tr
+    pname = {}
+    for e in events:
+        if e.get("ph") == "M" and e.get("name") == "process_name":
+            pname[e["pid"]] = e.get("args", {}).get("name", "")
+    tname = {}
+    for e in events:
+        if e.get("ph") == "M" and e.get("name") == "thread_name":
+            tname[(e["pid"], e.get("tid"))] = e.get("args", {}).get("name", "")
+    dev = {p for p, n in pname.items() if "/device:" in n}
+    # kernels sit on "Stream" threads; the "XLA Ops" / "XLA Modules" lines repeat them as annotations
+    streams = {k for k, n in tname.items() if k[0] in dev and "stream" in n.lower()}
+    by_name, total, count = defaultdict(lambda: [0.0, 0]), 0.0, 0
+    spans = []
+    for e in events:
+        if e.get("ph") != "X" or e.get("pid") not in dev:
+            continue
+        if streams and (e["pid"], e.get("tid")) not in streams:
+            continue
+        d = float(e.get("dur", 0.0))
+        name = re.sub(r"[._]\d+$", "", str(e.get("name", "?")))
+        by_name[name][0] += d
+        by_name[name][1] += 1
+        total += d
+        count += 1
+        spans.append((float(e["ts"]), float(e["ts"]) + d))
+    busy = 0.0
+    if spans:  # union of kernel intervals (streams may overlap)
+        spans.sort()
+        s0, e0 = spans[0]
+        for s, e in spans[1:]:
+            if s > e0:
+                busy += e0 - s0
+                s0, e0 = s, e
+            else:
+                e0 = max(e0, e)
+        busy += e0 - s0
+    lines = [f"device processes: {sorted(pname[p] for p in dev)}; threads: "
+             f"{sorted(set(n for k, n in tname.items() if k[0] in dev))[:12]}",
+             f"kernels per iteration: {count / iterations:.0f}; kernel time per iteration {total / iterations / 1e3:.2f} ms;"
+             f" device busy (union) {busy / iterations / 1e3:.2f} ms of {wall_ms:.2f} ms wall "
+             f"({100 * busy / iterations / 1e3 / wall_ms:.0f}%); mean kernel {total / max(count, 1):.1f} us",
+             f"{'kernel (grouped)':70s} {'ms/it':>8s} {'calls/it':>9s} {'share':>6s}"]
+    for name, (d, n) in sorted(by_name.items(), key=lambda kv: -kv[1][0])[:top]:
+        lines.append(f"{name[:70]:70s} {d / iterations / 1e3:8.3f} {n / iterations:9.1f} {100 * d / max(total, 1):5.1f}%")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default="smna_room_ht")
+    ap.add_argument("--batches", type=int, nargs="+", default=[64, 1024])
+    ap.add_argument("--seeds", type=int, default=1, help="vmapped seeds in the program (batch is per seed)")
+    ap.add_argument("--set", nargs="*", default=[], help="key=value config overrides")
+    ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--trace", default="", help="trace the last batch into this folder and summarise it")
+    ap.add_argument("--tag", default="", help="label printed on every row (e.g. the XLA flags of this process)")
+    ap.add_argument("--json-out", default="")
+    a = ap.parse_args(argv)
+    rows, data = [], None
+    tag = a.tag or "plain"
+    for b in a.batches:
+        seeds = ",".join(str(s) for s in range(a.seeds))
+        cfg = configs.get_config(a.config, [f"batch_size={b}", f"seeds={seeds}", *a.set])
+        if data is None:
+            t0 = time.perf_counter()
+            data = train.build_data(cfg)
+            print(f"data {data.name} built in {time.perf_counter() - t0:.1f} s", flush=True)
+        fns, agent_cfg = train.make_agent(cfg, data)
+        tables, arrays = data.tables(False), data.arrays(cfg.train_split, False)
+        state = train.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
+        step = train.make_train_step(cfg, data, fns, agent_cfg)
+        t0 = time.perf_counter()
+        state, m = step(state, tables, arrays)
+        jax.block_until_ready(m)
+        compile_s = time.perf_counter() - t0
+        for _ in range(2):
+            state, m = step(state, tables, arrays)
+        jax.block_until_ready(m)
+        times = []
+        for _ in range(a.repeats):
+            t0 = time.perf_counter()
+            state, m = step(state, tables, arrays)
+            jax.block_until_ready(m)
+            times.append(time.perf_counter() - t0)
+        ms = 1e3 * float(np.median(times))
+        steps_s = a.seeds * b * cfg.max_steps / (ms / 1e3)
+        row = dict(tag=tag, config=a.config, set=a.set, batch=b, seeds=a.seeds, ms_per_iteration=ms,
+                   agent_steps_per_s=steps_s, compile_s=compile_s, hidden=agent_cfg.hidden, device=str(jax.devices()[0]))
+        rows.append(row)
+        print(f"[{tag}] {a.config} B={b} x S={a.seeds}: {ms:8.2f} ms/it  {steps_s / 1e3:9.1f} k agent-steps/s  "
+              f"compile {compile_s:.1f} s", flush=True)
+        if a.trace and b == a.batches[-1]:
+            n = 5
+            with jax.profiler.trace(a.trace, create_perfetto_trace=True):
+                for _ in range(n):
+                    state, m = step(state, tables, arrays)
+                jax.block_until_ready(m)
+            try:
+                print(_kernel_summary(a.trace, n, ms), flush=True)
+            except Exception as e:  # noqa: BLE001 -- a summary failure must not lose the timing rows
+                print(f"trace summary failed: {type(e).__name__}: {e}")
+    if a.json_out:
+        with open(a.json_out, "a") as f:
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+
+
+if __name__ == "__main__":
+    main()
