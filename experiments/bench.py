@@ -9,7 +9,6 @@ same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import jax
@@ -17,9 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import benchlib
-from vlnjax.env import dataset, nav
-from vlnjax.env.numpy_env import NumpyNavEnv
-
+from tests.reference.numpy_env import NumpyNavEnv
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.world import dataset
 
 # ----------------------------------------------------------------------------- env
 

@@ -19,9 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import benchlib
-from vlnjax.env import house as house_lib
-from vlnjax.env import render as R
-from vlnjax.env import render_ref
+from tests.reference import render_ref
+from vlnjax.env.perception import render as R
+from vlnjax.env.world import house as house_lib
 
 NUM_HOUSES = 8
 

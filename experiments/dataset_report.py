@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env import dataset, speaker
-from vlnjax.env import tokenizer as tok_lib
-from vlnjax.env.language import encode_nested
+from vlnjax.env.language import speaker
+from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.language.lexicon import encode_nested
+from vlnjax.env.world import dataset
 
 R2R_REFERENCE = "R2R (Anderson et al. 2018): vocabulary ~3.1k words, mean 29 words per instruction, 3 per path"
 

@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from vlnjax.env import r2r
+from vlnjax.report import tables as tables_lib
 from vlnjax.train import decode as decode_lib
 
 
@@ -80,13 +81,13 @@ def evaluate(args) -> int:
         per_split.update(scored)
         print(f"  {split}: wrote {out} ({data.split(split).size} trajectories; {report['scored'][split]} scored)")
     print()
-    print(r2r.markdown_table(per_split))
+    print(tables_lib.markdown_table(per_split))
     for split, d in per_split.items():
         extra = {k: v for k, v in d.items() if k in ("TL_explored", "backtracks", "room_acc", "logprob", "score")}
         if extra:
             print(f"  {split}: " + ", ".join(f"{k} {v:.4g}" for k, v in extra.items()))
     if args.metrics_out:
-        r2r.write_metrics_json(args.metrics_out, per_split)
+        tables_lib.write_metrics_json(args.metrics_out, per_split)
         print(f"\nwrote {args.metrics_out}")
     return 0
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vlnjax.env import dataset, r2r
+from vlnjax.env import r2r
+from vlnjax.env.world import dataset
 
 
 def export(ds: dataset.Dataset, out: Path, with_features: bool = True) -> dict:

@@ -20,8 +20,10 @@ import jax
 import jax.numpy as jnp
 
 from vlnjax.agents import baselines
-from vlnjax.env import dataset, r2r
-from vlnjax.train import configs, plots, train
+from vlnjax.env.world import dataset
+from vlnjax.report import plots
+from vlnjax.report import tables as tables_lib
+from vlnjax.train import configs, train
 
 
 def main(argv=None):
@@ -63,7 +65,7 @@ def main(argv=None):
         png = plots.training_curves([out / "smna_room_ht"], out / "training_curves.png", ["SMNA+room(ht)"],
                                     title=f"SMNA + room head on {args.config}")
         print(f"trained {iters} iterations in {time.time() - t1:.0f} s; curves: {png}")
-    table = r2r.markdown_table(rows)
+    table = tables_lib.markdown_table(rows)
     print("## Results\n")
     print(table)
     out.mkdir(parents=True, exist_ok=True)

@@ -20,6 +20,7 @@ import argparse
 import sys
 
 from vlnjax.env import r2r
+from vlnjax.report import tables as tables_lib
 
 
 def parse_args(argv=None):
@@ -60,9 +61,9 @@ def evaluate(args) -> int:
         ex = report["extra"]
         print(f"  ignored {len(ex)} instr_id(s) in no task file: {', '.join(ex[:10])}{' ...' if len(ex) > 10 else ''}")
     print()
-    print(r2r.markdown_table(per_split))
+    print(tables_lib.markdown_table(per_split))
     if args.out:
-        r2r.write_metrics_json(args.out, per_split)
+        tables_lib.write_metrics_json(args.out, per_split)
         print(f"\nwrote {args.out}")
     return 0
 

@@ -118,7 +118,7 @@ def mention_flags(data, split: str) -> dict:
     of the goal viewpoint's room)."""
     import numpy as np
 
-    from vlnjax.env import speaker
+    from vlnjax.env.language import speaker
 
     s = data.split(split)
     ann = speaker.annotate(s.tasks.instructions, data.houses, s.tasks.episodes)
@@ -337,7 +337,7 @@ def choose_episodes(base_sr, room_sr, base_traj, room_traj, houses, k: int) -> l
 def draw_maps(data, results, numbers, stem: Path, k: int) -> list[dict]:
     import numpy as np
 
-    from vlnjax.env import maps as maps_lib
+    from vlnjax.report import maps as maps_lib
 
     if k <= 0:
         return []
@@ -424,8 +424,8 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
         f"- Model: SMNA (`{meta['config']}`, {meta['model'] or 'reference sizes'}), trained {meta['iterations']} "
         f"iterations, batch {meta['batch_size']}, {meta['forcing']} forcing, loss weights {meta['weights']} "
         f"(the room term only for the room-head variants). Seeds {meta['seeds']}, trained together (vmapped).",
-        f"- Variants: room head (two-layer MLP, 11 classes) on `ht` (action LSTM state), `img` (grounded visual "
-        f"feature), `img+ht` (both).",
+        "- Variants: room head (two-layer MLP, 11 classes) on `ht` (action LSTM state), `img` (grounded visual "
+        "feature), `img+ht` (both).",
         f"- Decoders: greedy; beam search (width {dec['beam']['beam_width']}, progress weight "
         f"{dec['beam']['progress_weight']}, length penalty {dec['beam'].get('length_penalty', 0.0)}; *TL expl.* = "
         f"the length the search walks, visiting every expanded viewpoint); progress inference (step back when the "

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from vlnjax.env import r2r
+from vlnjax.report import tables as tables_lib
 from vlnjax.train import configs
 
 
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
         return 0
     if out["final_eval"]:
         print()
-        print(r2r.markdown_table({s: r.mean for s, r in out["final_eval"].items()}))
+        print(tables_lib.markdown_table({s: r.mean for s, r in out["final_eval"].items()}))
         print(f"\nbest {train.BEST_SPLIT} SPL {out['best_spl']:.4f}; wrote {workdir}")
     return 0
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vlnjax.env import graph, types
+from vlnjax.env.world import graph, types
 
 
 def make_graph_houses(graphs, max_nodes: int | None = None, max_nbrs: int | None = None) -> types.Houses:

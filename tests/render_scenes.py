@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env import house as house_lib
+from vlnjax.env.world import house as house_lib
 
 SIZES = house_lib.PadSizes(rooms=3, walls=16, doors=2, objects=4, viewpoints=2, neighbours=1)
 

@@ -15,12 +15,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 import trainlib
 from conftest import make_graph_houses
+
 from vlnjax.env import metrics as metrics_lib
-from vlnjax.env import nav
-from vlnjax.env.types import Episodes, to_device
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.world.types import Episodes, to_device
 from vlnjax.models import base as mbase
 from vlnjax.train import configs
 from vlnjax.train import data as data_lib

@@ -3,7 +3,8 @@
 import numpy as np
 
 from experiments import export_r2r, quickstart
-from vlnjax.env import dataset, r2r
+from vlnjax.env import r2r
+from vlnjax.env.world import dataset
 
 
 def test_quickstart_tiny(tmp_path, capsys):

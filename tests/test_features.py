@@ -11,13 +11,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from render_scenes import scene, scene_stack
+
+from tests.reference import render_ref
 from vlnjax.env import constants as C
-from vlnjax.env import features as F
-from vlnjax.env import house as house_lib
-from vlnjax.env import render as R
-from vlnjax.env import render_ref
+from vlnjax.env.perception import features as F
+from vlnjax.env.perception import render as R
+from vlnjax.env.world import house as house_lib
 
 CFG = F.FeatureConfig(dim=64, resolution=8, hidden=64, chunk=16)
 QUIET = dataclasses.replace(CFG, noise=0.0, house_noise=0.0)

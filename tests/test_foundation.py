@@ -5,7 +5,7 @@ import heapq
 import numpy as np
 import pytest
 
-from vlnjax.env import dataset, graph, house
+from vlnjax.env.world import dataset, graph, house
 
 
 def dijkstra(nbr, mask, elen, src):

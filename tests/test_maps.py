@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vlnjax.env import house as house_lib
-from vlnjax.env import maps
+from vlnjax.env.world import house as house_lib
+from vlnjax.report import maps
 
 
 def test_top_down_map_writes_png(tmp_path):

@@ -9,12 +9,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import make_graph_houses
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import make_graph_houses
-from vlnjax.env import graph, metrics, types
+from vlnjax.env import metrics
 from vlnjax.env.constants import SUCCESS_RADIUS
+from vlnjax.env.world import graph, types
 
 NAMES = metrics.METRIC_NAMES
 

@@ -10,10 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import make_graph_houses
+
 from vlnjax import models as M
-from vlnjax.env import nav, types
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.world import types
 from vlnjax.models import layers
 
 # XLA:CPU compile time dominates these tests; these options cut it ~3x here (every comparison below is

@@ -9,7 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vlnjax.env import dataset, nav
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.world import dataset
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +144,7 @@ def test_bad_config():
 
 
 def test_matches_the_numpy_reference_environment(data):
-    from vlnjax.env.numpy_env import NumpyNavEnv
+    from tests.reference.numpy_env import NumpyNavEnv
 
     houses, ep, ds = data
     cfg = nav.EnvConfig(max_steps=8)

@@ -18,8 +18,8 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-
 import trainlib
+
 from vlnjax.train import configs, parallel
 from vlnjax.train import train as T
 

@@ -16,12 +16,14 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-
 from conftest import make_graph_houses
+
 from experiments import r2r_check, r2r_eval
-from vlnjax.env import graph, metrics, r2r
+from vlnjax.env import metrics, r2r
 from vlnjax.env.r2r import R2RFormatError
-from vlnjax.env.types import Episodes
+from vlnjax.env.world import graph
+from vlnjax.env.world.types import Episodes
+from vlnjax.report import tables as tables_lib
 
 SCANS = ["scanA", "scanB", "scanC"]
 SIZES = [13, 18, 9]
@@ -469,7 +471,7 @@ def test_score_matches_episode_metrics(data):
 
 
 def test_markdown_table():
-    s = r2r.markdown_table({"val_seen": {"TL": 10.0, "NE": 1.5, "SR": 0.5, "SPL": 0.25, "episodes": 4},
+    s = tables_lib.markdown_table({"val_seen": {"TL": 10.0, "NE": 1.5, "SR": 0.5, "SPL": 0.25, "episodes": 4},
                             "test": {"TL": float("nan"), "NE": float("nan"), "SR": float("nan"), "SPL": float("nan"), "episodes": 0}})
     lines = s.splitlines()
     assert lines[0].startswith("| split | episodes | TL (m) | NE (m) | SR (%) | SPL (%)")

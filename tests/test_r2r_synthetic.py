@@ -9,7 +9,8 @@ import pytest
 
 from experiments import r2r_check, r2r_eval
 from vlnjax.agents import baselines
-from vlnjax.env import dataset, r2r
+from vlnjax.env import r2r
+from vlnjax.env.world import dataset
 
 
 @pytest.fixture(scope="module")

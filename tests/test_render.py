@@ -13,12 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from render_scenes import scene, scene_stack
+
+from tests.reference import render_ref
 from vlnjax.env import constants as C
-from vlnjax.env import house as house_lib
-from vlnjax.env import render as R
-from vlnjax.env import render_ref
+from vlnjax.env.perception import render as R
+from vlnjax.env.world import house as house_lib
 
 BATCH = 16
 CFG = R.RenderConfig(height=9, width=9)  # odd: the centre pixel looks along the optical axis (method "auto")

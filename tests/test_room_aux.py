@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 import pytest
-
 import trainlib
+
 from experiments import room_aux
 from vlnjax.train import configs
 

@@ -7,11 +7,12 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import make_graph_houses
+
 from vlnjax.env import constants as C
-from vlnjax.env import dataset, speaker
-from vlnjax.env.types import Episodes
+from vlnjax.env.language import speaker
+from vlnjax.env.world import dataset
+from vlnjax.env.world.types import Episodes
 
 CFG = speaker.SpeakerConfig()
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 import pytest
-
 import trainlib
+
 from experiments import sweep
 
 

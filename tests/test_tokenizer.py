@@ -6,10 +6,11 @@ import json
 
 import numpy as np
 import pytest
-
-from vlnjax.env import language, speaker
-from vlnjax.env import tokenizer as T
 from test_speaker import build_tiny
+
+from vlnjax.env.language import lexicon as language
+from vlnjax.env.language import speaker
+from vlnjax.env.language import tokenizer as T
 
 TRAIN = ["Walk past the red chair, then turn left.", "Exit the bedroom and stop by the blue sofa."]
 

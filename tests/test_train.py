@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 import trainlib
+
 from vlnjax.env import metrics as metrics_lib
 from vlnjax.env import r2r
 from vlnjax.train import checkpoint as ckpt_lib

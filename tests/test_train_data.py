@@ -6,10 +6,10 @@ import chex
 import jax
 import numpy as np
 import pytest
-
 import trainlib
+
 from vlnjax.env import r2r
-from vlnjax.env import tokenizer as tok_lib
+from vlnjax.env.language import tokenizer as tok_lib
 from vlnjax.train import configs
 from vlnjax.train import data as data_lib
 from vlnjax.train import train as T

@@ -7,8 +7,8 @@ import chex
 import jax
 import numpy as np
 import pytest
-
 import trainlib
+
 from vlnjax.train import configs
 from vlnjax.train import train as T
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import metrics, nav
-from vlnjax.env.types import Episodes, Houses
+from vlnjax.env import metrics
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.world.types import Episodes, Houses
 
 LOWLEVEL = nav.EnvConfig(action_space="lowlevel", max_steps=30)
 PANORAMIC = nav.EnvConfig(action_space="panoramic", max_steps=15)

@@ -23,7 +23,13 @@ from vlnjax.models.base import (
     param_count,
 )
 from vlnjax.models.cma import CMA, CMAConfig
-from vlnjax.models.layers import NEG_INF, Attention, ConvEncoder, InstructionEncoder, RoomHead
+from vlnjax.models.layers import (
+    NEG_INF,
+    Attention,
+    ConvEncoder,
+    InstructionEncoder,
+    RoomHead,
+)
 from vlnjax.models.registry import MODEL_NAMES, MODELS, make_model, model_config
 from vlnjax.models.seq2seq import Follower, FollowerConfig, Seq2Seq, Seq2SeqConfig
 from vlnjax.models.smna import SMNA, SMNAConfig

@@ -322,7 +322,7 @@ def observe(houses, features, state, cfg: AgentConfig, pano_depth=None) -> Obs:
     ``features`` is the per-viewpoint table [H, V, 36, F]. ``pano_depth`` optional [H, V, 36, Fd].
     Pixels mode needs a renderer: build ``Obs(cand_pixels=..., ...)`` yourself.
     """
-    from vlnjax.env import nav
+    from vlnjax.env.graph_nav import nav
 
     if cfg.obs_mode != "features":
         raise ValueError(f"observe() builds features-mode observations; cfg.obs_mode is {cfg.obs_mode!r}")

@@ -138,7 +138,7 @@ class TrainConfig:
         return self.agent_config().action_space
 
     def env_config(self):
-        from vlnjax.env import nav
+        from vlnjax.env.graph_nav import nav
 
         return nav.EnvConfig(action_space=self.action_space, max_steps=self.max_steps)
 
@@ -236,7 +236,7 @@ def _validate(c: TrainConfig) -> None:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
     else:
-        from vlnjax.env import dataset as dataset_lib
+        from vlnjax.env.world import dataset as dataset_lib
 
         if c.dataset not in dataset_lib.CONFIGS:
             raise ConfigError(f"TrainConfig.dataset={c.dataset!r} is not a synthetic dataset config "

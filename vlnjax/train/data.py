@@ -37,8 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import r2r
-from vlnjax.env import tokenizer as tok_lib
-from vlnjax.env.types import Episodes, Houses, to_numpy
+from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
 FEATURE_MODES = ("auto", "none", "random")
 RANDOM_FEATURE_DIM = 512
@@ -217,7 +217,9 @@ def _synthetic_features(ds, mode):
             f"dataset {ds.config.name!r} has no view features and vlnjax.env.features is not available: "
             "training without visual features (candidates carry only angle features)", stacklevel=3)
         return None
-    from vlnjax.env import features as feat_lib  # the perception module (view features)
+    from vlnjax.env.perception import (
+        features as feat_lib,  # the perception module (view features)
+    )
 
     fcfg = feat_lib.FeatureConfig(dim=getattr(ds.config, "feature_dim", RANDOM_FEATURE_DIM), seed=ds.config.seed)
     feats = np.asarray(feat_lib.compute_features(ds.houses, fcfg, progress=False), np.float16)
@@ -232,7 +234,7 @@ def build_dataset(name: str, features: str = "auto", progress: bool = False, **o
     """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
     computed by the dataset (``with_features``, so it is cached with it) when the perception module exists;
     otherwise it is not computed at all."""
-    from vlnjax.env import dataset as dataset_lib
+    from vlnjax.env.world import dataset as dataset_lib
 
     cfg = dataset_lib.get_config(name, **overrides)
     if hasattr(cfg, "with_features") and "with_features" not in overrides:
@@ -254,7 +256,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
     if all(getattr(ds, f, None) is not None for f in ("instructions", "vocab", "tokens")):
         instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
     else:
-        from vlnjax.env import language, speaker
+        from vlnjax.env.language import lexicon as language
+        from vlnjax.env.language import speaker
 
         lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
         instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens

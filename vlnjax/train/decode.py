@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import nav
+from vlnjax.env.graph_nav import nav
 from vlnjax.models import base as mbase
 from vlnjax.train import losses
 from vlnjax.train import rollout as rollout_lib

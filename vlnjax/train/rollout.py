@@ -29,8 +29,8 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import nav
 from vlnjax.env.constants import SUCCESS_RADIUS
+from vlnjax.env.graph_nav import nav
 from vlnjax.models import base as mbase
 
 MODES = ("teacher", "student", "argmax", "mixed")

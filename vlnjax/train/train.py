@@ -41,16 +41,16 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vlnjax.env import nav, r2r
+from vlnjax.env.graph_nav import nav
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
+from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
-from vlnjax.train import losses
-from vlnjax.train import parallel
+from vlnjax.train import losses, parallel
 from vlnjax.train import rollout as rollout_lib
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
@@ -368,7 +368,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         if cfg_file.exists():
             configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
         if (workdir / "vocab.json").exists():
-            from vlnjax.env import tokenizer
+            from vlnjax.env.language import tokenizer
 
             saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
     data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
@@ -453,7 +453,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 if spl > best_spl:
                     best_spl = spl
                     ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
-                                            "metrics": r2r.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                                            "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
@@ -464,7 +464,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         ck.close()
     if final_eval is not None and not interrupted:
         ckpt_lib.write_json(workdir / "final_metrics.json",
-                            r2r.metrics_json({k: v.mean for k, v in final_eval.items()}))
+                            tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
     return {"state": state, "final_eval": final_eval, "best_spl": best_spl, "iterations": it,
             "interrupted": interrupted, "workdir": workdir, "history": history, "data": data}
 
@@ -476,7 +476,7 @@ def load_run(path, data: data_lib.NavData | None = None):
     Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
     saved vocabulary (so token ids match the model).
     """
-    from vlnjax.env import tokenizer
+    from vlnjax.env.language import tokenizer
 
     workdir, kind, step = ckpt_lib.locate(path)
     cfg = configs_lib.load_config_json(workdir / "config.json")

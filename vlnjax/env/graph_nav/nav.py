@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from vlnjax.env import constants as C
-from vlnjax.env.types import Episodes, Houses
+from vlnjax.env.world.types import Episodes, Houses
 
 STOP, FORWARD, LEFT, RIGHT, UP, DOWN = range(6)
 NUM_LOWLEVEL_ACTIONS = 6

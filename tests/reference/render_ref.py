@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env import render as R
+from vlnjax.env.perception import render as R
 
 
 def _house_np(house):

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vlnjax.env import house as house_lib
-from vlnjax.env import speaker as speaker_lib
-from vlnjax.env import tokenizer as tok_lib
-from vlnjax.env.types import Episodes, Houses
+from vlnjax.env.language import speaker as speaker_lib
+from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.world import house as house_lib
+from vlnjax.env.world.types import Episodes, Houses
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
 CACHE_VERSION = "2"  # bump when generation changes so stale caches are not reused
@@ -197,7 +197,7 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
     splits["test"] = sample_episodes(houses, np.nonzero(owner == "test")[0], cfg.test_episodes, rng, cfg, first_path_id=pid)
     ds = Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
     if cfg.with_language:
-        from vlnjax.env import language
+        from vlnjax.env.language import lexicon as language
 
         lang = language.attach_language(ds, cfg.speaker)
         ds.instructions, ds.tokens, ds.lengths, ds.vocab = lang.instructions, lang.tokens, lang.lengths, lang.vocab
@@ -207,7 +207,7 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
 
 def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
-    from vlnjax.env import features as feat_lib
+    from vlnjax.env.perception import features as feat_lib
 
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)

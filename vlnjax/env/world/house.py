@@ -16,8 +16,8 @@ import dataclasses
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env import graph
-from vlnjax.env.types import Houses
+from vlnjax.env.world import graph
+from vlnjax.env.world.types import Houses
 
 WALL_HALF = 0.05  # half wall thickness: each room's faces are inset by this much
 DOOR_WIDTH = 1.0

@@ -31,8 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env import render as R
-from vlnjax.env.types import Houses
+from vlnjax.env.perception import render as R
+from vlnjax.env.world.types import Houses
 
 DEPTH_EDGES = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)  # metres; 9 bins
 DEPTH_CLIP = 10.0

@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from vlnjax.env import speaker as speaker_lib
-from vlnjax.env import tokenizer as tok_lib
+from vlnjax.env.language import speaker as speaker_lib
+from vlnjax.env.language import tokenizer as tok_lib
 
 
 @dataclasses.dataclass

@@ -550,7 +550,7 @@ def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: 
         return v.pick((f"{verb}{lm}", f"{verb} forward{lm}", f"{verb} straight{lm}"))
     if seg.length < 3.0:
         return v.pick((f"{verb} forward", f"{verb} a few steps forward", f"{verb} ahead a few steps", f"{verb} straight"))
-    return v.pick((f"{verb} forward", f"{verb} straight ahead", f"{verb} straight", f"{verb} ahead", f"continue forward"))
+    return v.pick((f"{verb} forward", f"{verb} straight ahead", f"{verb} straight", f"{verb} ahead", "continue forward"))
 
 
 def _stop_clause(v: _Voice, path: _Path) -> tuple[str, bool]:

@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env.types import Houses
+from vlnjax.env.world.types import Houses
 
 # Surface kinds (per-pixel ``View.kind``).
 SKY, WALL, FLOOR, CEILING, OBJECT = range(5)

@@ -1,0 +1,65 @@
+"""Shared pieces of the R2R file readers: the error type, message helpers, JSON loading, split names."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any, Sequence
+
+import jax
+import numpy as np
+
+from vlnjax.env.world.types import Episodes
+
+_MAX_LISTED = 10  # how many offending items an error message lists
+
+
+class R2RFormatError(ValueError):
+    """Bad R2R input: the message names the file, the entry, the field and the value."""
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _short(value: Any, n: int = 80) -> str:
+    s = repr(value)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _listing(items: Sequence[Any], n: int = _MAX_LISTED) -> str:
+    shown = ", ".join(str(x) for x in items[:n])
+    more = f" ... and {len(items) - n} more" if len(items) > n else ""
+    return shown + more
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _load_json(path: str | os.PathLike, what: str) -> Any:
+    path = Path(path)
+    if not path.exists():
+        raise R2RFormatError(f"{path}: {what} does not exist")
+    if path.is_dir():
+        raise R2RFormatError(f"{path}: expected a {what}, found a folder")
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except json.JSONDecodeError as e:
+        raise R2RFormatError(f"{path}: malformed JSON ({what}): {e.msg} at line {e.lineno} column {e.colno}") from None
+    except UnicodeDecodeError as e:
+        raise R2RFormatError(f"{path}: {what} is not UTF-8 text ({e})") from None
+
+
+def split_name(path: str | os.PathLike) -> str:
+    """``R2R_val_seen.json`` -> ``val_seen``; any other file name -> its stem."""
+    stem = Path(path).stem
+    m = re.fullmatch(r"R2R_(.+)", stem)
+    return m.group(1) if m else stem
+
+
+def _take(eps: Episodes, rows: np.ndarray) -> Episodes:
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], eps)

@@ -1,0 +1,61 @@
+"""Markdown and JSON presentation of per-split metrics (the tables every CLI and report prints)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+
+def markdown_table(per_split: Mapping[str, Mapping[str, float]], digits: int = 2) -> str:
+    """A Markdown table of per-split metrics; rates (SR OSR SPL nDTW SDTW CLS) shown in percent."""
+    cols = [
+        ("episodes", "episodes", False),
+        ("TL", "TL (m)", False),
+        ("NE", "NE (m)", False),
+        ("oracle_error", "oracle err (m)", False),
+        ("SR", "SR (%)", True),
+        ("OSR", "OSR (%)", True),
+        ("SPL", "SPL (%)", True),
+        ("nDTW", "nDTW (%)", True),
+        ("SDTW", "SDTW (%)", True),
+        ("CLS", "CLS (%)", True),
+        ("steps", "steps", False),
+    ]
+    present = [c for c in cols if any(c[0] in d for d in per_split.values())]
+    lines = ["| split | " + " | ".join(c[1] for c in present) + " |", "|---|" + "---:|" * len(present)]
+    for split, d in per_split.items():
+        cells = []
+        for key, _, rate in present:
+            v = d.get(key, float("nan"))
+            if key == "episodes":
+                cells.append(str(int(v)))
+            elif v is None or not math.isfinite(float(v)):
+                cells.append("-")
+            else:
+                cells.append(f"{100 * v:.{max(digits - 1, 1)}f}" if rate else f"{v:.{digits}f}")
+        lines.append(f"| {split} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def metrics_json(per_split: Mapping[str, Mapping[str, float]]) -> dict:
+    """JSON-safe copy (NaN -> null, ints kept)."""
+
+    def clean(v):
+        if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            return int(v)
+        v = float(v)
+        return v if math.isfinite(v) else None
+
+    return {s: {k: clean(v) for k, v in d.items()} for s, d in per_split.items()}
+
+
+def write_metrics_json(path: str | os.PathLike, per_split: Mapping[str, Mapping[str, float]]) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(metrics_json(per_split), f, indent=2)
+        f.write("\n")
