@@ -9,6 +9,7 @@ same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -17,35 +18,45 @@ import numpy as np
 
 from experiments import benchlib
 from tests.reference.numpy_env import NumpyNavEnv
-from vlnjax.env.graph_nav import nav
+from vlnjax.env import api
+from vlnjax.env import constants as C
+from vlnjax.env import rollout as rollout_lib
+from vlnjax.env.api import CANDIDATE_FIELDS
+from vlnjax.env.graph_nav import GraphNavEnv
+from vlnjax.env.rollout import RolloutConfig
 from vlnjax.env.world import dataset
 
 # ----------------------------------------------------------------------------- env
 
 
-def _random_walk(houses, cfg, features=None):
+@dataclasses.dataclass(frozen=True)
+class _RandomWalk:
     """A policy that never stops, so every one of B x T steps is a real transition.
 
-    Without features it draws a uniform valid neighbour; with features it scores the gathered
-    candidate features with a fixed linear head plus Gumbel noise (so the gather cannot be elided).
-    """
-    k = houses.max_neighbours
+    ``scored=False``: a uniform valid neighbour; ``scored=True``: the candidate features (``obs.cand_feat``) scored by
+    a fixed linear head (``params``) plus Gumbel noise, so the gather cannot be elided."""
 
-    def policy(w, st, key):
-        mask = houses.nbr_mask[st.house, st.node]
-        if features is None:
+    scored: bool = False
+    privileged = False
+
+    def init(self, params, key, instruction, obs):
+        return None, ()
+
+    def act(self, w, context, carry, obs, key):
+        mask = obs.cand_mask if self.scored else obs.action_mask[:, :-1]
+        k = mask.shape[-1]
+        if not self.scored:
             # counter-based bits are far cheaper than categorical sampling at 1e9 draws/s
-            u = jax.random.randint(key, st.node.shape, 0, 1 << 30)
-            deg = mask.sum(-1)
-            a = u % jnp.maximum(deg, 1)  # neighbours are packed first in the padded slots
+            u = jax.random.randint(key, obs.node.shape, 0, 1 << 30)
+            a = u % jnp.maximum(mask.sum(-1), 1)  # neighbours are packed first in the padded slots
         else:
-            f, _, _ = nav.candidates(houses, features, st)
-            logits = jnp.einsum("bkf,f->bk", f, w, preferred_element_type=jnp.float32)
+            logits = jnp.einsum("bkf,f->bk", obs.cand_feat, w, preferred_element_type=jnp.float32)
             g = jax.random.gumbel(key, logits.shape)
             a = jnp.argmax(jnp.where(mask, logits + g, -jnp.inf), -1)
-        return jnp.minimum(a, k - 1).astype(jnp.int32), w
+        return jnp.minimum(a, k - 1).astype(jnp.int32), carry, {}
 
-    return policy
+    def commit(self, w, context, carry, obs, action):
+        return carry
 
 
 def _episode_batch(ep, batch, key):
@@ -58,12 +69,12 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
     ds = dataset.build(dataset.get_config(config, with_language=False, with_features=False), progress=True)
     houses = jax.tree.map(jnp.asarray, ds.houses)
     ep = jax.tree.map(jnp.asarray, ds.split("train"))
-    cfg = nav.EnvConfig(max_steps=steps)
     dev = benchlib.device_label()
     # A random table of the right shape (no scene content): this benchmark measures gather cost only.
     # bf16 on accelerators (half the bytes); CPUs have no fast bf16 path, so float32 there.
     dtype = jnp.float32 if jax.devices()[0].platform == "cpu" else jnp.bfloat16
-    table = nav.random_feature_table(jax.random.PRNGKey(0), houses, feat_dim, dtype)
+    h, v = houses.vp_mask.shape
+    table = jax.random.normal(jax.random.PRNGKey(0), (h, v, C.NUM_VIEWS, feat_dim), dtype)
     w = jax.random.normal(jax.random.PRNGKey(1), (feat_dim,), dtype)
     itemsize = jnp.dtype(dtype).itemsize
     k_nbrs = houses.max_neighbours
@@ -94,13 +105,16 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
         rows.append(benchlib.row(f"env.numpy_reference.{mode}", dev, n, ref_rate[mode], "env-steps/s",
                                  notes=f"plain Python loop, T={steps}"))
 
+    no_tokens = api.Instruction(tokens=jnp.zeros((1, 1), jnp.int32))
     for mode in ("none", "candidates"):
-        policy = _random_walk(houses, cfg, None if mode == "none" else table)
+        policy = _RandomWalk(scored=mode == "candidates")
+        env = GraphNavEnv(max_steps=steps, observe=CANDIDATE_FIELDS if mode == "candidates" else ())
+        world = api.World(houses=houses, features=table, room_label=jnp.zeros(houses.vp_mask.shape, jnp.int32))
 
         @jax.jit
         def run(key, batch_ep):
-            final, traj, _ = nav.rollout(houses, nav.reset(houses, batch_ep), policy, w, key, cfg)
-            return traj[:, -1].sum() + final.t.sum()  # scalar: no big device->host copy
+            ro = rollout_lib.rollout(env, world, policy, w, batch_ep, no_tokens, key, RolloutConfig(labels=False))
+            return ro.traj[:, -1].sum() + ro.final.t.sum()  # scalar: no big device->host copy
 
         for b in sizes:
             if mode == "candidates" and b > max_obs_batch:

@@ -52,7 +52,7 @@ def run(device_label: str, per_device_batch: int | None = None, device_counts=(1
         cfg = configs.apply_overrides(base, [f"batch_size={b}", f"num_devices={n}"])
         mesh = parallel.make_mesh(n)
         fns, agent_cfg = T.make_agent(cfg, data)
-        tables = parallel.put_replicated(data.tables(), mesh)
+        tables = parallel.put_replicated(data.world(), mesh)
         arrays = parallel.put_replicated(data.arrays(cfg.train_split), mesh)
         step = T.make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
         box = [T.init_train_state(cfg, data, fns, tables, arrays, agent_cfg, mesh=mesh)]

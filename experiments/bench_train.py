@@ -45,7 +45,7 @@ def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int 
             if data is None:
                 data = train.build_data(cfg)
             fns, agent_cfg = train.make_agent(cfg, data)
-            tables = data.tables(False)
+            tables = data.world(False)
             arrays = data.arrays(cfg.train_split, False)
             state = train.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
             step = train.make_train_step(cfg, data, fns, agent_cfg)

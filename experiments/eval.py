@@ -58,8 +58,9 @@ def evaluate(args) -> int:
               file=sys.stderr)
         return 2
     params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
-    eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode, **options)
-    tables = data.tables(cfg.blank_vision)
+    policy, env = train.policy_and_env(cfg, fns, agent_cfg)
+    eval_fn = eval_lib.make_eval_fn(policy, env, args.decode, **options)
+    world = data.world(cfg.blank_vision)
     print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
           f"decode {args.decode}{' ' + str(options) if options else ''}")
     per_split = {}
@@ -68,8 +69,9 @@ def evaluate(args) -> int:
             print(f"error: unknown split {split!r}; the data have {sorted(data.splits)}", file=sys.stderr)
             return 2
         arrays = data.arrays(split, cfg.blank_language)
-        traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, tables, arrays,
-                                                       args.batch_size or cfg.eval_batch_size, return_extras=True)
+        traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, world, arrays,
+                                                       args.batch_size or cfg.eval_batch_size, (cfg.seeds[s],),
+                                                       return_extras=True)
         if args.out:
             out = Path(args.out.replace("{split}", split) if len(args.split) > 1 else args.out)
         else:

@@ -17,13 +17,14 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 from vlnjax.agents import baselines
 from vlnjax.env.world import dataset
 from vlnjax.report import plots
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import configs, train
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as eval_lib
 
 
 def main(argv=None):
@@ -44,12 +45,12 @@ def main(argv=None):
     print(dataset.stats_markdown(ds.stats()))
     print()
 
-    houses = jax.tree.map(jnp.asarray, ds.houses)
+    data = data_lib.from_synthetic(ds)
     rows = {}
-    for name, agent in baselines.AGENTS.items():
-        for split in ("val_seen", "val_unseen"):
-            ep = jax.tree.map(jnp.asarray, ds.split(split))
-            rows[f"{name} / {split}"] = baselines.evaluate_agent(agent, houses, ep, jax.random.PRNGKey(args.seed))
+    for name, (label, policy, env) in baselines.BASELINES.items():
+        for split in ("val_seen", "val_unseen"):  # per instruction, like the trained agents
+            res = eval_lib.evaluate(policy, None, env, data, split, seeds=(args.seed,))
+            rows[f"{name} / {split}"] = res.mean
     out = Path(args.out)
     if iters > 0:
         # Small on CPU so it trains in minutes; the reference sizes (hidden 512) are the config defaults.
@@ -59,7 +60,7 @@ def main(argv=None):
                                                   f"checkpoint_every={max(iters // 4, 1)}", f"seeds={args.seed}",
                                                   "lr=1e-3", "forcing=mixed", *size, *args.overrides])
         t1 = time.time()
-        res = train.train_and_evaluate(cfg, out / "smna_room_ht", resume=False)
+        res = train.train_and_evaluate(cfg, out / "smna_room_ht", data=data, resume=False)
         for split, r in res["final_eval"].items():
             rows[f"SMNA + room head (ht) / {split}"] = r.mean
         png = plots.training_curves([out / "smna_room_ht"], out / "training_curves.png", ["SMNA+room(ht)"],

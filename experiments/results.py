@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 
 from experiments.report import cell, cli_status, seed_numbers
+from vlnjax.agents import baselines
+from vlnjax.train import evaluate as eval_lib
 
 # (job, named config, extra overrides, label)
 JOBS = (
@@ -85,22 +87,16 @@ def job_configs(dataset: str, seeds: int, iterations=None, shared=DEFAULT_SET, o
 
 
 def baseline_rows(data, seeds: int) -> dict:
-    """The random baseline (``seeds`` keys) and the shortest-path oracle on each split."""
-    import jax
-    import jax.numpy as jnp
-
-    from vlnjax.agents import baselines
-
-    houses = jax.tree.map(jnp.asarray, data.houses)
+    """The random baseline (``seeds`` seeds) and the shortest-path oracle on each split, per instruction, through
+    the one evaluator (as the agents)."""
     rows = {}
-    for name, label, n in (("random", "Random baseline", seeds), ("shortest-path oracle", "Shortest-path oracle", 1)):
-        agent = baselines.AGENTS[name]
+    for name, n in (("random", seeds), ("shortest-path oracle", 1)):
+        label, policy, env = baselines.BASELINES[name]
         row = {"job": name, "label": label, "config": None, "iterations": 0, "wall_s": 0.0, "splits": {},
                "seeds": list(range(n))}
         for split in SPLITS:
-            ep = jax.tree.map(jnp.asarray, data.split(split).episodes)  # one row per instruction, as the agents
-            row["splits"][split] = split_numbers(
-                [baselines.evaluate_agent(agent, houses, ep, jax.random.PRNGKey(s)) for s in range(n)])
+            res = eval_lib.evaluate(policy, None, env, data, split, seeds=tuple(range(n)))
+            row["splits"][split] = split_numbers(res.per_seed)
         rows[name] = row
     return rows
 
@@ -155,7 +151,7 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
         print(f"[results {i + 1}/{len(jobs)}] {job}: {cfg.model} seeds {list(cfg.seeds)}, {cfg.iterations} iterations")
         t = time.time()
         res = T.train_and_evaluate(cfg, workdir / job, data=data, progress=progress)
-        evals = res["final_eval"] or T.evaluate_params(cfg, data, res["state"].params, SPLITS)
+        evals = res["final_eval"] or T.evaluate_run(cfg, data, res["state"].params, SPLITS)
         doc["rows"][job] = {
             "job": job, "label": label, "config": cfg.to_dict(), "iterations": int(res["iterations"]),
             "wall_s": time.time() - t, "seeds": list(cfg.seeds), "workdir": str(workdir / job),

@@ -200,7 +200,7 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
             if dec == "greedy" and final is not None and all(s in final for s in SPLITS):
                 results[tag][dec] = {s: final[s] for s in SPLITS}  # the run's own final evaluation
             else:
-                results[tag][dec] = T.evaluate_params(cfg, data, run["state"].params, SPLITS, decode=dec, fns=fns,
+                results[tag][dec] = T.evaluate_run(cfg, data, run["state"].params, SPLITS, decode=dec, fns=fns,
                                                       agent_cfg=agent_cfg, **options[dec])
         timing["eval_s"] += time.time() - t
     t = time.time()

@@ -110,7 +110,7 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
         out = T.train_and_evaluate(cfg, workdir / point_name(ov), data=d, progress=progress)
         evals = out["final_eval"]
         if evals is None:  # the run was already complete: evaluate its final state
-            evals = T.evaluate_params(cfg, d, out["state"].params)
+            evals = T.evaluate_run(cfg, d, out["state"].params)
         row = {"point": ov, "name": point_name(ov), "workdir": str(workdir / point_name(ov)), "seeds": list(cfg.seeds),
                "iterations": int(out["iterations"]), "wall_s": time.time() - t, "splits": {}}
         for split, res in evals.items():

@@ -22,18 +22,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import trainlib  # noqa: E402
 
+from vlnjax.agents import baselines  # noqa: E402
 from vlnjax.train import configs  # noqa: E402
+from vlnjax.train import evaluate as eval_lib  # noqa: E402
 from vlnjax.train import train as T  # noqa: E402
 
 FIXTURE = Path(__file__).resolve().parent / "data" / "refactor_fixture.json"
 ITERATIONS = 3
 # (case, named config, overrides, decoders)
 CASES = (
-    ("seq2seq_lowlevel_teacher", "seq2seq_lowlevel_tiny", ("forcing=teacher",), ("greedy",)),
-    ("follower_student", "follower_tiny", ("forcing=student",), ("greedy",)),
+    ("seq2seq_lowlevel_teacher", "seq2seq_lowlevel_tiny", ("forcing=teacher", "lr=1e-4"), ("greedy",)),
+    ("follower_student", "follower_tiny", ("forcing=student", "lr=1e-4"), ("greedy",)),
     ("smna_room_mixed", "smna_room_ht_tiny", ("forcing=mixed", "lr=1e-3"), ("greedy", "beam", "progress")),
-    ("cma_panoramic_argmax", "cma_panoramic_tiny", ("forcing=argmax",), ("greedy",)),
-    ("follower_rl", "follower_rl_tiny", (), ("greedy",)),
+    ("cma_panoramic_argmax", "cma_panoramic_tiny", ("forcing=argmax", "lr=1e-4"), ("greedy",)),
+    ("follower_rl", "follower_rl_tiny", ("forcing=teacher", "lr=1e-4"), ("greedy",)),
 )
 DECODE_OPTIONS = {"beam": {"beam_width": 3, "progress_weight": 0.5, "length_penalty": 0.5}, "progress": {"threshold": 0.05}}
 
@@ -57,7 +59,7 @@ def compute_case(case, config, overrides, decoders, data=None) -> dict:
     data = data or _data()
     cfg = configs.get_config(config, [*overrides, f"iterations={ITERATIONS}", "seeds=0", "eval_every=0"])
     fns, agent_cfg = T.make_agent(cfg, data)
-    tables, train = data.tables(cfg.blank_vision), data.arrays(cfg.train_split, cfg.blank_language)
+    tables, train = data.world(cfg.blank_vision), data.arrays(cfg.train_split, cfg.blank_language)
     state = T.init_train_state(cfg, data, fns, tables, train, agent_cfg)
     step = T.make_train_step(cfg, data, fns, agent_cfg)
     losses = []
@@ -68,23 +70,19 @@ def compute_case(case, config, overrides, decoders, data=None) -> dict:
     out = {"losses": losses, "param_sum": float(sum(x.sum() for x in leaves)),
            "param_sumsq": float(sum((x * x).sum() for x in leaves)), "decode": {}}
     for dec in decoders:
-        res = T.evaluate_params(cfg, data, state.params, splits=["val_unseen"], decode=dec, fns=fns,
-                                agent_cfg=agent_cfg, **DECODE_OPTIONS.get(dec, {}))["val_unseen"]
+        policy, env = T.policy_and_env(cfg, fns, agent_cfg)
+        res = eval_lib.evaluate(policy, state.params, env, data, "val_unseen", decode=dec,
+                                batch_size=cfg.eval_batch_size, **DECODE_OPTIONS.get(dec, {}))
         out["decode"][dec] = {"traj_sha": _sha(res.traj, res.traj_len), "metrics": _metrics(res.per_seed)}
     return out
 
 
 def compute_baselines(data=None) -> dict:
-    from vlnjax.agents import baselines
-
     data = data or _data()
-    houses = jax.tree.map(np.asarray, data.houses)
-    ep = data.split("val_unseen").episodes
     out = {}
-    for name, agent in baselines.AGENTS.items():
-        traj, tlen = jax.jit(agent)(houses, ep, jax.random.PRNGKey(0))
-        out[name] = {"traj_sha": _sha(traj, tlen), "metrics": {k: float(v) for k, v in baselines.evaluate_agent(
-            agent, houses, ep, jax.random.PRNGKey(0)).items()}}
+    for name, (_, policy, env) in baselines.BASELINES.items():
+        res = eval_lib.evaluate(policy, None, env, data, "val_unseen", seeds=(0,))
+        out[name] = {"traj_sha": _sha(res.traj[0], res.traj_len[0]), "metrics": _metrics(res.per_seed)}
     return out
 
 

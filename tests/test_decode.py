@@ -38,7 +38,7 @@ KEY = jax.random.PRNGKey(0)
 def smna():
     data = T.build_data(CFG)
     fns, agent_cfg = T.make_agent(CFG, data)
-    tables = data.tables()
+    tables = data.world()
     state = T.init_train_state(CFG, data, fns, tables, data.arrays("train"), agent_cfg)
     arrays = data.arrays("val_unseen")
 

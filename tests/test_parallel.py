@@ -54,7 +54,7 @@ SCRIPT = textwrap.dedent("""
     for n in (4, 1):
         mesh = parallel.make_mesh(devices=jax.devices()[:n])
         step = T.make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
-        tables = parallel.put_replicated(data.tables(), mesh)
+        tables = parallel.put_replicated(data.world(), mesh)
         arrays = parallel.put_replicated(data.arrays("train"), mesh)
         state = T.init_train_state(cfg, data, fns, tables, arrays, agent_cfg, mesh=mesh)
         losses = []

@@ -15,6 +15,22 @@ import pytest
 import refactor_fixture as fx
 
 RECORDED = json.loads(fx.FIXTURE.read_text())
+# Numbers the refactor changed on purpose: {path: {"value": the new numbers, "why": the fix}}. Everything else must
+# reproduce the numbers recorded before the refactor.
+CHANGED = RECORDED.get("changed", {})
+
+
+def _expected(path: str, recorded: dict) -> dict:
+    if path in CHANGED:
+        print(f"{path}: changed on purpose: {CHANGED[path]['why']}")
+        return CHANGED[path]["value"]
+    return recorded
+
+
+def _same(got: dict, want: dict, what: str):
+    assert got["traj_sha"] == want["traj_sha"], f"{what}: trajectories changed"
+    for k, v in want["metrics"].items():
+        np.testing.assert_allclose(got["metrics"][k], v, rtol=1e-6, atol=1e-9, err_msg=f"{what} {k}")
 
 
 @pytest.fixture(scope="module")
@@ -32,15 +48,17 @@ def test_case_reproduces_the_fixture(case, data):
     np.testing.assert_allclose(got["param_sum"], want["param_sum"], rtol=1e-6, atol=1e-5)
     np.testing.assert_allclose(got["param_sumsq"], want["param_sumsq"], rtol=1e-6)
     for dec, w in want["decode"].items():
-        g = got["decode"][dec]
-        assert g["traj_sha"] == w["traj_sha"], f"{dec}: trajectories changed"
-        for k, v in w["metrics"].items():
-            np.testing.assert_allclose(g["metrics"][k], v, rtol=1e-6, atol=1e-9, err_msg=f"{dec} {k}")
+        path = f"cases/{case[0]}/decode/{dec}"
+        _same(got["decode"][dec], _expected(path, w), path)
 
 
 def test_baselines_reproduce_the_fixture(data):
     got = fx.compute_baselines(data)
     for name, w in RECORDED["baselines"].items():
-        assert got[name]["traj_sha"] == w["traj_sha"], f"{name}: trajectories changed"
-        for k, v in w["metrics"].items():
-            np.testing.assert_allclose(got[name]["metrics"][k], v, rtol=1e-6, atol=1e-9, err_msg=f"{name} {k}")
+        path = f"baselines/{name}"
+        _same(got[name], _expected(path, w), path)
+
+
+def test_changed_numbers_say_why():
+    for path, entry in CHANGED.items():
+        assert len(entry["why"]) > 40 and entry["value"]["traj_sha"], path

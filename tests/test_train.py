@@ -36,7 +36,7 @@ CFG = configs.get_config("follower_tiny", ["forcing=teacher", "lr=0.01", "model.
 def setup():
     data = trainlib.subset(trainlib.tiny_data(), train=8)
     fns, agent_cfg = T.make_agent(CFG, data)
-    tables, arrays = data.tables(), data.arrays("train")
+    tables, arrays = data.world(), data.arrays("train")
     chex.clear_trace_counter()
     step = T.make_train_step(CFG, data, fns, agent_cfg, max_traces=1)
     return dict(data=data, fns=fns, agent_cfg=agent_cfg, tables=tables, arrays=arrays, step=step)
@@ -176,7 +176,7 @@ def test_nonfinite_loss_stops_with_a_clear_message_and_keeps_the_last_checkpoint
     assert "Last good checkpoint" in str(e.value) and "checkpoints/latest/4" in str(e.value)
     ck = ckpt_lib.Checkpoints(tmp_path)
     assert ck.latest_step() == 4
-    template = T.init_train_state(cfg, run_data, s["fns"], run_data.tables(), run_data.arrays("train"), s["agent_cfg"])
+    template = T.init_train_state(cfg, run_data, s["fns"], run_data.world(), run_data.arrays("train"), s["agent_cfg"])
     restored, meta = ck.restore("latest", template)
     ck.close()
     assert meta["iteration"] == 4

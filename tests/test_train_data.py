@@ -42,11 +42,11 @@ def test_blank_language_and_vision_ablations():
     data = trainlib.tiny_data()
     t = np.asarray(data.arrays("val_seen", blank_language=True).tokens)
     assert (t[:, 0] == tok_lib.UNK_ID).all() and (t[:, 1:] == 0).all()
-    feats = np.asarray(data.tables(blank_vision=True).features)
+    feats = np.asarray(data.world(blank_vision=True).features)
     assert feats.shape == data.features.shape and not feats.any()
     none = data_lib.from_synthetic(trainlib.tiny_dataset(), features="none")
     assert none.features is None and none.feature_dim == 0
-    assert np.asarray(none.tables().features).shape[-1] == 1  # a constant-zero channel: angle-only candidates
+    assert np.asarray(none.world().features).shape[-1] == 1  # a constant-zero channel: angle-only candidates
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_real_r2r_mode_trains_one_step(exported, with_tsv, tmp_path):
     data = T.build_data(cfg)
     assert (data.features is not None) == with_tsv
     fns, agent_cfg = T.make_agent(cfg, data)
-    tables, arrays = data.tables(), data.arrays("train")
+    tables, arrays = data.world(), data.arrays("train")
     state = T.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
     chex.clear_trace_counter()
     state, m = T.make_train_step(cfg, data, fns, agent_cfg, max_traces=1)(state, tables, arrays)

@@ -19,7 +19,7 @@ def one_step(name, overrides=()):
     data = trainlib.tiny_data()
     cfg = configs.get_config(name, list(overrides))
     fns, agent_cfg = T.make_agent(cfg, data)
-    tables, arrays = data.tables(), data.arrays("train")
+    tables, arrays = data.world(), data.arrays("train")
     state = T.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
     chex.clear_trace_counter()
     step = T.make_train_step(cfg, data, fns, agent_cfg, max_traces=1)

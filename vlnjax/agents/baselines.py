@@ -1,54 +1,66 @@
-"""Non-learned reference agents: the random baseline of Anderson et al. (2018) and the shortest-path oracle."""
+"""Non-learned reference policies: the random baseline of Anderson et al. (2018) and the shortest-path oracle.
+
+Both implement ``vlnjax.agents.policy.Policy`` (``params`` is None) and run through the one rollout and evaluator
+like every learned agent, on the same per-instruction episodes. ``BASELINES`` pairs each with the environment it
+runs in (the random walk uses R2R's low-level action space, the oracle the panoramic one).
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import metrics
-from vlnjax.env.graph_nav import nav
-from vlnjax.env.world.types import Episodes, Houses
-
-LOWLEVEL = nav.EnvConfig(action_space="lowlevel", max_steps=30)
-PANORAMIC = nav.EnvConfig(action_space="panoramic", max_steps=15)
+from vlnjax.env.graph_nav import FORWARD, RIGHT, STOP, GraphNavEnv
 
 
-def random_agent(houses: Houses, episodes: Episodes, key, forward_steps: int = 5):
-    """R2R random baseline (Anderson et al. 2018): turn to a uniformly random heading (0-11 right
-    turns), then make ``forward_steps`` successful FORWARD moves, turning right whenever nothing is
-    ahead, then stop. Returns (traj, traj_len)."""
-    cfg = LOWLEVEL
-    k_turn, k_roll = jax.random.split(key)
-    turns = jax.random.randint(k_turn, episodes.house.shape, 0, 12)
+@dataclasses.dataclass(frozen=True)
+class RandomWalk:
+    """R2R random baseline (Anderson et al. 2018): turn to a uniformly random heading (0-11 right turns, drawn from
+    ``init``'s key), then make ``forward_steps`` successful FORWARD moves, turning right whenever nothing is ahead
+    (``obs.action_mask``), then stop. Low-level action space."""
 
-    def policy(ps, st, _key):
-        left_turns, left_fwd = ps
-        can_fwd = nav._forward_target(houses, st, cfg) >= 0
-        walking = (left_turns == 0) & (left_fwd > 0)
-        a = jnp.where(left_turns > 0, nav.RIGHT,
-                      jnp.where(left_fwd > 0, jnp.where(can_fwd, nav.FORWARD, nav.RIGHT), nav.STOP))
-        return a.astype(jnp.int32), (left_turns - (left_turns > 0), left_fwd - (walking & can_fwd))
+    forward_steps: int = 5
+    privileged = False
 
-    ps = (turns, jnp.full_like(turns, forward_steps))
-    _, traj, tlen = nav.rollout(houses, nav.reset(houses, episodes), policy, ps, k_roll, cfg)
-    return traj, tlen
+    def init(self, params, key, instruction, obs):
+        turns = jax.random.randint(key, obs.node.shape, 0, 12)
+        return None, (turns, jnp.full_like(turns, self.forward_steps))
 
+    def act(self, params, context, carry, obs, key):
+        left_turns, left_fwd = carry
+        can_fwd = obs.action_mask[:, FORWARD]
+        a = jnp.where(left_turns > 0, RIGHT, jnp.where(left_fwd > 0, jnp.where(can_fwd, FORWARD, RIGHT), STOP))
+        return a.astype(jnp.int32), carry, {}
 
-def oracle_agent(houses: Houses, episodes: Episodes, key):
-    """Follows the teacher (next hop on the geodesic path) and stops at the goal."""
-    cfg = PANORAMIC
-
-    def policy(ps, st, _key):
-        return nav.teacher_action(houses, st, cfg), ps
-
-    _, traj, tlen = nav.rollout(houses, nav.reset(houses, episodes), policy, (), key, cfg)
-    return traj, tlen
+    def commit(self, params, context, carry, obs, action):
+        left_turns, left_fwd = carry
+        walked = (left_turns == 0) & (action == FORWARD) & obs.action_mask[:, FORWARD]
+        return left_turns - (left_turns > 0), left_fwd - walked
 
 
-AGENTS = {"random": random_agent, "shortest-path oracle": oracle_agent}
+@dataclasses.dataclass(frozen=True)
+class ShortestPathOracle:
+    """PRIVILEGED: follows the teacher (the next hop on the geodesic path to the goal) and stops at the goal. A check
+    of the metric pipeline (SR = SPL = 1), not an agent."""
+
+    privileged = True
+
+    def init(self, params, key, instruction, obs):
+        return None, ()
+
+    def act(self, params, context, carry, obs, key):
+        return obs.teacher, carry, {}
+
+    def commit(self, params, context, carry, obs, action):
+        return carry
 
 
-def evaluate_agent(agent, houses: Houses, episodes: Episodes, key) -> dict:
-    """Run a baseline on a split and summarise the R2R metrics (host floats)."""
-    traj, tlen = jax.jit(agent)(houses, episodes, key)
-    return metrics.summarize(metrics.batch_metrics(houses, episodes, traj, tlen))
+LOWLEVEL = GraphNavEnv(action_space="lowlevel", max_steps=30, observe=())
+PANORAMIC = GraphNavEnv(action_space="panoramic", max_steps=15, observe=())
+# name -> (label, policy, environment)
+BASELINES = {
+    "random": ("Random baseline", RandomWalk(), LOWLEVEL),
+    "shortest-path oracle": ("Shortest-path oracle", ShortestPathOracle(), PANORAMIC),
+}

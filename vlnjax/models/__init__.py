@@ -19,7 +19,6 @@ from vlnjax.models.base import (
     Obs,
     StepOut,
     functional,
-    observe,
     param_count,
 )
 from vlnjax.models.cma import CMA, CMAConfig
@@ -36,7 +35,7 @@ from vlnjax.models.smna import SMNA, SMNAConfig
 
 __all__ = [
     "NUM_LOWLEVEL_ACTIONS", "START", "Agent", "AgentConfig", "AgentFns", "Ctx", "Obs", "StepOut", "functional",
-    "observe", "param_count", "CMA", "CMAConfig", "NEG_INF", "Attention", "ConvEncoder", "InstructionEncoder",
+    "param_count", "CMA", "CMAConfig", "NEG_INF", "Attention", "ConvEncoder", "InstructionEncoder",
     "RoomHead", "MODEL_NAMES", "MODELS", "make_model", "model_config", "Follower", "FollowerConfig", "Seq2Seq",
     "Seq2SeqConfig", "SMNA", "SMNAConfig",
 ]

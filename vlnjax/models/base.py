@@ -2,20 +2,11 @@
 
 Pytrees
 -------
-``Obs`` — what the environment gives a model at one step (B = batch, K = neighbour slots, F = feature
-size, h x w images). Fields a model does not use may be None; ``cfg.required_obs()`` lists the ones it
-needs and ``observe(houses, features, state, cfg)`` builds them (features mode) from the graph env.
-
-    cand_feat   [B, K, F]        float  feature of the view containing each neighbour (panoramic)
-    cand_angle  [B, K, 128]      float  EnvDrop angle feature of each neighbour, relative to the agent
-    cand_mask   [B, K]           bool   real neighbour slots (STOP is appended by the model as index K)
-    pano_feat   [B, 36, F]       float  the 36 panorama views (DESIGN 3.3 order)
-    pano_angle  [B, 36, 128]     float  their relative angle features
-    pano_depth  [B, 36, Fd]      float  optional per-view depth descriptor (CMA's D in features mode)
-    view_feat   [B, F]           float  the current view only (low-level agents)
-    cand_pixels [B, K, h, w, 4]  float  RGB in [0, 1] + depth in metres, one image per neighbour
-    pano_pixels [B, 36, h, w, 4] float  the 36 panorama images
-    view_pixels [B, h, w, 4]     float  the current view image
+``Obs`` — ``vlnjax.env.api.Observation``, what the environment gives a model at one step (B = batch, K =
+neighbour slots, F = feature size). Fields a model does not use may be None; ``cfg.required_obs()`` lists the ones
+it needs (the environment's ``observe`` tuple), e.g. ``cand_feat [B, K, F]``, ``cand_angle [B, K, 128]``,
+``cand_mask [B, K]`` (STOP is appended by the model as index K), ``pano_feat [B, 36, F]``, ``view_feat [B, F]``,
+and in pixels mode ``cand_pixels [B, K, h, w, 4]`` etc. (RGB in [0, 1] + depth in metres).
 
 ``Ctx`` — per-episode instruction context from ``encode``, constant over the rollout:
 ``words [B, L, H]`` (zero at padding), ``mask [B, L]`` bool, ``keys`` (word keys precomputed for the
@@ -60,6 +51,7 @@ import jax
 import jax.numpy as jnp
 
 from vlnjax.env import constants as C
+from vlnjax.env.api import PIXEL_FIELDS, Observation
 from vlnjax.models import layers
 
 START = -1  # the "previous action" at t = 0
@@ -67,23 +59,9 @@ NUM_LOWLEVEL_ACTIONS = 6
 ACTION_SPACES = ("panoramic", "lowlevel")
 OBS_MODES = ("features", "pixels")
 ROOM_HEAD_INPUTS = (None, "ht", "img", "img+ht")
-PIXEL_FIELD = {"cand_feat": "cand_pixels", "pano_feat": "pano_pixels", "view_feat": "view_pixels"}
+Obs = Observation  # what the environment gives a model at one step (vlnjax.env.api)
 
 Array = Any
-
-
-@struct.dataclass
-class Obs:
-    cand_feat: Optional[Array] = None
-    cand_angle: Optional[Array] = None
-    cand_mask: Optional[Array] = None
-    pano_feat: Optional[Array] = None
-    pano_angle: Optional[Array] = None
-    pano_depth: Optional[Array] = None
-    view_feat: Optional[Array] = None
-    cand_pixels: Optional[Array] = None
-    pano_pixels: Optional[Array] = None
-    view_pixels: Optional[Array] = None
 
 
 @struct.dataclass
@@ -167,11 +145,9 @@ class AgentConfig:
     def _pixels(self, fields) -> tuple:
         if self.obs_mode == "features":
             return tuple(fields)
-        return tuple(PIXEL_FIELD.get(f, f) for f in fields)
+        return tuple(PIXEL_FIELDS.get(f, f) for f in fields)
 
 
-_CAND = ("cand_feat", "cand_angle", "cand_mask")
-_PANO = ("pano_feat", "pano_angle")
 
 
 # ----------------------------------------------------------------------------- base module
@@ -314,30 +290,6 @@ class Agent(nn.Module):
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def observe(houses, features, state, cfg: AgentConfig, pano_depth=None) -> Obs:
-    """Build the features-mode Obs a config needs from the graph env (vlnjax.env.nav). Jittable.
-
-    ``features`` is the per-viewpoint table [H, V, 36, F]. ``pano_depth`` optional [H, V, 36, Fd].
-    Pixels mode needs a renderer: build ``Obs(cand_pixels=..., ...)`` yourself.
-    """
-    from vlnjax.env.graph_nav import nav
-
-    if cfg.obs_mode != "features":
-        raise ValueError(f"observe() builds features-mode observations; cfg.obs_mode is {cfg.obs_mode!r}")
-    need = set(cfg.required_obs())
-    out = {}
-    if need & set(_CAND):
-        out["cand_feat"], out["cand_angle"], out["cand_mask"] = nav.candidates(houses, features, state)
-    if need & set(_PANO) or "pano_depth" in need:
-        out["pano_feat"], out["pano_angle"] = nav.panorama(houses, features, state)
-        if pano_depth is not None:
-            out["pano_depth"] = pano_depth[state.house, state.node]
-    if "view_feat" in need:
-        view = nav.view_index(state.heading, state.elevation)
-        out["view_feat"] = features[state.house, state.node, view]
-    return Obs(**out)
 
 
 @dataclasses.dataclass(frozen=True)

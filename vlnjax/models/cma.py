@@ -25,8 +25,9 @@ import dataclasses
 import flax.linen as nn
 import jax.numpy as jnp
 
+from vlnjax.env.api import CANDIDATE_FIELDS, PANORAMA_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut
+from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +47,7 @@ class CMAConfig(AgentConfig):
     def required_obs(self) -> tuple:
         if self.obs_mode == "pixels":
             return ("view_pixels",) if self.action_space == "lowlevel" else ("cand_pixels", "cand_angle", "cand_mask")
-        return _PANO + (_CAND if self.action_space == "panoramic" else ())
+        return PANORAMA_FIELDS + (CANDIDATE_FIELDS if self.action_space == "panoramic" else ())
 
 
 class CMA(Agent):

@@ -22,8 +22,9 @@ from typing import Optional
 import flax.linen as nn
 import jax.numpy as jnp
 
+from vlnjax.env.api import CANDIDATE_FIELDS, PANORAMA_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import _CAND, _PANO, Agent, AgentConfig, Ctx, Obs, StepOut
+from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
 
 VISUAL_INPUTS = (None, "view", "pano_mean")
 
@@ -44,8 +45,8 @@ class Seq2SeqConfig(AgentConfig):
         return "view" if self.action_space == "lowlevel" else "pano_mean"
 
     def required_obs(self) -> tuple:
-        vis = ("view_feat",) if self.visual == "view" else _PANO
-        cand = _CAND if self.action_space == "panoramic" else ()
+        vis = ("view_feat",) if self.visual == "view" else PANORAMA_FIELDS
+        cand = CANDIDATE_FIELDS if self.action_space == "panoramic" else ()
         return self._pixels(cand + vis)
 
 
@@ -122,7 +123,7 @@ class FollowerConfig(AgentConfig):
             raise ValueError(f"FollowerConfig.pano_attention must be 'additive' or 'dot', got {self.pano_attention!r}")
 
     def required_obs(self) -> tuple:
-        return self._pixels(_CAND + _PANO)
+        return self._pixels(CANDIDATE_FIELDS + PANORAMA_FIELDS)
 
 
 class Follower(_AttentionLSTM):

@@ -18,8 +18,9 @@ import dataclasses
 import flax.linen as nn
 import jax.numpy as jnp
 
+from vlnjax.env.api import CANDIDATE_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import _CAND, Agent, AgentConfig, Ctx, Obs, StepOut
+from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,7 +37,7 @@ class SMNAConfig(AgentConfig):
             )
 
     def required_obs(self) -> tuple:
-        return self._pixels(_CAND)
+        return self._pixels(CANDIDATE_FIELDS)
 
 
 class SMNA(Agent):

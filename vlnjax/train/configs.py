@@ -114,10 +114,6 @@ class TrainConfig:
     # -- derived -----------------------------------------------------------------------------
 
     @property
-    def model_overrides(self) -> dict:
-        return dict(self.model_kwargs)
-
-    @property
     def real_r2r(self) -> bool:
         return bool(self.r2r_connectivity)
 
@@ -136,11 +132,6 @@ class TrainConfig:
     @property
     def action_space(self) -> str:
         return self.agent_config().action_space
-
-    def env_config(self):
-        from vlnjax.env.graph_nav import nav
-
-        return nav.EnvConfig(action_space=self.action_space, max_steps=self.max_steps)
 
     # -- (de)serialisation -------------------------------------------------------------------
 

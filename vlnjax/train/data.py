@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import r2r
+from vlnjax.env.api import World
 from vlnjax.env.language import tokenizer as tok_lib
 from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
@@ -45,15 +46,6 @@ RANDOM_FEATURE_DIM = 512
 
 
 # ----------------------------------------------------------------------------- device pytrees
-
-
-@struct.dataclass
-class Tables:
-    """Per-house tables on the device (shared by every split)."""
-
-    houses: Houses
-    features: jax.Array  # [H, V, 36, F]
-    room_label: jax.Array  # [H, V] int32, -1 unknown
 
 
 @struct.dataclass
@@ -112,8 +104,9 @@ class NavData:
             raise KeyError(f"NavData {self.name!r}: unknown split {name!r}; have {sorted(self.splits)}")
         return self.splits[name]
 
-    def tables(self, blank_vision: bool = False) -> Tables:
-        """Device tables. ``blank_vision``: visual features zeroed (angle features are computed by the env, kept)."""
+    def world(self, blank_vision: bool = False) -> World:
+        """The device tables (``api.World``). ``blank_vision``: visual features zeroed (angle features are computed by
+        the env, kept)."""
         hs = self.houses
         if self.features is None:
             feats = np.zeros(np.asarray(hs.vp_mask).shape + (36, 1), np.float16)
@@ -121,7 +114,7 @@ class NavData:
             feats = np.zeros_like(self.features)
         else:
             feats = self.features
-        return Tables(houses=jax.tree_util.tree_map(jnp.asarray, hs), features=jnp.asarray(feats),
+        return World(houses=jax.tree_util.tree_map(jnp.asarray, hs), features=jnp.asarray(feats),
                       room_label=jnp.asarray(self.room_label, jnp.int32))
 
     def arrays(self, split: str, blank_language: bool = False) -> SplitArrays:

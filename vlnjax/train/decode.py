@@ -1,19 +1,22 @@
-"""Decoding strategies for evaluation, by name: ``DECODERS[name](fns, agent_cfg, env_cfg, **options) -> decode``.
+"""Decoding strategies for evaluation, by name: ``DECODERS[name](policy, env, **options) -> decode``.
 
-``decode(params, tables, episodes [B], tokens [B, L], key) -> (traj [B, T + 1] int32, traj_len [B] int32, extras)``
-is a jittable function of one model's params (the evaluator vmaps it over seeds); ``extras`` is a dict of per-episode
-[B] float32 side results (may be empty; a decoder may also return just ``(traj, traj_len)``). The trajectory follows
-the rollout convention: entry 0 the start, then the node after each action, repeating the final node after the end;
-``traj_len`` = start + one entry per action other than STOP. Add a strategy with::
+``decode(params, world, episodes [B], instruction [B], key) -> (traj [B, T + 1] int32, traj_len [B] int32, extras)``
+is a jittable function of one policy's params (the evaluator vmaps it over seeds); ``extras`` is a dict of
+per-episode [B] float32 side results (may be empty). The trajectory follows the rollout convention
+(``vlnjax.env.rollout``): entry 0 the start, then the node after each action, repeating the final node after the end,
+``traj_len`` by ``api.trajectory_length``. Greedy and progress inference run through the one rollout; beam search
+keeps W hypotheses per episode and steps them with the same ``env.step`` / ``policy.act`` / ``policy.commit``.
+Add a strategy with::
 
     @register("mine")
-    def mine(fns, agent_cfg, env_cfg, width: int = 4):     # keyword options with typed defaults
-        def decode(params, tables, episodes, tokens, key): ...
+    def mine(policy, env, width: int = 4):     # keyword options with typed defaults
+        def decode(params, world, episodes, instruction, key): ...
         return decode
 
 ``parse_options(name, ["beam_width=8"])`` turns ``key=value`` strings into typed options (the CLIs use it).
 
-    greedy    the policy's argmax at every step, dropout off (the standard R2R single-run setting).
+    greedy    the policy's own action at every step (a learned agent's argmax, dropout off: the standard R2R
+              single-run setting; a baseline's rule).
               extras: ``logprob`` (sum of log pi of the actions taken); with a room head ``room_correct`` /
               ``room_known`` (steps whose viewpoint has a known room, and those the head got right).
     beam      beam search over the graph (panoramic), see ``beam``. extras: ``score``, ``logprob``,
@@ -24,18 +27,18 @@ the rollout convention: entry 0 the start, then the node after each action, repe
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import typing
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env.graph_nav import nav
-from vlnjax.models import base as mbase
-from vlnjax.train import losses
-from vlnjax.train import rollout as rollout_lib
+from vlnjax.env import api
+from vlnjax.env import rollout as rollout_lib
+from vlnjax.train import configs, losses
 
 DECODERS: dict[str, Callable] = {}
 NEG = -1e30  # score of an empty beam / pool slot (finite, so sums and differences never make NaN)
@@ -52,19 +55,17 @@ def register(name: str):
 
 
 def decoder_options(name: str) -> dict:
-    """``{option: (type, default)}`` of a registered decoder (its keyword arguments after ``env_cfg``)."""
+    """``{option: (type, default)}`` of a registered decoder (its keyword arguments after ``env``)."""
     if name not in DECODERS:
         raise ValueError(f"unknown decoder {name!r}; registered: {', '.join(DECODERS)}")
     make = DECODERS[name]
     hints = typing.get_type_hints(make)
-    params = list(inspect.signature(make).parameters.values())[3:]
+    params = list(inspect.signature(make).parameters.values())[2:]
     return {p.name: (hints.get(p.name, str), p.default) for p in params}
 
 
 def parse_options(name: str, items: Sequence[str]) -> dict:
     """``["beam_width=8", "progress_weight=0.5"]`` -> typed keyword options of decoder ``name``."""
-    from vlnjax.train import configs
-
     known = decoder_options(name)
     out = {}
     for item in items or ():
@@ -79,48 +80,49 @@ def parse_options(name: str, items: Sequence[str]) -> dict:
     return out
 
 
-def make_decoder(name: str, fns, agent_cfg, env_cfg, **options):
+def make_decoder(name: str, policy, env, **options):
     known = decoder_options(name)
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise ValueError(f"decoder {name!r} has no option(s) {unknown} (options: {', '.join(known) or 'none'})")
-    return DECODERS[name](fns, agent_cfg, env_cfg, **options)
+    return DECODERS[name](policy, env, **options)
 
 
-def _select(mask, new, old):
-    """tree_map(where(mask, new, old)) with ``mask`` [B] broadcast over each leaf's trailing dims."""
-
-    def sel(n, o):
-        return jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - mask.ndim)), n, o)
-
-    return jax.tree_util.tree_map(sel, new, old)
-
-
-def _need_panoramic(name, agent_cfg, env_cfg):
-    space = getattr(agent_cfg, "action_space", env_cfg.action_space)
-    if space != "panoramic" or env_cfg.action_space != "panoramic":
+def _need_panoramic(name, env):
+    if env.action_space != "panoramic":
         raise ValueError(f"{name} decoding moves between viewpoints of the graph: it needs the panoramic action "
-                         f"space, got {space!r}")
+                         f"space, got {env.action_space!r}")
 
 
 # ----------------------------------------------------------------------------- greedy
 
 
-@register("greedy")
-def greedy(fns, agent_cfg, env_cfg):
-    rcfg = rollout_lib.RolloutConfig(mode="argmax", train=False)
+def rollout_extras(ro) -> dict:
+    """Per-episode [B] summaries of a rollout's records: ``logprob`` of the actions taken (learned policies), the
+    room head's ``room_correct`` / ``room_known`` steps, and any other per-step float extra summed over the live
+    steps (e.g. progress inference's ``backtracks``)."""
+    ex, out = ro.extras, {}
+    if "logits" in ex:
+        logp = -losses.cross_entropy(ex["logits"], ro.action)
+        out["logprob"] = jnp.where(ro.live, logp, 0.0).sum(0)
+    if "room_logits" in ex and "room_target" in ro.labels:
+        known = ro.live & (ro.labels["room_target"] >= 0)
+        right = known & (jnp.argmax(ex["room_logits"], -1) == ro.labels["room_target"])
+        out["room_correct"] = right.sum(0).astype(jnp.float32)
+        out["room_known"] = known.sum(0).astype(jnp.float32)
+    for name in ("backtracks",):
+        if name in ex:
+            out[name] = jnp.where(ro.live, ex[name], 0.0).sum(0).astype(jnp.float32)
+    return out
 
-    def decode(params, tables, episodes, tokens, key):
-        ro = rollout_lib.rollout(fns, params, tables, episodes, tokens, key, agent_cfg=agent_cfg, env_cfg=env_cfg,
-                                 cfg=rcfg)
-        logp = -losses.cross_entropy(ro.logits, ro.action)
-        extras = {"logprob": jnp.where(ro.live, logp, 0.0).sum(0)}
-        if ro.room_logits is not None:
-            known = ro.live & (ro.room_target >= 0)
-            right = known & (jnp.argmax(ro.room_logits, -1) == ro.room_target)
-            extras["room_correct"] = right.sum(0).astype(jnp.float32)
-            extras["room_known"] = known.sum(0).astype(jnp.float32)
-        return ro.traj, ro.traj_len, extras
+
+@register("greedy")
+def greedy(policy, env):
+    rcfg = rollout_lib.RolloutConfig(mode="policy")
+
+    def decode(params, world, episodes, instruction, key):
+        ro = rollout_lib.rollout(env, world, policy, params, episodes, instruction, key, rcfg)
+        return ro.traj, ro.traj_len, rollout_extras(ro)
 
     return decode
 
@@ -129,7 +131,7 @@ def greedy(fns, agent_cfg, env_cfg):
 
 
 @register("beam")
-def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 0.0, keep_greedy: bool = True,
+def beam(policy, env, beam_width: int = 4, progress_weight: float = 0.0, keep_greedy: bool = True,
          length_penalty: float = 0.0):
     """Beam search over the viewpoint graph (panoramic action space), batched and jittable.
 
@@ -166,7 +168,7 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
     viewpoint. So ``TL_explored >= TL`` of the chosen path (its edges are all walked), with equality for W = 1.
     The returned ``traj`` is the chosen path only (what the metrics and results files score).
     """
-    _need_panoramic("beam", agent_cfg, env_cfg)
+    _need_panoramic("beam", env)
     if not isinstance(beam_width, int) or isinstance(beam_width, bool) or beam_width < 1:
         raise ValueError(f"beam decoding: beam_width must be a positive int, got {beam_width!r}")
     if not isinstance(progress_weight, (int, float)) or not math.isfinite(progress_weight) or progress_weight < 0:
@@ -177,17 +179,18 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
     lam = float(progress_weight)
     alpha = float(length_penalty)
 
-    def decode(params, tables, episodes, tokens, key):
-        houses, features = tables.houses, tables.features
-        b = tokens.shape[0]
-        t_max = env_cfg.max_steps
+    def decode(params, world, episodes, instruction, key):
+        houses = world.houses
+        b = episodes.house.shape[0]
+        t_max = env.max_steps
         a_n = houses.max_neighbours + 1
         stop = a_n - 1
         rep = lambda x: jnp.repeat(x, W, axis=0)  # noqa: E731  row b * W + w = beam w of episode b
-        ctx, carry0 = fns.encode(params, tokens)
+        k_init, k_steps = jax.random.split(key)
+        obs1, _ = env.reset(world, episodes, key)
+        ctx, carry0 = policy.init(params, k_init, instruction, obs1)
         ctx, carry0 = jax.tree_util.tree_map(rep, ctx), jax.tree_util.tree_map(rep, carry0)
-        env0 = nav.reset(houses, jax.tree_util.tree_map(rep, episodes))
-        paf0 = fns.start_feature(params, mbase.observe(houses, features, env0, agent_cfg))
+        obs0, env0 = env.reset(world, jax.tree_util.tree_map(rep, episodes), key)
         first = jnp.broadcast_to(jnp.arange(W) == 0, (b, W))
         traj0 = jnp.broadcast_to(env0.node.reshape(b, W)[..., None], (b, W, t_max + 1))
         rows = jnp.arange(b)[:, None]
@@ -195,7 +198,7 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
         dist = lambda x, y: houses.dist[house[:, None], x, y]  # noqa: E731  [B, W] geodesic metres
         take = lambda x, i: jnp.take_along_axis(x, i, 1)  # noqa: E731
         init = dict(
-            env=env0, carry=carry0, paf=paf0,
+            env=env0, obs=obs0, carry=carry0,
             score=jnp.where(first, 0.0, NEG), alive=first, greedy=first & keep_greedy, traj=traj0,
             pool_rank=jnp.full((b, W), NEG), pool_logp=jnp.full((b, W), NEG), pool_traj=traj0,
             pool_len=jnp.ones((b, W), jnp.int32),
@@ -203,17 +206,15 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
         )
 
         def body(c, t):
-            env = c["env"]
-            obs = mbase.observe(houses, features, env, agent_cfg)
-            new_carry, out = fns.step(params, c["carry"], ctx, obs, c["paf"])
-            logits = out.logits.astype(jnp.float32)
-            amask = nav.action_mask(houses, env, env_cfg)
-            logp = jnp.where(amask, jax.nn.log_softmax(logits, -1), NEG).reshape(b, W, a_n)
+            state, obs = c["env"], c["obs"]
+            _, new_carry, out = policy.act(params, ctx, c["carry"], obs, jax.random.fold_in(k_steps, t))
+            logits = out["logits"]
+            logp = jnp.where(obs.action_mask, jax.nn.log_softmax(logits, -1), NEG).reshape(b, W, a_n)
             if lam > 0:
-                if out.progress is None:
+                if "progress" not in out:
                     raise ValueError("beam decoding with progress_weight > 0 needs a model with a progress monitor "
-                                     "(StepOut.progress is None)")
-                prog = out.progress.astype(jnp.float32).reshape(b, W)
+                                     "(its policy's extras have no 'progress')")
+                prog = out["progress"].reshape(b, W)
             else:
                 prog = jnp.zeros((b, W), jnp.float32)
             live = c["alive"] & ~c["done"][:, None]
@@ -238,11 +239,11 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
             moves = valid & ~is_stop
             pflat = (rows * W + parent).reshape(-1)
             gather = lambda tree: jax.tree_util.tree_map(lambda x: x[pflat], tree)  # noqa: E731
-            p_env, p_obs, p_carry = gather(env), gather(obs), gather(new_carry)
+            p_env, p_obs, p_carry = gather(state), gather(obs), gather(new_carry)
             p_traj = jnp.take_along_axis(c["traj"], parent[..., None], 1)
             act = jnp.where(moves, action, stop).reshape(-1)
-            n_env = nav.step(houses, p_env, act, env_cfg)
-            n_paf = fns.action_feature(params, p_obs, act)
+            n_obs, n_env, _, _, _ = env.step(world, p_env, act, key)
+            n_carry = policy.commit(params, ctx, p_carry, p_obs, act)
             p_node, n_node = p_env.node.reshape(b, W), n_env.node.reshape(b, W)
             n_traj = jnp.where(jnp.arange(t_max + 1) >= t + 1, n_node[..., None], p_traj)
             forced = moves & n_env.done.reshape(b, W)  # used its max_steps actions
@@ -250,7 +251,7 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
             # finished paths -> the pool (the W best finished so far)
             fin = valid & (is_stop | forced)
             fin_traj = jnp.where(is_stop[..., None], p_traj, n_traj)
-            fin_len = jnp.where(is_stop, p_env.t.reshape(b, W), n_env.t.reshape(b, W)) + 1
+            fin_len = api.trajectory_length(n_env).reshape(b, W)  # a STOP adds no entry, a forced end does
             fin_rank = sel_rank  # sel_rank - sel_logp: the progress term
             if alpha > 0:
                 fin_rank = sel_rank - sel_logp + sel_logp / fin_len.astype(jnp.float32) ** alpha
@@ -272,7 +273,7 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
             bound = jnp.where(n_alive, sel_logp / float(t_max + 1) ** alpha + lam, NEG).max(1)
             done = c["done"] | ~n_alive.any(1) | (pool_rank.max(1) >= bound)
             new = dict(
-                env=n_env, carry=p_carry, paf=n_paf, score=jnp.where(n_alive, sel_logp, NEG), alive=n_alive,
+                env=n_env, obs=n_obs, carry=n_carry, score=jnp.where(n_alive, sel_logp, NEG), alive=n_alive,
                 greedy=is_g & n_alive, traj=n_traj, pool_rank=pool_rank, pool_logp=pool_logp, pool_traj=pool_traj,
                 pool_len=pool_len, pos=pos, explored=c["explored"] + walk, done=done,
             )
@@ -294,83 +295,79 @@ def beam(fns, agent_cfg, env_cfg, beam_width: int = 4, progress_weight: float = 
 # ----------------------------------------------------------------------------- progress inference
 
 
-@register("progress")
-def progress(fns, agent_cfg, env_cfg, threshold: float = 0.1):
-    """Progress inference (Ma et al. 2019, SMNA / Regretful agent): greedy decoding that steps back when the
-    progress monitor says the last move was a mistake.
+@dataclasses.dataclass(frozen=True)
+class ProgressInference:
+    """Progress inference (Ma et al. 2019, SMNA / Regretful agent) as a policy wrapping a learned one: greedy, but
+    it steps back when the progress monitor says the last move was a mistake.
 
-    At each step the model scores the current viewpoint x_t; p_t is its progress estimate there. If the last
-    action was a forward move from x_{t-1} and ``p_{t-1} - p_t > threshold``, the action at this step is the move
-    back to x_{t-1} (it is a real move: it spends a step, appears in the trajectory and counts in TL). Back at
-    x_{t-1} the agent "undoes" the regretted move: the recurrent carry, previous-action feature and heading are
-    restored to those it had when it took that move there, and the regretted action is banned (with every other
-    action already regretted there), so its next decision is the best remaining one. A move back is never regretted
-    itself (one level of back-tracking); a forward move from the restored viewpoint can be regretted again. With
-    ``threshold = inf`` this is exactly greedy decoding. Needs a progress monitor (SMNA) and panoramic actions; a
-    regret with no edge back (one-way graphs) is ignored.
-
-    extras: ``backtracks`` (moves back taken).
+    At each step the inner policy scores the current viewpoint x_t; p_t is its progress estimate there. If the last
+    action was a forward move from x_{t-1} and ``p_{t-1} - p_t > threshold``, the action is the move back to x_{t-1}
+    (a real move: it spends a step, appears in the trajectory and counts in TL; the agent arrives facing the way it
+    walked, as the simulator leaves it). Back at x_{t-1} the agent "undoes" the regretted move in its own memory: its
+    recurrent carry (state and previous-action feature) is restored to what it had when it took that move there, and
+    the regretted action is banned (with every other action already regretted there), so its next decision is the
+    best remaining one. A move back is never regretted itself (one level of back-tracking); a forward move from the
+    restored viewpoint can be regretted again. With ``threshold = inf`` this is exactly greedy decoding. A regret with
+    no edge back (one-way graphs) is ignored. extras: ``backtracks`` (1 at a step that moves back).
     """
-    _need_panoramic("progress", agent_cfg, env_cfg)
+
+    inner: Any
+    threshold: float = 0.1
+    privileged = False
+
+    def init(self, params, key, instruction, obs):
+        ctx, carry = self.inner.init(params, key, instruction, obs)
+        b, a_n = obs.action_mask.shape
+        no, none = jnp.zeros((b,), bool), jnp.zeros((b, a_n), bool)
+        mine = dict(prev_prog=jnp.zeros((b,), jnp.float32), last_fwd=no, prev_node=obs.node, banned=none,
+                    snap=carry, snap_banned=none, before=carry, regret=no)
+        return ctx, (carry, mine)
+
+    def act(self, params, context, carry, obs, key):
+        inner_carry, m = carry
+        _, new_inner, extras = self.inner.act(params, context, inner_carry, obs, key)
+        if "progress" not in extras:
+            raise ValueError("progress decoding needs a model with a progress monitor (SMNA): its policy's extras "
+                             "have no 'progress'")
+        choice = jnp.argmax(jnp.where(m["banned"], -jnp.inf, extras["logits"]), -1).astype(jnp.int32)
+        p = extras["progress"]
+        back = (obs.cand_node == m["prev_node"][:, None]) & obs.cand_mask
+        regret = m["last_fwd"] & back.any(-1) & (m["prev_prog"] - p > self.threshold)
+        action = jnp.where(regret, jnp.argmax(back, -1).astype(jnp.int32), choice)
+        m = dict(m, regret=regret, before=inner_carry, prev_prog=p)
+        return action, (new_inner, m), dict(extras, backtracks=regret.astype(jnp.float32))
+
+    def commit(self, params, context, carry, obs, action):
+        new_inner, m = carry
+        stop = obs.action_mask.shape[-1] - 1
+        regret = m["regret"]
+        fwd = ~regret & (action < stop)
+        committed = self.inner.commit(params, context, new_inner, obs, action)
+        chosen = jax.nn.one_hot(action, stop + 1, dtype=bool)
+        mine = dict(
+            prev_prog=m["prev_prog"], last_fwd=fwd,
+            prev_node=jnp.where(fwd, obs.node, m["prev_node"]),
+            banned=jnp.where(regret[:, None], m["snap_banned"], m["banned"] & ~fwd[:, None]),
+            snap=api.freeze(fwd, m["before"], m["snap"]),
+            snap_banned=jnp.where(fwd[:, None], m["banned"] | chosen, m["snap_banned"]),
+            before=m["before"], regret=regret,
+        )
+        return api.freeze(regret, m["snap"], committed), mine
+
+
+@register("progress")
+def progress(policy, env, threshold: float = 0.1):
+    """Progress inference (``ProgressInference``) through the one rollout. Needs a progress monitor (SMNA) and
+    panoramic actions. extras: ``backtracks`` (moves back taken)."""
+    _need_panoramic("progress", env)
     if not isinstance(threshold, (int, float)) or math.isnan(threshold):
         raise ValueError(f"progress decoding: threshold must be a number (inf = never step back), got {threshold!r}")
-    thr = float(threshold)
+    wrapped = ProgressInference(policy, float(threshold))
+    rcfg = rollout_lib.RolloutConfig(mode="policy")
 
-    def decode(params, tables, episodes, tokens, key):
-        houses, features = tables.houses, tables.features
-        b = tokens.shape[0]
-        a_n = houses.max_neighbours + 1
-        stop = a_n - 1
-        env0 = nav.reset(houses, episodes)
-        ctx, carry0 = fns.encode(params, tokens)
-        paf0 = fns.start_feature(params, mbase.observe(houses, features, env0, agent_cfg))
-        no = jnp.zeros((b,), bool)
-        init = dict(env=env0, carry=carry0, paf=paf0, prev_prog=jnp.zeros((b,), jnp.float32), last_fwd=no,
-                    prev_node=env0.node, banned=jnp.zeros((b, a_n), bool), snap_carry=carry0, snap_paf=paf0,
-                    snap_heading=env0.heading, snap_elev=env0.elevation, snap_banned=jnp.zeros((b, a_n), bool),
-                    backtracks=jnp.zeros((b,), jnp.float32))
-
-        def body(c, _):
-            env = c["env"]
-            obs = mbase.observe(houses, features, env, agent_cfg)
-            new_carry, out = fns.step(params, c["carry"], ctx, obs, c["paf"])
-            if out.progress is None:
-                raise ValueError("progress decoding needs a model with a progress monitor (SMNA); StepOut.progress "
-                                 "is None")
-            logits = out.logits.astype(jnp.float32)
-            choice = jnp.argmax(jnp.where(c["banned"], -jnp.inf, logits), -1).astype(jnp.int32)
-            p = out.progress.astype(jnp.float32)
-            live = ~env.done
-            back = (houses.nbr[env.house, env.node] == c["prev_node"][:, None]) & houses.nbr_mask[env.house, env.node]
-            regret = live & c["last_fwd"] & back.any(-1) & (c["prev_prog"] - p > thr)
-            action = jnp.where(regret, jnp.argmax(back, -1).astype(jnp.int32), choice)
-            n_env = nav.step(houses, env, action, env_cfg)
-            n_env = n_env.replace(heading=jnp.where(regret, c["snap_heading"], n_env.heading),
-                                  elevation=jnp.where(regret, c["snap_elev"], n_env.elevation))
-            fwd = live & ~regret & (action < stop)
-            n_paf = fns.action_feature(params, obs, action)
-            chosen = jax.nn.one_hot(action, a_n, dtype=bool)
-            new = dict(
-                env=n_env,
-                carry=_select(regret, c["snap_carry"], _select(live, new_carry, c["carry"])),
-                paf=_select(regret, c["snap_paf"], _select(live, n_paf, c["paf"])),
-                prev_prog=jnp.where(live, p, c["prev_prog"]),
-                last_fwd=jnp.where(live, fwd, c["last_fwd"]),
-                prev_node=jnp.where(fwd, env.node, c["prev_node"]),
-                banned=jnp.where(regret[:, None], c["snap_banned"], c["banned"] & ~fwd[:, None]),
-                snap_carry=_select(fwd, c["carry"], c["snap_carry"]),
-                snap_paf=_select(fwd, c["paf"], c["snap_paf"]),
-                snap_heading=jnp.where(fwd, env.heading, c["snap_heading"]),
-                snap_elev=jnp.where(fwd, env.elevation, c["snap_elev"]),
-                snap_banned=jnp.where(fwd[:, None], c["banned"] | chosen, c["snap_banned"]),
-                backtracks=c["backtracks"] + regret,
-            )
-            return new, n_env.node
-
-        c, nodes = jax.lax.scan(body, init, None, length=env_cfg.max_steps)
-        final = c["env"]
-        traj = jnp.concatenate([env0.node[None], nodes], 0).T
-        traj_len = final.t - final.stopped.astype(jnp.int32) + 1
-        return traj, traj_len, {"backtracks": c["backtracks"]}
+    def decode(params, world, episodes, instruction, key):
+        ro = rollout_lib.rollout(env, world, wrapped, params, episodes, instruction, key, rcfg)
+        ex = rollout_extras(ro)
+        return ro.traj, ro.traj_len, {"backtracks": ex["backtracks"]}
 
     return decode

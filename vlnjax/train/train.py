@@ -3,10 +3,11 @@
     data = data_lib.from_synthetic("tiny")
     cfg = configs.get_config("follower_tiny")
     fns, agent_cfg = make_agent(cfg, data)
-    tables, train = data.tables(cfg.blank_vision), data.arrays("train", cfg.blank_language)
-    state = init_train_state(cfg, data, fns, tables, train)          # TrainState with a leading seed axis [S]
+    world, train = data.world(cfg.blank_vision), data.arrays("train", cfg.blank_language)
+    state = init_train_state(cfg, data, fns, world, train)           # TrainState with a leading seed axis [S]
     train_step = make_train_step(cfg, data, fns)                      # jit(vmap(update over seeds))
-    state, metrics = train_step(state, tables, train)                 # metrics: {name: [S]} on device
+    state, metrics = train_step(state, world, train)                  # metrics: {name: [S]} on device
+    policy, env = policy_and_env(cfg, fns, agent_cfg)                 # for vlnjax.train.evaluate.evaluate
 
 Purity: the batch of iteration i is a function of (seed, i) only (an epoch-wise permutation of the train rows
 drawn from ``fold_in(key, 1)``), and so is every other random draw (``fold_in(fold_in(key, 2), i)``), so a run
@@ -41,7 +42,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vlnjax.env.graph_nav import nav
+from vlnjax.agents.policy import FlaxPolicy
+from vlnjax.env import api
+from vlnjax.env import rollout as rollout_lib
+from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
 from vlnjax.report import tables as tables_lib
@@ -51,7 +55,6 @@ from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses, parallel
-from vlnjax.train import rollout as rollout_lib
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
 BEST_SPLIT = "val_unseen"
@@ -79,6 +82,20 @@ def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
     agent_cfg = cfg.agent_config(vocab_size=len(data.vocab), max_len=data.max_len)
     model = registry.make_model(cfg.model, agent_cfg)
     return mbase.functional(model), agent_cfg
+
+
+def make_env(cfg: configs_lib.TrainConfig, agent_cfg) -> GraphNavEnv:
+    """The graph environment a config trains in: the model's action space and observation fields, the config's
+    episode length and reward."""
+    return GraphNavEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps, observe=agent_cfg.required_obs(),
+                       obs_mode=agent_cfg.obs_mode,
+                       reward_cfg=RewardConfig(shaping=cfg.reward_shaping, success_reward=cfg.success_reward))
+
+
+def policy_and_env(cfg: configs_lib.TrainConfig, fns, agent_cfg=None):
+    """(the evaluation policy of a trained model, its environment): what ``evaluate.evaluate`` takes."""
+    agent_cfg = agent_cfg or fns.model.cfg
+    return FlaxPolicy(fns), make_env(cfg, agent_cfg)
 
 
 def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation:
@@ -126,11 +143,12 @@ def _check_sizes(cfg, data):
 
 def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
     tx = make_optimizer(cfg)
+    env = make_env(cfg, agent_cfg)
 
-    def init(key, tables, arrays):
+    def init(key, world, arrays):
         b = min(2, arrays.size)
         ep = _take(arrays.episodes, jnp.arange(b))
-        obs = mbase.observe(tables.houses, tables.features, nav.reset(tables.houses, ep), agent_cfg)
+        obs, _ = env.reset(world, ep, key)
         params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
         return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
                           bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32))
@@ -142,12 +160,6 @@ def seed_keys(seeds):
     return jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
 
 
-# Jitted programs by what they compile from (model class + config, program-relevant TrainConfig fields), so that
-# runs in one process (a sweep, a resume, tests) trace and compile each program once.
-_PROGRAMS: dict = {}
-_MAX_PROGRAMS = 32
-
-
 def _program_key(kind: str, cfg: configs_lib.TrainConfig, fns, agent_cfg, *extra):
     d = cfg.to_dict()
     for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode"):
@@ -156,15 +168,7 @@ def _program_key(kind: str, cfg: configs_lib.TrainConfig, fns, agent_cfg, *extra
             json.dumps(d, sort_keys=True, default=str)) + extra
 
 
-def _memo(key, build):
-    if key not in _PROGRAMS:
-        while len(_PROGRAMS) >= _MAX_PROGRAMS:
-            _PROGRAMS.pop(next(iter(_PROGRAMS)))
-        _PROGRAMS[key] = build()
-    return _PROGRAMS[key]
-
-
-def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None, mesh=None) -> TrainState:
+def init_train_state(cfg, data, fns, world, arrays, agent_cfg=None, mesh=None) -> TrainState:
     """TrainState of every seed, stacked on a leading axis [S], placed with the train step's state sharding on
     ``mesh`` (default ``parallel.mesh_for(cfg)``), as a checkpoint restored into it is."""
     agent_cfg = agent_cfg or fns.model.cfg
@@ -173,48 +177,49 @@ def init_train_state(cfg, data, fns, tables, arrays, agent_cfg=None, mesh=None) 
     # lax.map, not vmap, over the seeds: vmapped orthogonal initialisers (the LSTMs') become a batched QR, and
     # jaxlib's CPU LAPACK kernels parallelise a batch on the intra-op pool they run on, which deadlocks when that
     # pool has 2 threads (2-core machines; reference sizes, >= 2 seeds). Initialising seed by seed costs nothing.
-    init = _memo(_program_key("init", cfg, fns, agent_cfg),
+    init = eval_lib.memo(_program_key("init", cfg, fns, agent_cfg),
                  lambda: jax.jit(lambda keys, t, a: jax.lax.map(lambda k: one(k, t, a), keys)))
-    return jax.device_put(init(seed_keys(cfg.seeds), tables, arrays), parallel.state_sharding(mesh, cfg.num_seeds))
+    return jax.device_put(init(seed_keys(cfg.seeds), world, arrays), parallel.state_sharding(mesh, cfg.num_seeds))
 
 
 def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
-    """The single-seed iteration ``update(state, tables, arrays) -> (state, metrics)`` (pure, unjitted).
+    """The single-seed iteration ``update(state, world, arrays) -> (state, metrics)`` (pure, unjitted).
 
     The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
-    env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
+    env = make_env(cfg, agent_cfg)
+    policy = FlaxPolicy(fns, train=True)
     tx = make_optimizer(cfg)
-    common = dict(success_reward=cfg.success_reward, reward_shaping=cfg.reward_shaping, train=True,
-                  unroll=cfg.scan_unroll)
-    il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, **common)
-    rl_cfg = rollout_lib.RolloutConfig(mode="student", **common)
+    il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
+    rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
-    def loss_fn(params, tables, ep, tok, k_il, k_rl):
-        ro = rollout_lib.rollout(fns, params, tables, ep, tok, k_il, agent_cfg=agent_cfg, env_cfg=env_cfg, cfg=il_cfg)
-        terms = {"action": losses.action_loss(ro.logits, ro.teacher, ro.live)}
+    def loss_fn(params, world, ep, tok, k_il, k_rl):
+        instruction = api.Instruction(tokens=tok)
+        ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
+        ex, lab = ro.extras, ro.labels
+        terms = {"action": losses.action_loss(ex["logits"], ro.teacher, ro.live)}
         total = cfg.weight_action * terms["action"]
-        if ro.progress is not None and cfg.weight_progress > 0:
-            terms["progress"] = losses.progress_loss(ro.progress, ro.progress_target, ro.live)
+        if "progress" in ex and cfg.weight_progress > 0:
+            terms["progress"] = losses.progress_loss(ex["progress"], lab["progress_target"], ro.live)
             total = total + cfg.weight_progress * terms["progress"]
-        if ro.room_logits is not None and cfg.weight_room > 0:
-            terms["room"] = losses.room_loss(ro.room_logits, ro.room_target, ro.live)
+        if "room_logits" in ex and cfg.weight_room > 0:
+            terms["room"] = losses.room_loss(ex["room_logits"], lab["room_target"], ro.live)
             total = total + cfg.weight_room * terms["room"]
-        aux = {"train_SR": ro.success(tables.houses).mean(), "train_steps": ro.final.t.mean().astype(jnp.float32)}
+        aux = {"train_SR": ro.success(world.houses).mean(), "train_steps": ro.final.t.mean().astype(jnp.float32)}
         if cfg.rl:
             rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
-                fns, params, tables, ep, tok, k_rl, agent_cfg=agent_cfg, env_cfg=env_cfg, cfg=rl_cfg)
-            a2c = losses.a2c_loss(rr.logits, rr.action, rr.value, rr.reward, rr.live, cfg.gamma)
+                env, world, policy, params, ep, instruction, k_rl, rl_cfg)
+            a2c = losses.a2c_loss(rr.extras["logits"], rr.action, rr.extras["value"], rr.reward, rr.live, cfg.gamma)
             terms.update(a2c)
             total = total + cfg.rl_weight * (a2c["rl_policy"] + cfg.value_coef * a2c["rl_value"]
                                              - cfg.entropy_coef * a2c["rl_entropy"])
-            aux["rl_SR"] = rr.success(tables.houses).mean()
+            aux["rl_SR"] = rr.success(world.houses).mean()
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def update(state: TrainState, tables, arrays):
+    def update(state: TrainState, world, arrays):
         it = state.step
         num_rows = arrays.tokens.shape[0]
         if cfg.batch_size > num_rows:
@@ -224,7 +229,7 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
-        (loss, (terms, aux)), grads = grad_fn(state.params, tables, ep, tok, k_il, k_rl)
+        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl)
         gnorm = optax.tree.norm(grads)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -247,9 +252,9 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
 
 def make_train_step(cfg: configs_lib.TrainConfig, data: data_lib.NavData, fns, agent_cfg=None,
                     max_traces: int | None = None, mesh=None):
-    """``train_step(state [S], tables, arrays) -> (state, metrics {name: [S]})``: one jitted program for all seeds,
+    """``train_step(state [S], world, arrays) -> (state, metrics {name: [S]})``: one jitted program for all seeds,
     data-parallel over ``mesh`` (default ``parallel.mesh_for(cfg)``, all devices): the batch is sharded along
-    "data", state and metrics have ``parallel.state_sharding``, tables and arrays are replicated (pass them through
+    "data", state and metrics have ``parallel.state_sharding``, world and arrays are replicated (pass them through
     ``parallel.put_replicated`` once to avoid a copy per call).
 
     ``max_traces``: fail (chex.assert_max_traces) if the iteration is traced more often, i.e. recompiles.
@@ -270,34 +275,21 @@ def make_train_step(cfg: configs_lib.TrainConfig, data: data_lib.NavData, fns, a
         return jax.jit(step, in_shardings=(state_sh, repl, repl), out_shardings=(state_sh, state_sh),
                        donate_argnums=(0,))
 
-    return _memo(_program_key("train_step", cfg, fns, agent_cfg, max_traces, mesh), build)
+    return eval_lib.memo(_program_key("train_step", cfg, fns, agent_cfg, max_traces, mesh), build)
 
 
-def make_eval_fn(cfg: configs_lib.TrainConfig, fns, agent_cfg=None, decode: str | None = None, **options):
-    """The jitted evaluator (``evaluate.make_eval_fn``) of decoder ``decode`` (default ``cfg.decode``) with the
-    decoder's ``options`` (e.g. ``beam_width=8``), memoised so that each (model, decoder, options) compiles once."""
-    agent_cfg = agent_cfg or fns.model.cfg
-    env_cfg = nav.EnvConfig(action_space=agent_cfg.action_space, max_steps=cfg.max_steps)
-    decode = decode or cfg.decode
-    key = ("eval", type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg), repr(env_cfg), decode,
-           tuple(sorted(options.items())))
-    return _memo(key, lambda: eval_lib.make_eval_fn(fns, agent_cfg, env_cfg, decode, **options))
-
-
-def evaluate_params(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, splits=None, decode: str | None = None,
-                    batch_size: int | None = None, fns=None, agent_cfg=None, **options) -> dict:
-    """``{split: EvalResult}`` of trained ``params`` (leading seed axis [S]) with any decoder and its options
-    (default: ``cfg.decode`` on ``cfg.eval_splits``), through the same memoised evaluator as training."""
+def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, splits=None, decode: str | None = None,
+                 batch_size: int | None = None, fns=None, agent_cfg=None, **options) -> dict:
+    """``{split: EvalResult}`` of a config's trained ``params`` (leading seed axis [S]) through the one evaluator
+    (``evaluate.evaluate``), with any decoder and its options (default: ``cfg.decode`` on ``cfg.eval_splits``)."""
     if fns is None:
         fns, agent_cfg = make_agent(cfg, data)
-    eval_fn = make_eval_fn(cfg, fns, agent_cfg, decode=decode, **options)
-    tables = data.tables(cfg.blank_vision)
-    out = {}
-    for split in splits or cfg.eval_splits:
-        arrays = data.arrays(split, cfg.blank_language)
-        out[split] = eval_lib.evaluate_split(eval_fn, params, tables, data, arrays, split,
-                                             batch_size or cfg.eval_batch_size)
-    return out
+    policy, env = policy_and_env(cfg, fns, agent_cfg)
+    world = data.world(cfg.blank_vision)
+    return {split: eval_lib.evaluate(policy, params, env, data, split, decode or cfg.decode, cfg.seeds,
+                                     batch_size or cfg.eval_batch_size, world=world,
+                                     blank_language=cfg.blank_language, **options)
+            for split in splits or cfg.eval_splits}
 
 
 # ----------------------------------------------------------------------------- the run
@@ -379,10 +371,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     mesh = parallel.mesh_for(cfg, mesh)
     parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
-    tables = parallel.put_replicated(data.tables(cfg.blank_vision), mesh)
+    world = parallel.put_replicated(data.world(cfg.blank_vision), mesh)
     train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
-    state = init_train_state(cfg, data, fns, tables, train_arrays, agent_cfg, mesh)
+    state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore("latest", state)
@@ -393,7 +385,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     ckpt_lib.save_run_files(workdir, cfg, data.vocab)
     log = logger_lib.MetricsLogger(workdir, resume_from=start if start else None)
     train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
-    eval_fn = make_eval_fn(cfg, fns, agent_cfg)
+    policy, env = policy_and_env(cfg, fns, agent_cfg)
+    eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
     best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
 
     def last_ckpt_note():
@@ -403,8 +396,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     def evaluate(it, write_files: bool):
         out = {}
         for split in cfg.eval_splits:
-            res = eval_lib.evaluate_split(eval_fn, state.params, tables, data, eval_arrays[split], split,
-                                          cfg.eval_batch_size)
+            res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
+                                          cfg.eval_batch_size, cfg.seeds)
             out[split] = res
             per_seed = {k: [d[k] for d in res.per_seed] for k in res.per_seed[0]} if cfg.num_seeds > 1 else None
             log.write(it, f"eval/{split}", res.mean, per_seed)
@@ -420,7 +413,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     bar = tqdm(total=cfg.iterations, initial=start, desc=cfg.name, unit="it", disable=not progress, dynamic_ncols=True)
     try:
         while it < cfg.iterations:
-            state, m = train_step(state, tables, train_arrays)
+            state, m = train_step(state, world, train_arrays)
             pending.append(m)
             it += 1
             bar.update(1)
@@ -486,10 +479,10 @@ def load_run(path, data: data_lib.NavData | None = None):
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the "
                                       f"data's ({len(vocab)} vs {len(data.vocab)} words)")
     fns, agent_cfg = make_agent(cfg, data)
-    tables = data.tables(cfg.blank_vision)
+    world = data.world(cfg.blank_vision)
     arrays = data.arrays(cfg.train_split if cfg.train_split in data.splits else next(iter(data.splits)),
                          cfg.blank_language)
-    template = jax.eval_shape(lambda: init_train_state(cfg, data, fns, tables, arrays, agent_cfg))
+    template = jax.eval_shape(lambda: init_train_state(cfg, data, fns, world, arrays, agent_cfg))
     ck = ckpt_lib.Checkpoints(workdir)
     try:
         state, meta = ck.restore(kind, template, step)

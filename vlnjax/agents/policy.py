@@ -1,0 +1,74 @@
+"""The policy interface every agent implements: learned Flax agents, the baselines, the tier-1 / tier-3 navigators.
+
+A policy is a frozen dataclass (static configuration only); its parameters are an explicit pytree (None for
+non-learned policies). Three pure, jittable functions of a batch of B episodes::
+
+    context, carry = policy.init(params, key, instruction, obs0)     # once per episode
+    action, carry, extras = policy.act(params, context, carry, obs, key)
+    carry = policy.commit(params, context, carry, obs, action)       # the action actually executed
+
+``context`` is per-episode and constant (the encoded instruction); ``carry`` is the recurrent state, a pytree whose
+leaves all have leading dimension B, so the rollout freezes finished episodes. ``act`` proposes an action and
+returns ``extras`` (``logits`` [B, A] for learned policies, ``value``, ``progress``, ...: whatever the trainer or a
+decoder may need); ``commit`` is told which action the environment executed, which differs from the proposal under
+teacher forcing or sampling (a learned agent feeds it back as its previous-action input).
+
+Policies see only the ``Observation``. A policy whose class sets ``privileged = True`` (only the shortest-path
+oracle) is additionally given ``obs.teacher`` by the rollout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+
+from vlnjax.env.api import Instruction, Observation
+from vlnjax.models import base as mbase
+
+
+class Policy(Protocol):
+    privileged: bool
+
+    def init(self, params, key, instruction: Instruction, obs: Observation) -> tuple[Any, Any]: ...
+
+    def act(self, params, context, carry, obs: Observation, key) -> tuple[jax.Array, Any, dict]: ...
+
+    def commit(self, params, context, carry, obs: Observation, action) -> Any: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class FlaxPolicy:
+    """A Flax agent (``vlnjax.models``) as a policy: ``act`` runs one model step and proposes the argmax action.
+
+    ``train=True``: dropout on, with the keys the rollout passes (``init``'s key for the instruction encoder, each
+    step's key for the step). carry = (recurrent state, previous-action feature); context = the encoded instruction.
+    """
+
+    fns: mbase.AgentFns
+    train: bool = False
+    privileged = False
+
+    def _rng(self, key):
+        return key if self.train else None
+
+    def init(self, params, key, instruction: Instruction, obs: Observation):
+        ctx, rnn = self.fns.encode(params, instruction.tokens, rng=self._rng(key))
+        return ctx, (rnn, self.fns.start_feature(params, obs))
+
+    def act(self, params, context, carry, obs: Observation, key):
+        rnn, paf = carry
+        new_rnn, out = self.fns.step(params, rnn, context, obs, paf, rng=self._rng(key))
+        logits = out.logits.astype(jnp.float32)
+        extras = {"logits": logits, "value": out.value.astype(jnp.float32)}
+        if out.progress is not None:
+            extras["progress"] = out.progress.astype(jnp.float32)
+        if out.room_logits is not None:
+            extras["room_logits"] = out.room_logits.astype(jnp.float32)
+        return jnp.argmax(logits, -1).astype(jnp.int32), (new_rnn, paf), extras
+
+    def commit(self, params, context, carry, obs: Observation, action):
+        rnn, _ = carry
+        return rnn, self.fns.action_feature(params, obs, action)
