@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import benchlib
+from experiments import bench_render, bench_scaling, bench_train, benchlib
 from tests.reference.numpy_env import NumpyNavEnv
 from vlnjax.env import api
 from vlnjax.env import constants as C
@@ -25,6 +25,7 @@ from vlnjax.env.api import CANDIDATE_FIELDS
 from vlnjax.env.graph_nav import GraphNavEnv
 from vlnjax.env.rollout import RolloutConfig
 from vlnjax.env.world import dataset
+from vlnjax.train import configs
 
 # ----------------------------------------------------------------------------- env
 
@@ -138,7 +139,8 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("suite", choices=["env", "render", "train", "scaling", "all", "merge"])
-    p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add")
+    p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add; for "
+                   "train: key=value config overrides for every model (e.g. scan_unroll=3; the rows' names carry them)")
     p.add_argument("--json-out", default=None, help="also write this run's rows to this JSON file")
     p.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes")
     p.add_argument("--repeats", type=int, default=5)
@@ -146,8 +148,7 @@ def main(argv=None):
     p.add_argument("--config", default="r2r", help="dataset config for the env suite")
     p.add_argument("--models", default=None,
                    help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="for train: config overrides for every model (e.g. scan_unroll=3); the rows' names carry them")
+    p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     rows = []
@@ -163,12 +164,10 @@ def main(argv=None):
         sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304, 16777216] if gpu else [256, 4096, 65536])
         rows += bench_env(sizes, repeats=args.repeats, config=args.config)
     if args.suite in ("render", "all"):
-        from experiments import bench_render
 
         sizes = args.sizes or ([256, 4096, 65536, 262144] if gpu else [16, 256, 1024])
         rows += bench_render.run(sizes, benchlib.device_label())
     if args.suite in ("train", "all"):
-        from experiments import bench_train
 
         def sink(train_rows, done=list(rows)):
             if args.json_out:
@@ -182,9 +181,9 @@ def main(argv=None):
         if unknown:
             p.error(f"--models: unknown {unknown}; choose from {', '.join(bench_train.MODELS)}")
         rows += bench_train.run(benchlib.device_label(), gpu=gpu, models=models, batches=args.sizes,
-                                repeats=args.repeats, sink=sink, overrides=args.set)
+                                repeats=args.repeats, sink=sink,
+                                overrides=configs.cli_overrides([f for f in args.files if "=" in f], args.set))
     if args.suite == "scaling":
-        from experiments import bench_scaling
 
         rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],
                                   repeats=args.repeats)

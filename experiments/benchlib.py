@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import platform
 import statistics
 import time
@@ -17,7 +18,6 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 def device_label() -> str:
     d = jax.devices()[0]
     if d.platform == "cpu":
-        import os
 
         return f"cpu ({os.cpu_count()} cores, {platform.processor() or platform.machine()})"
     return getattr(d, "device_kind", d.platform)

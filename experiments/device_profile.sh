@@ -20,6 +20,11 @@ run $P --config smna_room_ht --batches 64 --seeds 5 --tag seeds5
 JAX_DEFAULT_MATMUL_PRECISION=bfloat16 run $P --config smna_room_ht --batches 64 1024 --tag matmul_bf16
 XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL \
   run $P --config smna_room_ht --batches 64 1024 --tag cmdbuf_while --trace /tmp/tr_cmdbuf
-run $P --config smna_room_ht --batches 64 1024 --set scan_unroll=15 --tag unroll15
 run $P --config seq2seq --batches 64 1024 --tag seq2seq
+# issue 17 item 6 (why SMNA trails Seq2Seq at CPU scale): the progress-loss weight and the textual grounding's
+# positional encoding, 5 seeds, the CPU study's settings (small, hidden 128, 1,000 iterations), plus Seq2Seq
+LIM=${SWEEP_LIM:-280} run python -m experiments.sweep --config smna --grid weight_progress=0,0.25,0.5 --seeds 5 \
+  --workdir /tmp/sw_pm dataset=small model.hidden=128 model.word_embed=64 model.img_proj=128 model.room_hidden=64 \
+  iterations=1000 eval_every=250 --no-progress
+cp /tmp/sw_pm/sweep.md "$OUT/sweep_progress_weight.md" 2>/dev/null; cp /tmp/sw_pm/sweep.json "$OUT/sweep_progress_weight.json" 2>/dev/null
 cat "$OUT/env.txt"

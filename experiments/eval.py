@@ -22,9 +22,14 @@ import argparse
 import sys
 from pathlib import Path
 
+import jax
+
 from vlnjax.env import r2r
 from vlnjax.report import tables as tables_lib
+from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import configs, train
 from vlnjax.train import decode as decode_lib
+from vlnjax.train import evaluate as eval_lib
 
 
 def parse_args(argv=None):
@@ -34,8 +39,9 @@ def parse_args(argv=None):
     p.add_argument("--out", default=None, help="results JSON (default <workdir>/results/<split>_<decode>.json); "
                                                "with several splits, {split} in the name is replaced")
     p.add_argument("--decode", default="greedy", choices=sorted(decode_lib.DECODERS), help="decoding strategy")
-    p.add_argument("-o", "--decode-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="decoder option (repeatable), e.g. beam_width=8, progress_weight=0.5, threshold=0.1")
+    p.add_argument("options", nargs="*", metavar="key=value",
+                   help="decoder options, e.g. beam_width=8 progress_weight=0.5 (beam), threshold=0.1 (progress)")
+    p.add_argument("-o", "--decode-option", action="append", default=[], help=argparse.SUPPRESS)  # deprecated
     p.add_argument("--seed-index", type=int, default=0, help="which seed's model (multi-seed checkpoints)")
     p.add_argument("--batch-size", type=int, default=None, help="episodes per decoding batch (default: config)")
     p.add_argument("--metrics-out", default=None, help="also write the metrics JSON here")
@@ -43,13 +49,10 @@ def parse_args(argv=None):
 
 
 def evaluate(args) -> int:
-    import jax
 
-    from vlnjax.train import checkpoint as ckpt_lib
-    from vlnjax.train import evaluate as eval_lib
-    from vlnjax.train import train
 
-    options = decode_lib.parse_options(args.decode, args.decode_option)  # bad options fail before loading
+    options = decode_lib.parse_options(  # bad options fail before loading
+        args.decode, configs.cli_overrides(args.options, args.decode_option, flag="-o"))
     cfg, data, fns, agent_cfg, state, meta = train.load_run(args.checkpoint)
     workdir = ckpt_lib.locate(args.checkpoint)[0]
     s = args.seed_index

@@ -58,7 +58,7 @@ def main(argv=None):
         cfg = configs.get_config("smna_room_ht", [f"dataset={args.config}", f"iterations={iters}",
                                                   f"eval_every={max(iters // 4, 1)}", f"log_every={max(iters // 40, 1)}",
                                                   f"checkpoint_every={max(iters // 4, 1)}", f"seeds={args.seed}",
-                                                  "lr=1e-3", "forcing=mixed", *size, *args.overrides])
+                                                  *size, *args.overrides])
         t1 = time.time()
         res = train.train_and_evaluate(cfg, out / "smna_room_ht", data=data, resume=False)
         for split, r in res["final_eval"].items():

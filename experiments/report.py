@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import math
+import sys
+
+from vlnjax.env import r2r
+from vlnjax.train import configs
+from vlnjax.train import train as T
 
 
 def stats(values) -> tuple[float, float]:
@@ -35,11 +40,7 @@ def seed_numbers(per_seed: list) -> dict:
 def cli_status(fn) -> int:
     """Run ``fn()`` for a study's ``main``: 0 on success, 2 (with ``error: ...``) on a bad config, grid or input
     file, 3 when a loss became NaN/Inf."""
-    import sys
 
-    from vlnjax.env import r2r
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
 
     try:
         fn()

@@ -29,9 +29,15 @@ import sys
 import time
 from pathlib import Path
 
+import jax
+
 from experiments.report import cell, cli_status, seed_numbers
 from vlnjax.agents import baselines
+from vlnjax.report import plots
+from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
+from vlnjax.train import logger as logger_lib
+from vlnjax.train import train as T
 
 # (job, named config, extra overrides, label)
 JOBS = (
@@ -45,7 +51,7 @@ JOBS = (
 )
 FULL, NO_LANG, NO_VIS = "smna_room_ht", "no_language", "no_vision"
 ROOM_AUX_ROWS = {"baseline": "smna", "ht": "smna_room_ht"}
-DEFAULT_SET = ("forcing=mixed", "lr=1e-3")
+DEFAULT_SET = ()  # the named configs carry the recipe (lr 1e-3, mixed forcing)
 SPLITS = ("val_seen", "val_unseen")
 COLUMNS = (("TL", "TL (m)", False), ("NE", "NE (m)", False), ("oracle_error", "OE (m)", False),
            ("SR", "SR (%)", True), ("OSR", "OSR (%)", True), ("SPL", "SPL (%)", True), ("nDTW", "nDTW (%)", True),
@@ -63,7 +69,6 @@ def split_numbers(per_seed: list) -> dict:
 
 def job_configs(dataset: str, seeds: int, iterations=None, shared=DEFAULT_SET, only=None) -> list:
     """[(job, TrainConfig, label)] of the selected jobs, all validated before anything trains."""
-    from vlnjax.train import configs
 
     if not isinstance(seeds, int) or seeds < 1:
         raise configs.ConfigError(f"--seeds must be a positive int, got {seeds!r}")
@@ -119,9 +124,7 @@ def from_room_aux(path) -> dict:
 
 def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, workdir=None, out=None, merge=(),
         room_aux=None, progress=True, note: str = "") -> dict:
-    import jax
 
-    from vlnjax.train import train as T
 
     t0 = time.time()
     jobs = job_configs(dataset, seeds, iterations, shared, only)
@@ -140,7 +143,6 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     data = None
     first = jobs[0][1] if jobs else None
     if first is None:
-        from vlnjax.train import configs
 
         first = configs.get_config("smna", [f"dataset={dataset}"])
     data = T.build_data(first, progress=progress)
@@ -170,39 +172,12 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
 def plot_curves(rows: dict, path: Path):
     """val_unseen SR and SPL of the periodic evaluations against iteration, one line per trained job (seed mean,
     min-max band over seeds), from each job's metrics.jsonl; None when no job has one here."""
-    import numpy as np
-
-    from vlnjax.train import logger as logger_lib
-
-    runs = [(k, Path(rows[k]["workdir"]) / "metrics.jsonl") for k in order(rows) if rows[k].get("workdir")]
-    runs = [(k, f) for k, f in runs if f.exists()]
+    runs = {rows[k]["label"]: Path(rows[k]["workdir"]) / "metrics.jsonl" for k in order(rows) if rows[k].get("workdir")}
+    runs = {lab: logger_lib.read_jsonl(f) for lab, f in runs.items() if f.exists()}
     if not runs:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for k, f in runs:
-        ev = [r for r in logger_lib.read_jsonl(f) if r.get("kind") == "eval/val_unseen"]
-        for ax, key in zip(axes, ("SR", "SPL")):
-            if not ev or key not in ev[0]:
-                continue
-            its = np.array([r["iteration"] for r in ev])
-            line, = ax.plot(its, [r[key] for r in ev], marker="o", ms=3, label=rows[k]["label"])
-            per = [r.get("per_seed", {}).get(key) for r in ev]
-            if all(p is not None for p in per):
-                ax.fill_between(its, np.min(per, 1), np.max(per, 1), color=line.get_color(), alpha=0.15)
-    for ax, key in zip(axes, ("SR", "SPL")):
-        ax.set(xlabel="iteration", ylabel=key, ylim=(0, 1), title=f"val_unseen {key} (mean, min-max over seeds)")
-        ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    panels = [("eval/val_unseen", k, f"val_unseen {k} (%, mean, min-max over seeds)") for k in ("SR", "SPL")]
+    return plots.curve_panels(runs, panels, path, ncols=2)
 
 
 def order(rows: dict) -> list[str]:
@@ -297,7 +272,8 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--iterations", type=int, default=None, help="training iterations per job (default: the config's)")
     p.add_argument("--only", default=None, help="comma-separated jobs to train here ('none': no training)")
-    p.add_argument("--set", nargs="*", default=list(DEFAULT_SET), metavar="KEY=VALUE", help="overrides for every job")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides for every job")
+    p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
     p.add_argument("--workdir", default="runs/results")
     p.add_argument("--out", default="docs/results.md")
     p.add_argument("--merge", nargs="*", default=[], help="results JSON files whose rows to include")
@@ -312,7 +288,8 @@ def main(argv=None) -> int:
     only = None if args.only is None else ([] if args.only == "none" else args.only.split(","))
 
     def go():
-        doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
+        shared = tuple(configs.cli_overrides(args.overrides, args.set))
+        doc = run(args.dataset, args.seeds, args.iterations, shared, only, args.workdir, args.out,
                   args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
         print(markdown(doc))
 

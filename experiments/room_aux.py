@@ -40,7 +40,16 @@ import sys
 import time
 from pathlib import Path
 
+import jax
+import numpy as np
+
 from experiments.report import cell, cli_status, seed_numbers, stats
+from vlnjax.env.language import speaker
+from vlnjax.report import maps as maps_lib
+from vlnjax.report import plots
+from vlnjax.train import configs
+from vlnjax.train import logger as logger_lib
+from vlnjax.train import train as T
 
 VARIANTS = (("baseline", None), ("ht", "ht"), ("img", "img"), ("img+ht", "img+ht"))
 LABELS = {"baseline": "SMNA (baseline)", "ht": "+ room head (ht)", "img": "+ room head (img)",
@@ -68,7 +77,6 @@ def _tag(tag: str) -> str:
 
 def variant_configs(config: str, seeds: int, iterations: int | None = None, overrides=()) -> dict:
     """{variant: TrainConfig}: the base config without a room head, and with each room-head input."""
-    from vlnjax.train import configs
 
     if not isinstance(seeds, int) or seeds < 1:
         raise configs.ConfigError(f"--seeds must be a positive int, got {seeds!r}")
@@ -116,9 +124,7 @@ def mention_flags(data, split: str) -> dict:
     """{flag: [M] bool per instruction row} from the text (``speaker.annotate``, i.e. ``speaker.parse``):
     ``names_room`` (mentions any room category) and ``final_names_goal_room`` (the final clause names the category
     of the goal viewpoint's room)."""
-    import numpy as np
 
-    from vlnjax.env.language import speaker
 
     s = data.split(split)
     ann = speaker.annotate(s.tasks.instructions, data.houses, s.tasks.episodes)
@@ -130,7 +136,6 @@ def mention_flags(data, split: str) -> dict:
 
 def majority_rate(data, split: str, traj, traj_len) -> float:
     """Share of the most frequent room among the known-room viewpoints of trajectories [M, T + 1] (one seed)."""
-    import numpy as np
 
     s = data.split(split)
     labels = np.asarray(data.room_label)
@@ -146,7 +151,6 @@ def majority_rate(data, split: str, traj, traj_len) -> float:
 def logged_train_seconds(run_dir: Path) -> float:
     """Seconds spent in training iterations according to a run's metrics.jsonl (``ms_per_iteration`` x the
     iterations of each logged interval; evaluation and checkpoint time excluded), also across resumed runs."""
-    from vlnjax.train import logger as logger_lib
 
     total, prev = 0.0, 0
     for r in logger_lib.read_jsonl(run_dir / "metrics.jsonl"):
@@ -164,11 +168,7 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
               threshold: float = 0.1, maps: int = 3, progress: bool = True, note: str = "",
               length_penalty: float = 0.0) -> dict:
     """Train the four variants, evaluate every decoder, write the report; returns the numbers (also ``<out>.json``)."""
-    import jax
-    import numpy as np
 
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
 
     t0 = time.time()
     if quick and not config.endswith("_tiny") and f"{config}_tiny" in configs.CONFIGS:
@@ -229,7 +229,6 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
 
 def summarize(cfgs, data, results) -> dict:
     """Per variant / decoder / split: per-seed metrics, mean, std; room accuracy; the room-mention split."""
-    import numpy as np
 
     num = {"metrics": {}, "room": {}, "mention": {}}
     flags = {s: mention_flags(data, s) for s in SPLITS}
@@ -262,60 +261,16 @@ def summarize(cfgs, data, results) -> dict:
 # ----------------------------------------------------------------------------- figures
 
 
-def _series(rows, kind, key):
-    """(iterations, mean, std) of a metric over the metrics.jsonl rows of one kind (std 0 with one seed)."""
-    import numpy as np
-
-    its, mean, std = [], [], []
-    for r in rows:
-        if r.get("kind") != kind or key not in r or r[key] is None:
-            continue
-        vals = (r.get("per_seed") or {}).get(key) or [r[key]]
-        vals = [v for v in vals if v is not None]
-        if not vals:
-            continue
-        its.append(r["iteration"])
-        mean.append(float(np.mean(vals)))
-        std.append(float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0)
-    return np.asarray(its), np.asarray(mean), np.asarray(std)
-
-
 def plot_curves(cfgs, workdir: Path, path: Path) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from vlnjax.train import logger as logger_lib
-
-    logs = {tag: logger_lib.read_jsonl(workdir / _tag(tag) / "metrics.jsonl") for tag in cfgs}
-    fig = Figure(figsize=(16, 8))
-    FigureCanvasAgg(fig)
-    for i, (kind, key, title) in enumerate(CURVES):
-        ax = fig.add_subplot(2, 4, i + 1)
-        for tag in cfgs:
-            its, m, s = _series(logs[tag], kind, key)
-            if len(its) == 0:
-                continue
-            scale = 100.0 if kind.startswith("eval") else 1.0
-            ax.plot(its, scale * m, "-o" if len(its) < 8 else "-", ms=3, color=COLOURS[tag], label=LABELS[tag])
-            ax.fill_between(its, scale * (m - s), scale * (m + s), color=COLOURS[tag], alpha=0.2, linewidth=0)
-        ax.set_title(title + (" (%)" if kind.startswith("eval") else ""), fontsize=10)
-        ax.set_xlabel("iteration", fontsize=8)
-        ax.tick_params(labelsize=8)
-        ax.grid(alpha=0.3)
-    ax = fig.add_subplot(2, 4, 8)
-    ax.axis("off")
-    for tag in cfgs:
-        ax.plot([], [], color=COLOURS[tag], label=LABELS[tag])
-    ax.legend(loc="center", fontsize=10, frameon=False, title="mean ± std over seeds")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    """The CURVES panels, one line per variant (mean, min-max band over seeds)."""
+    runs = {LABELS[tag]: logger_lib.read_jsonl(workdir / _tag(tag) / "metrics.jsonl") for tag in cfgs}
+    colours = {LABELS[tag]: COLOURS[tag] for tag in cfgs}
+    return plots.curve_panels(runs, CURVES, path, colours=colours, ncols=4)
 
 
 def choose_episodes(base_sr, room_sr, base_traj, room_traj, houses, k: int) -> list[int]:
     """Up to k val_unseen rows: the room variant succeeds where the baseline fails, then paths that differ, then
     any; preferring different houses."""
-    import numpy as np
 
     n = len(base_sr)
     differ = np.array([not np.array_equal(base_traj[i], room_traj[i]) for i in range(n)])
@@ -335,9 +290,7 @@ def choose_episodes(base_sr, room_sr, base_traj, room_traj, houses, k: int) -> l
 
 
 def draw_maps(data, results, numbers, stem: Path, k: int) -> list[dict]:
-    import numpy as np
 
-    from vlnjax.report import maps as maps_lib
 
     if k <= 0:
         return []
@@ -489,7 +442,8 @@ def parse_args(argv=None):
     p.add_argument("--workdir", default=None, help="runs folder (default runs/room_aux)")
     p.add_argument("--out", default=None, help="markdown report (default docs/results_room_aux.md; --quick: in the "
                                                "workdir); PNGs and JSON beside it")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides for every variant")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides for every variant")
+    p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
     p.add_argument("--beam-width", type=int, default=None, help="beam search width (default 4; --quick 2)")
     p.add_argument("--progress-weight", type=float, default=0.0, help="beam search: weight of the progress monitor")
     p.add_argument("--length-penalty", type=float, default=0.0,
@@ -509,7 +463,7 @@ def main(argv=None) -> int:
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
     seeds = args.seeds or (QUICK["seeds"] if args.quick else 5)
     iterations = args.iterations or (QUICK["iterations"] if args.quick else None)
-    overrides = list(args.set)
+    overrides = configs.cli_overrides(args.overrides, args.set)
     if args.quick and not any(o.startswith(("log_every=", "eval_every=")) for o in overrides):
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
     return cli_status(lambda: run_study(

@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 
 from experiments.report import cell, cli_status, seed_numbers
+from vlnjax.train import configs
+from vlnjax.train import train as T
 
 RANK_SPLIT = "val_unseen"
 COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
@@ -73,7 +75,6 @@ def _data_key(cfg):
 
 def build_point_configs(config: str, grid, seeds: int, fixed=()) -> list[tuple[list[str], object]]:
     """(overrides, TrainConfig) of every point, all validated before anything trains."""
-    from vlnjax.train import configs
 
     if not isinstance(seeds, int) or seeds < 1:
         raise configs.ConfigError(f"--seeds must be a positive int, got {seeds!r}")
@@ -91,7 +92,6 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
     """Train every point (``train_and_evaluate`` in ``workdir/<point>``) and return the rows, best first.
 
     ``data``: a prebuilt NavData for every point (tests); otherwise one is built per distinct data config."""
-    from vlnjax.train import train as T
 
     t0 = time.time()
     points = build_point_configs(config, grid, seeds, fixed)
@@ -171,7 +171,8 @@ def parse_args(argv=None):
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", required=True, help="named config (python -m experiments.train --list)")
     p.add_argument("--grid", nargs="+", required=True, metavar="KEY=V1,V2", help="grid axes")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="overrides shared by every point")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides shared by every point")
+    p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
     p.add_argument("--seeds", type=int, default=1, help="seeds per point, trained together (default 1)")
     p.add_argument("--workdir", default=None, help="sweep folder (default runs/sweep_<config>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -182,7 +183,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     rows = []
     status = cli_status(lambda: rows.extend(run_sweep(args.config, parse_grid(args.grid), args.seeds, args.workdir,
-                                                      args.set, progress=not args.no_progress)))
+                                                      configs.cli_overrides(args.overrides, args.set),
+                                                      progress=not args.no_progress)))
     if status:
         return status
     workdir = Path(args.workdir or Path("runs") / f"sweep_{args.config}")

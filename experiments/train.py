@@ -20,7 +20,7 @@ from pathlib import Path
 
 from vlnjax.env import r2r
 from vlnjax.report import tables as tables_lib
-from vlnjax.train import configs
+from vlnjax.train import configs, train
 
 
 def parse_args(argv=None):
@@ -48,7 +48,6 @@ def main(argv=None) -> int:
     except configs.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from vlnjax.train import train
 
     workdir = Path(args.workdir or Path("runs") / cfg.name)
     print(f"config {cfg.name}: model {cfg.model} {dict(cfg.model_kwargs)}, seeds {list(cfg.seeds)}, workdir {workdir}")

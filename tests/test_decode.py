@@ -18,13 +18,13 @@ import pytest
 import trainlib
 from conftest import make_graph_houses
 
+from vlnjax.env import api
 from vlnjax.env import metrics as metrics_lib
-from vlnjax.env.graph_nav import nav
+from vlnjax.env.graph_nav import GraphNavEnv
 from vlnjax.env.world.types import Episodes, to_device
-from vlnjax.models import base as mbase
 from vlnjax.train import configs
-from vlnjax.train import data as data_lib
 from vlnjax.train import decode as decode_lib
+from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import train as T
 
 trainlib.enable_compile_cache()
@@ -38,18 +38,19 @@ KEY = jax.random.PRNGKey(0)
 def smna():
     data = T.build_data(CFG)
     fns, agent_cfg = T.make_agent(CFG, data)
-    tables = data.world()
-    state = T.init_train_state(CFG, data, fns, tables, data.arrays("train"), agent_cfg)
+    world = data.world()
+    state = T.init_train_state(CFG, data, fns, world, data.arrays("train"), agent_cfg)
     arrays = data.arrays("val_unseen")
+    policy, env = T.policy_and_env(CFG, fns, agent_cfg)
 
     def run(name, **options):  # the evaluator's program (vmapped over the one seed), as experiments.eval runs it
-        fn = T.make_eval_fn(CFG, fns, agent_cfg, decode=name, **options)
-        out = fn(state.params, tables, arrays.episodes, arrays.tokens, KEY)
+        fn = eval_lib.make_eval_fn(policy, env, name, **options)
+        out = fn(state.params, world, arrays.episodes, api.Instruction(arrays.tokens), eval_lib.seed_keys((0,)))
         return trainlib.first_seed(jax.device_get(out))
 
     greedy = run("greedy")
-    return dict(data=data, tables=tables, arrays=arrays, run=run, greedy=greedy, fns=fns, agent_cfg=agent_cfg,
-                state=state)
+    return dict(data=data, world=world, arrays=arrays, run=run, greedy=greedy, fns=fns, agent_cfg=agent_cfg,
+                state=state, policy=policy, env=env)
 
 
 def _tl(data, arrays, traj, traj_len):
@@ -104,7 +105,7 @@ def test_beam_length_penalty_scores_normalised_paths(smna):
     _, plain_len, _ = smna["run"]("beam", beam_width=4)
     assert traj_len.mean() >= plain_len.mean()  # the penalty undoes the bias towards early STOPs
     with pytest.raises(ValueError, match="length_penalty"):
-        decode_lib.make_decoder("beam", smna["fns"], smna["agent_cfg"], CFG.env_config(), length_penalty=-1.0)
+        decode_lib.make_decoder("beam", smna["policy"], smna["env"], length_penalty=-1.0)
 
 
 def test_progress_inference_with_infinite_threshold_is_greedy(smna):
@@ -127,35 +128,22 @@ PROGRESS = [0.0, 0.3, 0.6, 1.0, -0.2]
 
 
 @dataclasses.dataclass(frozen=True)
-class _ScriptCfg:
-    action_space: str = "panoramic"
-    obs_mode: str = "features"
+class _ScriptPolicy:
+    """A policy whose logits and progress estimate are tables of the current node (``params`` = (logits [V, K + 1],
+    progress [V])); its carry counts the steps it took (restored by progress inference's undo)."""
 
-    def required_obs(self):
-        return ("cand_feat", "cand_angle", "cand_mask", "pano_feat", "pano_angle")
+    privileged = False
 
+    def init(self, params, key, instruction, obs):
+        return None, jnp.zeros(obs.node.shape)
 
-@dataclasses.dataclass(frozen=True)
-class _ScriptFns:
-    """AgentFns look-alike: logits and progress are tables of the current node (read off the feature table)."""
+    def act(self, params, ctx, carry, obs, key):
+        logits, progress = params
+        lg = logits[obs.node]
+        return jnp.argmax(lg, -1).astype(jnp.int32), carry + 1.0, {"logits": lg, "progress": progress[obs.node]}
 
-    logits: jnp.ndarray  # [V, K + 1]
-    progress: jnp.ndarray  # [V]
-
-    def encode(self, params, tokens, rng=None):
-        b = tokens.shape[0]
-        return mbase.Ctx(words=jnp.zeros((b, 1, 1)), mask=jnp.ones((b, 1), bool)), (jnp.zeros((b, 1)),)
-
-    def step(self, params, carry, ctx, obs, paf, rng=None):
-        node = obs.pano_feat[:, 0, 0].astype(jnp.int32)
-        out = mbase.StepOut(logits=self.logits[node], value=jnp.zeros(node.shape), progress=self.progress[node])
-        return (carry[0] + 1.0,), out
-
-    def action_feature(self, params, obs, action):
-        return jnp.zeros((action.shape[0], 1))
-
-    def start_feature(self, params, obs):
-        return jnp.zeros((obs.pano_feat.shape[0], 1))
+    def commit(self, params, ctx, carry, obs, action):
+        return carry
 
 
 @pytest.fixture(scope="module")
@@ -169,17 +157,16 @@ def script():
                 logits[i, s] = PREFER[i].get(int(houses.nbr[0, i, s]), 0.0)
         logits[i, k] = STOP_LOGIT[i]
     feats = np.broadcast_to(np.arange(v, dtype=np.float32)[None, :, None, None], (1, v, 36, 1)).copy()
-    tables = data_lib.Tables(houses=to_device(houses), features=jnp.asarray(feats),
-                             room_label=jnp.full((1, v), -1, jnp.int32))
+    world = api.World(houses=to_device(houses), features=jnp.asarray(feats), room_label=jnp.full((1, v), -1, jnp.int32))
     ep = Episodes(house=np.zeros(1, np.int32), start=np.zeros(1, np.int32), goal=np.full(1, 3, np.int32),
                   path=np.array([[0, 1, 2, 3]], np.int32), path_len=np.array([4], np.int32),
                   heading=np.zeros(1, np.float32), distance=np.array([6.0], np.float32), path_id=np.zeros(1, np.int32))
-    fns = _ScriptFns(jnp.asarray(logits), jnp.asarray(PROGRESS, jnp.float32))
-    env_cfg = nav.EnvConfig(max_steps=8)
+    params = (jnp.asarray(logits), jnp.asarray(PROGRESS, jnp.float32))
+    env = GraphNavEnv(max_steps=8)
 
     def run(name, **options):
-        dec = decode_lib.make_decoder(name, fns, _ScriptCfg(), env_cfg, **options)
-        out = jax.jit(dec)(None, tables, to_device(ep), jnp.ones((1, 3), jnp.int32), KEY)
+        dec = decode_lib.make_decoder(name, _ScriptPolicy(), env, **options)
+        out = jax.jit(dec)(params, world, to_device(ep), api.Instruction(jnp.ones((1, 3), jnp.int32)), KEY)
         traj, n, ex = jax.device_get(out)
         return traj[0, : n[0]].tolist(), ex
 
@@ -222,21 +209,21 @@ def test_decoder_options_and_errors(smna):
     with pytest.raises(ValueError, match="beam_width"):
         decode_lib.parse_options("beam", ["beam_widht=3"])
     with pytest.raises(ValueError, match="no option"):
-        decode_lib.make_decoder("greedy", smna["fns"], smna["agent_cfg"], CFG.env_config(), beam_width=2)
+        decode_lib.make_decoder("greedy", smna["policy"], smna["env"], beam_width=2)
     with pytest.raises(ValueError, match="positive int"):
-        decode_lib.make_decoder("beam", smna["fns"], smna["agent_cfg"], CFG.env_config(), beam_width=0)
-    low = configs.get_config("seq2seq_lowlevel_tiny")
+        decode_lib.make_decoder("beam", smna["policy"], smna["env"], beam_width=0)
     with pytest.raises(ValueError, match="panoramic"):
-        decode_lib.make_decoder("beam", None, low.agent_config(), low.env_config())
+        decode_lib.make_decoder("beam", None, GraphNavEnv(action_space="lowlevel", max_steps=40))
     # progress inference needs a progress monitor
     follower = configs.get_config("follower_tiny")
     fns, agent_cfg = T.make_agent(follower, smna["data"])
-    dec = decode_lib.make_decoder("progress", fns, agent_cfg, follower.env_config())
-    data, tables, a = smna["data"], smna["tables"], smna["arrays"]
-    template = jax.eval_shape(lambda: T.init_train_state(follower, data, fns, tables, data.arrays("train"), agent_cfg))
+    policy, env = T.policy_and_env(follower, fns, agent_cfg)
+    dec = decode_lib.make_decoder("progress", policy, env)
+    data, world, a = smna["data"], smna["world"], smna["arrays"]
+    template = jax.eval_shape(lambda: T.init_train_state(follower, data, fns, world, data.arrays("train"), agent_cfg))
     params = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), template.params)
     with pytest.raises(ValueError, match="progress monitor"):
-        jax.eval_shape(dec, params, tables, a.episodes, a.tokens, KEY)
+        jax.eval_shape(dec, params, world, a.episodes, api.Instruction(a.tokens), KEY)
 
 
 def test_eval_cli_decodes_with_every_decoder(tmp_path, smna):

@@ -12,7 +12,17 @@ from tests.reference.numpy_env import NumpyNavEnv
 from vlnjax.agents.baselines import ShortestPathOracle
 from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
-from vlnjax.env.graph_nav import DOWN, FORWARD, LEFT, RIGHT, STOP, UP, GraphNavEnv, RewardConfig, geometry
+from vlnjax.env.graph_nav import (
+    DOWN,
+    FORWARD,
+    LEFT,
+    RIGHT,
+    STOP,
+    UP,
+    GraphNavEnv,
+    RewardConfig,
+    geometry,
+)
 from vlnjax.env.world import dataset
 
 NO_TOKENS = api.Instruction(tokens=jnp.zeros((1, 1), jnp.int32))

@@ -13,7 +13,8 @@ import pytest
 from conftest import make_graph_houses
 
 from vlnjax import models as M
-from vlnjax.env.graph_nav import nav
+from vlnjax.env import api
+from vlnjax.env.graph_nav import GraphNavEnv
 from vlnjax.env.world import types
 from vlnjax.models import layers
 
@@ -324,14 +325,15 @@ def test_observe_from_graph_env_and_action_feature():
     tokens = make_tokens(np.random.default_rng(0), [4, 6], 6)
     k = houses.max_neighbours
     smna, cma = M.make_model("smna", **TINY), M.make_model("cma", **TINY)
-    obs_shape = jax.eval_shape(lambda ep: M.observe(houses, feats, nav.reset(houses, ep), smna.cfg), ep)
+    world = api.World(houses=houses, features=feats, room_label=jnp.zeros(houses.vp_mask.shape, jnp.int32))
+    env_of = lambda model: GraphNavEnv(action_space=model.cfg.action_space, observe=model.cfg.required_obs())  # noqa
+    obs_shape = jax.eval_shape(lambda ep: env_of(smna).reset(world, ep)[0], ep)
     params = quick_params(smna, tokens, obs_shape)
     forward = forward_fn(smna)
 
     @jit
     def run(params, ep):
-        state = nav.reset(houses, ep)
-        obs, obs_cma = M.observe(houses, feats, state, smna.cfg), M.observe(houses, feats, state, cma.cfg)
+        obs, obs_cma = env_of(smna).reset(world, ep)[0], env_of(cma).reset(world, ep)[0]
         _, out, *_ = forward(params, tokens, obs)
         feat = lambda a: smna.apply({"params": params}, obs, jnp.asarray(a, jnp.int32), method="action_feature")
         onehot = cma.apply({}, obs_cma, jnp.array([2, M.START]), method="action_feature")
@@ -339,7 +341,8 @@ def test_observe_from_graph_env_and_action_feature():
 
     obs, obs_cma, out, chosen, stop_start, onehot = jax.device_get(run(params, ep))
     for o, model in [(obs, smna), (obs_cma, cma)]:
-        assert {f for f, v in vars(o).items() if v is not None} == set(model.cfg.required_obs())
+        always = {"node", "pose", "t", "action_mask", "cand_node"}  # the env always fills these
+        assert {f for f, v in vars(o).items() if v is not None} - always == set(model.cfg.required_obs())
     chex.assert_tree_all_finite(out)
     chex.assert_shape(out.logits, (n, k + 1))
     # panoramic: the chosen candidate's [feature, angle]; zeros for STOP / start

@@ -2,8 +2,6 @@
 
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -11,6 +9,8 @@ from experiments import r2r_check, r2r_eval
 from vlnjax.agents import baselines
 from vlnjax.env import r2r
 from vlnjax.env.world import dataset
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as eval_lib
 
 
 @pytest.fixture(scope="module")
@@ -53,19 +53,19 @@ def test_check_and_eval_tools_on_exported_synthetic_data(exported, tmp_path, cap
     n = ds.split("val_unseen").size
     assert f"{n}/{n}" in text or str(n) in text
     # a random-agent results file, written through the same writer training code uses
-    houses = jax.tree.map(jnp.asarray, ds.houses)
-    ep = ds.split("val_unseen")
-    traj, tlen = jax.jit(baselines.random_agent)(houses, jax.tree.map(jnp.asarray, ep), jax.random.PRNGKey(0))
+    data = data_lib.from_synthetic(ds, features="none")
+    _, policy, env = baselines.BASELINES["random"]
+    direct = eval_lib.evaluate(policy, None, env, data, "val_unseen")  # per instruction, the one evaluator
     tasks = r2r.load_r2r(out / "connectivity", files[1:])[2][0]
-    eps, ids, _, idx = tasks.per_instruction()
-    res = r2r.trajectories_to_results(ds.houses, scans, eps, ids, np.asarray(traj)[idx], np.asarray(tlen)[idx])
+    eps, ids, _, _ = tasks.per_instruction()
+    assert ids == data.split("val_unseen").instr_ids
+    res = r2r.trajectories_to_results(ds.houses, scans, eps, ids, direct.traj[0], direct.traj_len[0])
     rfile = tmp_path / "results.json"
     r2r.write_results(rfile, res)
     mfile = tmp_path / "metrics.json"
     assert r2r_eval.main(["--connectivity", str(out / "connectivity"), "--tasks", str(files[1]),
                           "--results", str(rfile), "--out", str(mfile)]) == 0
     m = json.loads(mfile.read_text())["val_unseen"]
-    direct = baselines.evaluate_agent(baselines.random_agent, houses, jax.tree.map(jnp.asarray, ep), jax.random.PRNGKey(0))
     for k in ("SR", "SPL", "nDTW", "CLS", "TL", "NE"):  # the file path and the in-memory path agree
-        assert m[k] == pytest.approx(direct[k], abs=1e-4), k
-    assert m["episodes"] == 3 * ep.size
+        assert m[k] == pytest.approx(direct.mean[k], abs=1e-4), k
+    assert m["episodes"] == 3 * ds.split("val_unseen").size

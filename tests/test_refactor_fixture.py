@@ -11,7 +11,6 @@ import json
 
 import numpy as np
 import pytest
-
 import refactor_fixture as fx
 
 RECORDED = json.loads(fx.FIXTURE.read_text())

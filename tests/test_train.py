@@ -15,13 +15,14 @@ import numpy as np
 import pytest
 import trainlib
 
+from vlnjax.agents.policy import FlaxPolicy
+from vlnjax.env import api, r2r
 from vlnjax.env import metrics as metrics_lib
-from vlnjax.env import r2r
+from vlnjax.env import rollout as rollout_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
-from vlnjax.train import rollout as rollout_lib
 from vlnjax.train import train as T
 
 trainlib.enable_compile_cache()
@@ -64,11 +65,11 @@ def test_teacher_forcing_rollout_follows_the_reference_path(setup):
     s = setup
     data, tables, arrays = s["data"], s["tables"], s["arrays"]
     params = trainlib.first_seed(T.init_train_state(CFG, data, s["fns"], tables, arrays, s["agent_cfg"]).params)
-    env_cfg = CFG.env_config()
+    env = T.make_env(CFG, s["agent_cfg"])
     ep = arrays.episodes
     ro = jax.jit(lambda p: rollout_lib.rollout(
-        s["fns"], p, tables, ep, arrays.tokens, jax.random.PRNGKey(3), agent_cfg=s["agent_cfg"], env_cfg=env_cfg,
-        cfg=rollout_lib.RolloutConfig(mode="teacher")))(params)
+        env, tables, FlaxPolicy(s["fns"], train=True), p, ep, api.Instruction(arrays.tokens), jax.random.PRNGKey(3),
+        rollout_lib.RolloutConfig(mode="teacher")))(params)
     ro = jax.device_get(ro)
     path, plen = np.asarray(ep.path), np.asarray(ep.path_len)
     np.testing.assert_array_equal(ro.traj_len, plen)
@@ -79,9 +80,10 @@ def test_teacher_forcing_rollout_follows_the_reference_path(setup):
         assert live.sum() == plen[b]  # plen - 1 moves and a STOP
         np.testing.assert_array_equal(ro.action[live, b], ro.teacher[live, b])
         # progress target: 0 at the start, 1 at the goal (where STOP is chosen)
-        assert ro.progress_target[0, b] == 0.0 and ro.progress_target[plen[b] - 1, b] == pytest.approx(1.0)
+        pt = ro.labels["progress_target"]
+        assert pt[0, b] == 0.0 and pt[plen[b] - 1, b] == pytest.approx(1.0)
         rooms = np.asarray(data.room_label)[int(ep.house[b]), path[b, : plen[b]]]
-        np.testing.assert_array_equal(ro.room_target[: plen[b], b], rooms)
+        np.testing.assert_array_equal(ro.labels["room_target"][: plen[b], b], rooms)
         assert ro.reward[plen[b] - 1, b] == CFG.success_reward  # STOP at the goal
         assert ro.reward[plen[b]:, b].sum() == 0
     assert ro.final.stopped.all()
@@ -187,9 +189,9 @@ def test_eval_results_file_scores_like_the_in_memory_metrics(tmp_path, setup):
     s = setup
     data, fns, agent_cfg = s["data"], s["fns"], s["agent_cfg"]
     state = T.init_train_state(CFG, data, fns, s["tables"], s["arrays"], agent_cfg)
-    eval_fn = T.make_eval_fn(CFG, fns, agent_cfg)
     split = "val_unseen"
-    res = eval_lib.evaluate_split(eval_fn, state.params, s["tables"], data, data.arrays(split), split, batch_size=20)
+    policy, env = T.policy_and_env(CFG, fns, agent_cfg)
+    res = eval_lib.evaluate(policy, state.params, env, data, split, batch_size=20, world=s["tables"])
     assert res.traj.shape == (1, data.split(split).size, CFG.max_steps + 1)  # 48 rows in 3 padded batches
     path = tmp_path / "results.json"
     eval_lib.write_results(path, data, split, res.traj[0], res.traj_len[0])

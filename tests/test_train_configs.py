@@ -8,6 +8,7 @@ import math
 import pytest
 
 from vlnjax.train import configs
+from vlnjax.train import train as T
 from vlnjax.train.configs import ConfigError
 
 
@@ -22,7 +23,8 @@ def test_every_named_config_is_valid_and_has_a_tiny_variant():
     assert configs.get_config("smna_room_ht").agent_config().room_head == "ht"
     assert configs.get_config("cma").action_space == "lowlevel" and configs.get_config("cma").max_steps == 40
     d = configs.get_config("smna")
-    assert (d.lr, d.batch_size, d.weight_action, d.weight_progress, d.weight_room) == (1e-4, 64, 0.5, 0.5, 0.2)
+    assert (d.lr, d.batch_size, d.weight_action, d.weight_progress, d.weight_room) == (1e-3, 64, 0.5, 0.5, 0.2)
+    assert d.forcing == "mixed" and configs.TrainConfig().lr == 1e-4  # the recipe that learns; the paper's default
     # the benchmarks' reference configs: SMNA, hidden 512, batch 64; r2r for 20,000 iterations
     r, s = configs.get_config("r2r"), configs.get_config("small")
     assert (r.model, r.dataset, r.iterations, r.batch_size, r.agent_config().hidden) == ("smna", "r2r", 20000, 64, 512)
@@ -60,12 +62,11 @@ def test_overrides_top_level_and_nested_model_fields():
     (["model.vocab_size=10"], r"set from the data"),
     (["dataset=huge"], r"dataset='huge' is not a synthetic dataset config"),
     (["r2r_tasks=a.json"], r"need r2r_connectivity"),
-    (["model.obs_mode=pixels"], r"features mode"),
     (["decode=beems"], r"decode=.beems. is not one of.*did you mean .beam."),
 ])
 def test_override_errors_name_the_field_and_value(overrides, match):
-    with pytest.raises(ConfigError, match=match):
-        configs.get_config("smna", overrides)
+    with pytest.raises(ConfigError, match=match):  # configs checks its fields; train the dataset / decoder names
+        T.check_config(configs.get_config("smna", overrides))
 
 
 def test_incompatible_combinations():

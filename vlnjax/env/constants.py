@@ -87,3 +87,4 @@ CAMERA_HEIGHT = 1.5  # metres above the floor (Matterport tripod ~1.5 m)
 CEILING_HEIGHT = 2.6
 SUCCESS_RADIUS = 3.0  # metres, official R2R threshold
 ANGLE_FEATURE_SIZE = 128  # EnvDrop: [sin h, cos h, sin e, cos e] tiled 32 times
+NUM_LOWLEVEL_ACTIONS = 6  # R2R low-level actions: stop, forward, turn left / right, look up / down

@@ -50,15 +50,11 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import constants as C
-from vlnjax.env.api import PIXEL_FIELDS, Observation
+from vlnjax.env.api import Observation
 from vlnjax.models import layers
+from vlnjax.models.configs import NUM_LOWLEVEL_ACTIONS, AgentConfig
 
 START = -1  # the "previous action" at t = 0
-NUM_LOWLEVEL_ACTIONS = 6
-ACTION_SPACES = ("panoramic", "lowlevel")
-OBS_MODES = ("features", "pixels")
-ROOM_HEAD_INPUTS = (None, "ht", "img", "img+ht")
 Obs = Observation  # what the environment gives a model at one step (vlnjax.env.api)
 
 Array = Any
@@ -81,73 +77,6 @@ class StepOut:
 
 
 # ----------------------------------------------------------------------------- configuration
-
-
-@dataclasses.dataclass(frozen=True)
-class AgentConfig:
-    """Fields shared by every agent. Reference sizes (SMNA paper): words 256, hidden 512, image 1024."""
-
-    vocab_size: int = 1000  # set from the tokenizer (R2R train vocabulary ~ 1k words)
-    max_len: int = 80  # longest instruction (tokens); the progress monitor's alpha is padded to it
-    word_embed: int = 256
-    hidden: int = 512
-    img_proj: int = 1024  # size of g(v) / projected visual features
-    action_embed: int = 64  # embedding of the previous action feature
-    bidirectional: bool = True
-    dropout: float = 0.5
-    attention: str = "additive"  # word attention kind: additive | general | dot
-    action_space: str = "panoramic"
-    obs_mode: str = "features"
-    room_head: Optional[str] = None  # None | "ht" | "img" | "img+ht"
-    room_hidden: int = 256
-    num_rooms: int = C.NUM_ROOM_TYPES
-    cnn_channels: tuple = (32, 64, 64)  # pixels mode
-    cnn_strides: tuple = (2, 2, 2)
-    cnn_out: int = 256
-    depth_scale: float = 10.0  # metres -> network input
-
-    def __post_init__(self):
-        name = type(self).__name__
-        for f in ("vocab_size", "max_len", "word_embed", "hidden", "img_proj", "action_embed", "room_hidden",
-                  "num_rooms", "cnn_out"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}.{f} must be a positive int, got {v!r}")
-        if self.vocab_size < 2:
-            raise ValueError(f"{name}.vocab_size must be >= 2 (token 0 is padding), got {self.vocab_size}")
-        if self.action_space not in ACTION_SPACES:
-            raise ValueError(f"{name}.action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
-        if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"{name}.obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
-        if self.room_head not in ROOM_HEAD_INPUTS:
-            raise ValueError(f"{name}.room_head must be one of {ROOM_HEAD_INPUTS}, got {self.room_head!r}")
-        if self.attention not in layers.ATTENTION_KINDS:
-            raise ValueError(f"{name}.attention must be one of {layers.ATTENTION_KINDS}, got {self.attention!r}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"{name}.dropout must be in [0, 1), got {self.dropout!r}")
-        if self.bidirectional and self.hidden % 2:
-            raise ValueError(f"{name}.hidden must be even for a BiLSTM encoder, got {self.hidden}")
-        if len(self.cnn_channels) != len(self.cnn_strides) or not self.cnn_channels:
-            raise ValueError(
-                f"{name}.cnn_channels {self.cnn_channels!r} and cnn_strides {self.cnn_strides!r} must be "
-                f"non-empty and of equal length"
-            )
-        if self.depth_scale <= 0:
-            raise ValueError(f"{name}.depth_scale must be > 0, got {self.depth_scale!r}")
-
-    def num_actions(self, max_neighbours: int) -> int:
-        return max_neighbours + 1 if self.action_space == "panoramic" else NUM_LOWLEVEL_ACTIONS
-
-    def required_obs(self) -> tuple:
-        """Obs fields this configuration reads (each model's config overrides this)."""
-        raise TypeError(f"{type(self).__name__} must define required_obs(); use a model's own config class")
-
-    def _pixels(self, fields) -> tuple:
-        if self.obs_mode == "features":
-            return tuple(fields)
-        return tuple(PIXEL_FIELDS.get(f, f) for f in fields)
-
-
 
 
 # ----------------------------------------------------------------------------- base module

@@ -20,34 +20,12 @@ Sources of V and D:
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax.numpy as jnp
 
-from vlnjax.env.api import CANDIDATE_FIELDS, PANORAMA_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
-
-
-@dataclasses.dataclass(frozen=True)
-class CMAConfig(AgentConfig):
-    # VLN-CE sizes for the visual side (rgb 256, depth 128, action 32); words/hidden as elsewhere.
-    img_proj: int = 256
-    depth_proj: int = 128
-    action_embed: int = 32
-    attention: str = "general"
-    action_space: str = "lowlevel"
-
-    def __post_init__(self):
-        super().__post_init__()
-        if not isinstance(self.depth_proj, int) or self.depth_proj < 1:
-            raise ValueError(f"CMAConfig.depth_proj must be a positive int, got {self.depth_proj!r}")
-
-    def required_obs(self) -> tuple:
-        if self.obs_mode == "pixels":
-            return ("view_pixels",) if self.action_space == "lowlevel" else ("cand_pixels", "cand_angle", "cand_mask")
-        return PANORAMA_FIELDS + (CANDIDATE_FIELDS if self.action_space == "panoramic" else ())
+from vlnjax.models.base import Agent, Ctx, Obs, StepOut
+from vlnjax.models.configs import CMAConfig
 
 
 class CMA(Agent):
@@ -108,7 +86,7 @@ class CMA(Agent):
         v_set, v_mask, d_set, d_mask = self.visual_sets(obs)
         vp = self.dropout(nn.relu(self.v_proj(v_set)), train)
         dp = nn.relu(self.d_proj(d_set))
-        v, d = layers.masked_mean(vp, v_mask), layers.masked_mean(dp, d_mask)
+        v, d = layers.masked_pool(vp, v_mask), layers.masked_pool(dp, d_mask)
         a = nn.relu(self.act_embed(prev_action_feat))
         h_attn, _ = self.gru1(h_attn, jnp.concatenate([v, d, a], -1))
         s_hat, alpha = self.s_attn(h_attn, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)

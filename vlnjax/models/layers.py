@@ -14,11 +14,12 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from vlnjax.models.configs import ATTENTION_KINDS  # noqa: F401  (layers.ATTENTION_KINDS: the kinds Attention takes)
+
 # Logit given to invalid entries. Finite on purpose: -inf turns 0 * log p into NaN in
 # cross-entropies and makes a fully masked softmax NaN; exp(-1e9 - max) is exactly 0 in float32.
 NEG_INF = -1e9
 
-ATTENTION_KINDS = ("additive", "general", "dot")
 
 
 def masked_logits(logits, mask):
@@ -33,7 +34,7 @@ def masked_softmax(logits, mask, axis: int = -1):
     return jax.nn.softmax(masked_logits(logits, mask), axis=axis)
 
 
-def masked_mean(x, mask, axis: int = -2):
+def masked_pool(x, mask, axis: int = -2):
     """Mean of ``x [..., N, D]`` over the set axis using only entries with ``mask [..., N]``.
 
     mask None: plain mean. An all-masked set gives zeros.

@@ -14,58 +14,16 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from vlnjax.models.base import Agent, AgentConfig
-from vlnjax.models.cma import CMA, CMAConfig
-from vlnjax.models.seq2seq import Follower, FollowerConfig, Seq2Seq, Seq2SeqConfig
-from vlnjax.models.smna import SMNA, SMNAConfig
+from vlnjax.models.cma import CMA
+from vlnjax.models.configs import MODEL_CONFIGS, MODEL_NAMES, model_config  # noqa: F401  (re-exported)
+from vlnjax.models.seq2seq import Follower, Seq2Seq
+from vlnjax.models.smna import SMNA
 
-MODELS = {
-    "seq2seq": (Seq2Seq, Seq2SeqConfig, {"action_space": "panoramic"}),
-    "seq2seq_lowlevel": (Seq2Seq, Seq2SeqConfig, {"action_space": "lowlevel"}),
-    "follower": (Follower, FollowerConfig, {"action_space": "panoramic"}),
-    "smna": (SMNA, SMNAConfig, {"action_space": "panoramic"}),
-    "cma": (CMA, CMAConfig, {"action_space": "lowlevel"}),
-    "cma_panoramic": (CMA, CMAConfig, {"action_space": "panoramic"}),
-}
-MODEL_NAMES = tuple(MODELS)
-
-
-def model_config(name: str, cfg: AgentConfig | None = None, **overrides) -> AgentConfig:
-    """The validated config ``make_model(name, cfg, **overrides)`` would use."""
-    if name not in MODELS:
-        raise ValueError(f"unknown model name {name!r}; known: {', '.join(MODEL_NAMES)}")
-    _, cfg_cls, fixed = MODELS[name]
-    if cfg is None:
-        fields = {}
-    elif type(cfg) is cfg_cls:
-        fields = dataclasses.asdict(cfg)
-    elif type(cfg) is AgentConfig:
-        fields = dataclasses.asdict(cfg)
-        # a plain AgentConfig carries the shared defaults; keep this model's own defaults where untouched
-        base = AgentConfig()
-        fields = {k: v for k, v in fields.items() if v != getattr(base, k)}
-    else:
-        raise ValueError(
-            f"make_model({name!r}) needs a {cfg_cls.__name__} (or AgentConfig), got {type(cfg).__name__}"
-        )
-    known = {f.name for f in dataclasses.fields(cfg_cls)}
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ValueError(f"make_model({name!r}): unknown config field(s) {unknown} for {cfg_cls.__name__}")
-    fields.update(overrides)
-    for k, v in fixed.items():
-        if k in fields and fields[k] != v:
-            alt = [n for n, (m, _, fx) in MODELS.items() if m is MODELS[name][0] and fx.get(k) == fields[k]]
-            hint = f"; use {alt[0]!r}" if alt else f"; {name!r} supports only {k}={v!r}"
-            raise ValueError(f"model {name!r} has {k}={v!r}, but the config says {k}={fields[k]!r}{hint}")
-        fields[k] = v
-    if "cnn_channels" in fields:
-        fields["cnn_channels"] = tuple(fields["cnn_channels"])
-    if "cnn_strides" in fields:
-        fields["cnn_strides"] = tuple(fields["cnn_strides"])
-    return cfg_cls(**fields)
+_MODULES = {"seq2seq": Seq2Seq, "seq2seq_lowlevel": Seq2Seq, "follower": Follower, "smna": SMNA, "cma": CMA,
+            "cma_panoramic": CMA}
+# name -> (Flax module, config class, fixed config fields)
+MODELS = {name: (_MODULES[name], cfg_cls, fixed) for name, (cfg_cls, fixed) in MODEL_CONFIGS.items()}
 
 
 def make_model(name: str, cfg: AgentConfig | None = None, **overrides) -> Agent:

@@ -16,38 +16,12 @@ then as panoramic Seq2Seq (candidate scoring by dot product).
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Optional
-
 import flax.linen as nn
 import jax.numpy as jnp
 
-from vlnjax.env.api import CANDIDATE_FIELDS, PANORAMA_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
-
-VISUAL_INPUTS = (None, "view", "pano_mean")
-
-
-@dataclasses.dataclass(frozen=True)
-class Seq2SeqConfig(AgentConfig):
-    visual_input: Optional[str] = None  # None: "view" for low-level, "pano_mean" for panoramic
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.visual_input not in VISUAL_INPUTS:
-            raise ValueError(f"Seq2SeqConfig.visual_input must be one of {VISUAL_INPUTS}, got {self.visual_input!r}")
-
-    @property
-    def visual(self) -> str:
-        if self.visual_input is not None:
-            return self.visual_input
-        return "view" if self.action_space == "lowlevel" else "pano_mean"
-
-    def required_obs(self) -> tuple:
-        vis = ("view_feat",) if self.visual == "view" else PANORAMA_FIELDS
-        cand = CANDIDATE_FIELDS if self.action_space == "panoramic" else ()
-        return self._pixels(cand + vis)
+from vlnjax.models.base import Agent, Ctx, Obs, StepOut
+from vlnjax.models.configs import FollowerConfig, Seq2SeqConfig
 
 
 class _AttentionLSTM(Agent):
@@ -105,25 +79,6 @@ class Seq2Seq(_AttentionLSTM):
 
     def visual_feature(self, carry, obs: Obs, train: bool):
         return self.dropout(nn.relu(self.vis_proj(self.visual_input(obs))), train)
-
-
-@dataclasses.dataclass(frozen=True)
-class FollowerConfig(AgentConfig):
-    pano_attention: str = "additive"  # attention over the 36 views
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.action_space != "panoramic":
-            raise ValueError(
-                f"the follower uses the panoramic action space; got action_space={self.action_space!r} "
-                f"(use 'seq2seq_lowlevel' or 'cma' for low-level actions)"
-            )
-        if self.pano_attention not in ("additive", "dot"):
-            # 'general' would need the (runtime) view feature size; 'dot' needs hidden == view size.
-            raise ValueError(f"FollowerConfig.pano_attention must be 'additive' or 'dot', got {self.pano_attention!r}")
-
-    def required_obs(self) -> tuple:
-        return self._pixels(CANDIDATE_FIELDS + PANORAMA_FIELDS)
 
 
 class Follower(_AttentionLSTM):

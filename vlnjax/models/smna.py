@@ -13,31 +13,12 @@ With (h_{t-1}, c_{t-1}) the action LSTM state, X = word states [L, H], V = candi
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax.numpy as jnp
 
-from vlnjax.env.api import CANDIDATE_FIELDS
 from vlnjax.models import layers
-from vlnjax.models.base import Agent, AgentConfig, Ctx, Obs, StepOut
-
-
-@dataclasses.dataclass(frozen=True)
-class SMNAConfig(AgentConfig):
-    attention: str = "general"  # the paper's grounding is bilinear: (W h)^T x
-    progress_monitor: bool = True
-    text_pe: bool = True  # add the sinusoidal positional encoding to the word states before textual grounding
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.action_space != "panoramic":
-            raise ValueError(
-                f"SMNA scores navigable candidates (panoramic action space); got action_space={self.action_space!r}"
-            )
-
-    def required_obs(self) -> tuple:
-        return self._pixels(CANDIDATE_FIELDS)
+from vlnjax.models.base import Agent, Ctx, Obs, StepOut
+from vlnjax.models.configs import SMNAConfig
 
 
 class SMNA(Agent):

@@ -45,7 +45,10 @@ import dataclasses
 import difflib
 import json
 import typing
+from pathlib import Path
 from typing import Any, Sequence
+
+from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
@@ -122,12 +125,10 @@ class TrainConfig:
         return len(self.seeds)
 
     def agent_config(self, vocab_size: int = 1000, max_len: int = 80):
-        """The model's validated config (``registry.model_config``) for a vocabulary."""
-        from vlnjax.models import registry
-
+        """The model's validated config (``vlnjax.models.configs.model_config``) for a vocabulary."""
         kw = dict(self.model_kwargs)
         kw.update(vocab_size=int(vocab_size), max_len=int(max_len))
-        return registry.model_config(self.model, **kw)
+        return model_configs.model_config(self.model, **kw)
 
     @property
     def action_space(self) -> str:
@@ -218,29 +219,19 @@ def _validate(c: TrainConfig) -> None:
         raise ConfigError(f"TrainConfig.seeds has duplicates: {c.seeds!r} (duplicate seeds train identical models)")
     if not c.eval_splits:
         raise ConfigError(f"TrainConfig.eval_splits must name at least one split, got {c.eval_splits!r}")
-    from vlnjax.train import decode as decode_lib
-
-    choice("decode", tuple(decode_lib.DECODERS))
-    # data source
+    # data source (the synthetic dataset's name and the decoder's are checked where they are built:
+    # ``vlnjax.train.train.check_config``)
     if c.real_r2r:
         if not c.r2r_tasks:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
-    else:
-        from vlnjax.env.world import dataset as dataset_lib
-
-        if c.dataset not in dataset_lib.CONFIGS:
-            raise ConfigError(f"TrainConfig.dataset={c.dataset!r} is not a synthetic dataset config "
-                              f"{sorted(dataset_lib.CONFIGS)}{_suggest(c.dataset, dataset_lib.CONFIGS)}")
-        if c.r2r_tasks or c.r2r_features:
-            raise ConfigError("TrainConfig.r2r_tasks / r2r_features need r2r_connectivity (real R2R mode)")
+    elif c.r2r_tasks or c.r2r_features:
+        raise ConfigError("TrainConfig.r2r_tasks / r2r_features need r2r_connectivity (real R2R mode)")
     # model
-    from vlnjax.models import registry
-
-    if c.model not in registry.MODELS:
-        raise ConfigError(f"TrainConfig.model={c.model!r} is not a registered model {list(registry.MODEL_NAMES)}"
-                          f"{_suggest(c.model, registry.MODELS)}")
-    cfg_cls = registry.MODELS[c.model][1]
+    if c.model not in model_configs.MODEL_CONFIGS:
+        raise ConfigError(f"TrainConfig.model={c.model!r} is not a registered model {list(model_configs.MODEL_NAMES)}"
+                          f"{_suggest(c.model, model_configs.MODEL_CONFIGS)}")
+    cfg_cls = model_configs.MODEL_CONFIGS[c.model][0]
     fields = {f.name for f in dataclasses.fields(cfg_cls)}
     for k, _ in c.model_kwargs:
         if k in ("vocab_size", "max_len"):
@@ -260,9 +251,6 @@ def _validate(c: TrainConfig) -> None:
             f"model {c.model!r} uses the low-level action space, which sees only the current view; {why} (the "
             f"no-visual-features mode, panoramic-only: candidates carry only angle features) leaves it blind. "
             f"Use a panoramic model or give visual features")
-    if agent.obs_mode != "features":
-        raise ConfigError(f"model.obs_mode={agent.obs_mode!r}: the trainer runs on per-viewpoint feature tables "
-                          f"(features mode); pixels mode needs the renderer in the rollout (not yet supported)")
     if agent.action_space == "lowlevel" and c.max_steps < 10:
         raise ConfigError(f"max_steps={c.max_steps} is too short for the low-level action space (turns and tilts "
                           f"each spend a step; use ~40)")
@@ -270,7 +258,10 @@ def _validate(c: TrainConfig) -> None:
 
 # ----------------------------------------------------------------------------- named configs
 
-_BASE = TrainConfig()
+# The recipe that learns on these benchmarks (docs/results.md): Adam at 1e-3 and mixed forcing (per step the teacher's
+# action with probability 1/2, else a sample: DAgger-like). The SMNA paper's 1e-4 with pure student forcing did not
+# learn to stop within a single GPU call's iterations. TrainConfig's own defaults stay the paper's.
+_BASE = TrainConfig(lr=1e-3, forcing="mixed")
 TINY_MODEL = dict(word_embed=16, hidden=32, img_proj=32, action_embed=16, room_hidden=16, dropout=0.0)
 
 
@@ -280,10 +271,10 @@ def _cfg(name, model, **kw) -> TrainConfig:
 
 
 _NAMED = [
-    # Anderson et al. 2018 on panoramic actions (student forcing), and its original low-level form.
+    # Anderson et al. 2018 on panoramic actions, and its original low-level form.
     _cfg("seq2seq", "seq2seq"),
     _cfg("seq2seq_lowlevel", "seq2seq_lowlevel", max_steps=40),
-    # Speaker-Follower follower (Fried et al. 2018): panoramic attention, student forcing.
+    # Speaker-Follower follower (Fried et al. 2018): panoramic attention.
     _cfg("follower", "follower"),
     # The follower trained with IL + A2C (EnvDrop-style: teacher-forced IL, sampled RL rollout).
     _cfg("follower_rl", "follower", forcing="teacher", rl=True, weight_action=0.2),
@@ -292,8 +283,8 @@ _NAMED = [
     _cfg("smna_room_ht", "smna", model_kwargs={"room_head": "ht"}),
     _cfg("smna_room_img", "smna", model_kwargs={"room_head": "img"}),
     _cfg("smna_room_img_ht", "smna", model_kwargs={"room_head": "img+ht"}),
-    # CMA (Krantz et al. 2020): low-level actions, teacher forcing as VLN-CE; and on panoramic actions.
-    _cfg("cma", "cma", max_steps=40, forcing="teacher"),
+    # CMA (Krantz et al. 2020): low-level actions as VLN-CE (mixed forcing = its DAgger mixing); and panoramic.
+    _cfg("cma", "cma", max_steps=40),
     _cfg("cma_panoramic", "cma_panoramic"),
 ]
 
@@ -384,14 +375,26 @@ def parse_value(text: str, typ, where: str) -> Any:
     return _parse_scalar_guess(text)
 
 
+def cli_overrides(positional: Sequence[str], deprecated: Sequence[str] = (), flag: str = "--set") -> list[str]:
+    """The one override syntax of every CLI: trailing ``key=value`` arguments. ``deprecated``: the values of an old
+    flag (``--set`` / ``-o``) that still works, with a note; both lists are checked for ``key=value`` form."""
+    import sys
+
+    out = list(deprecated) + list(positional)
+    if deprecated:
+        print(f"note: {flag} is deprecated; give overrides as trailing key=value arguments", file=sys.stderr)
+    for ov in out:
+        if "=" not in ov:
+            raise ConfigError(f"override {ov!r}: expected key=value (e.g. batch_size=32 or model.hidden=128)")
+    return out
+
+
 def apply_overrides(cfg: TrainConfig, overrides: Sequence[str]) -> TrainConfig:
     """Apply ``key=value`` strings: any TrainConfig field, or ``model.<field>`` of the model's config.
 
     ``model=<name>`` is applied first (so ``model.<field>`` is checked against the new model). Errors name the
     override, the field and the value (with suggestions for misspelt names).
     """
-    from vlnjax.models import registry
-
     if isinstance(overrides, str):
         overrides = [overrides]
     top: dict[str, str] = {}
@@ -415,10 +418,10 @@ def apply_overrides(cfg: TrainConfig, overrides: Sequence[str]) -> TrainConfig:
     hints = typing.get_type_hints(TrainConfig)
     kw = {k: parse_value(v, hints[k], f"override {k}={v}") for k, v in top.items()}
     model = kw.get("model", cfg.model)
-    if model not in registry.MODELS:
-        raise ConfigError(f"override model={model}: not a registered model {list(registry.MODEL_NAMES)}"
-                          f"{_suggest(model, registry.MODELS)}")
-    cfg_cls = registry.MODELS[model][1]
+    if model not in model_configs.MODEL_CONFIGS:
+        raise ConfigError(f"override model={model}: not a registered model {list(model_configs.MODEL_NAMES)}"
+                          f"{_suggest(model, model_configs.MODEL_CONFIGS)}")
+    cfg_cls = model_configs.MODEL_CONFIGS[model][0]
     mhints = typing.get_type_hints(cfg_cls)
     mk = dict(cfg.model_kwargs)
     for k, v in nested.items():
@@ -441,8 +444,6 @@ def check_resume(saved: TrainConfig, current: TrainConfig, where: str = "checkpo
 
 
 def load_config_json(path) -> TrainConfig:
-    from pathlib import Path
-
     p = Path(path)
     try:
         d = json.loads(p.read_text())

@@ -27,8 +27,6 @@ model's input layers have an input (it carries no information); ``data.features`
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import warnings
 from typing import Optional, Sequence
 
 import flax.struct as struct
@@ -38,7 +36,11 @@ import numpy as np
 
 from vlnjax.env import r2r
 from vlnjax.env.api import World
+from vlnjax.env.language import lexicon as language
+from vlnjax.env.language import speaker
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import features as feat_lib
+from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
 FEATURE_MODES = ("auto", "none", "random")
@@ -154,8 +156,6 @@ def room_labels(houses: Houses) -> np.ndarray:
     return np.where(ok, np.asarray(hs.room_type)[h, safe], -1).astype(np.int32)
 
 
-def _take(eps: Episodes, rows) -> Episodes:
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], eps)
 
 
 def _split_data(tasks: r2r.R2RTasks, tokens: np.ndarray) -> SplitData:
@@ -205,41 +205,24 @@ def _synthetic_features(ds, mode):
         return random_features(ds.houses)
     if getattr(ds, "features", None) is not None:
         return _check_features(ds.features, ds.houses, f"dataset {ds.config.name!r}.features")
-    if not _features_available():
-        warnings.warn(
-            f"dataset {ds.config.name!r} has no view features and vlnjax.env.features is not available: "
-            "training without visual features (candidates carry only angle features)", stacklevel=3)
-        return None
-    from vlnjax.env.perception import (
-        features as feat_lib,  # the perception module (view features)
-    )
-
     fcfg = feat_lib.FeatureConfig(dim=getattr(ds.config, "feature_dim", RANDOM_FEATURE_DIM), seed=ds.config.seed)
     feats = np.asarray(feat_lib.compute_features(ds.houses, fcfg, progress=False), np.float16)
     return _check_features(feats, ds.houses, "features.compute_features")
 
 
-def _features_available() -> bool:
-    return importlib.util.find_spec("vlnjax.env.features") is not None
-
-
 def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
     """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
-    computed by the dataset (``with_features``, so it is cached with it) when the perception module exists;
-    otherwise it is not computed at all."""
-    from vlnjax.env.world import dataset as dataset_lib
-
+    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all."""
     cfg = dataset_lib.get_config(name, **overrides)
-    if hasattr(cfg, "with_features") and "with_features" not in overrides:
-        cfg = dataclasses.replace(cfg, with_features=features == "auto" and _features_available())
+    if "with_features" not in overrides:
+        cfg = dataclasses.replace(cfg, with_features=features == "auto")
     return dataset_lib.build(cfg, progress=progress)
 
 
 def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) -> NavData:
     """NavData of a ``vlnjax.env.dataset.Dataset`` (or a dataset config name).
 
-    ``features``: "auto" (``ds.features``, else ``vlnjax.env.features.compute_features``, else none with a
-    warning), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
+    ``features``: "auto" (``ds.features``, else ``vlnjax.env.perception.features.compute_features``), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
     Instructions / vocabulary / tokens: ``ds.instructions`` / ``ds.vocab`` / ``ds.tokens`` when the dataset
     has them, else generated here by ``vlnjax.env.language.attach_language`` (speaker + tokenizer).
     """
@@ -249,8 +232,6 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
     if all(getattr(ds, f, None) is not None for f in ("instructions", "vocab", "tokens")):
         instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
     else:
-        from vlnjax.env.language import lexicon as language
-        from vlnjax.env.language import speaker
 
         lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
         instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens

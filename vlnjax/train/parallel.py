@@ -20,7 +20,6 @@ batch size must divide by the size of the axes the batch is sharded over. Both f
 
 Multi-host (e.g. 2 hosts x 8 GPUs): start the same program on every host and call, before any other JAX call,
 
-    import jax
     jax.distributed.initialize()   # on SLURM / Cloud TPU auto-detected; else:
     # jax.distributed.initialize(coordinator_address="host0:1234", num_processes=2, process_id=<0 or 1>)
 

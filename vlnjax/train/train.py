@@ -32,26 +32,33 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
+import chex
 import flax.struct as struct
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from tqdm.auto import tqdm
 
 from vlnjax.agents.policy import FlaxPolicy
 from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
+from vlnjax.env.language import tokenizer
+from vlnjax.env.world import dataset as dataset_lib
+from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import data as data_lib
+from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses, parallel
@@ -75,6 +82,20 @@ class TrainState:
 
 
 # ----------------------------------------------------------------------------- pieces
+
+
+def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
+    """What ``configs`` (a leaf module) cannot check without the code it configures: the synthetic dataset's and
+    the decoder's names. Returns ``cfg``; raises ConfigError naming the field and the value."""
+    if not cfg.real_r2r and cfg.dataset not in dataset_lib.CONFIGS:
+        raise configs_lib.ConfigError(
+            f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
+            f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
+    if cfg.decode not in decode_lib.DECODERS:
+        raise configs_lib.ConfigError(
+            f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
+            f"{configs_lib._suggest(cfg.decode, decode_lib.DECODERS)}")
+    return cfg
 
 
 def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
@@ -114,8 +135,6 @@ def batch_indices(key, iteration, num_rows: int, batch_size: int):
     return jnp.where(g // num_rows == e0, p0[g % num_rows], p1[g % num_rows]).astype(jnp.int32)
 
 
-def _take(tree, idx):
-    return jax.tree_util.tree_map(lambda x: x[idx], tree)
 
 
 def _all_finite(tree):
@@ -147,7 +166,7 @@ def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
 
     def init(key, world, arrays):
         b = min(2, arrays.size)
-        ep = _take(arrays.episodes, jnp.arange(b))
+        ep = take(arrays.episodes, jnp.arange(b))
         obs, _ = env.reset(world, ep, key)
         params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
         return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
@@ -225,7 +244,7 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if cfg.batch_size > num_rows:
             raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
         idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
-        ep, tok = _take(arrays.episodes, idx), arrays.tokens[idx]
+        ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
@@ -267,7 +286,6 @@ def make_train_step(cfg: configs_lib.TrainConfig, data: data_lib.NavData, fns, a
     def build():
         update = make_update(cfg, fns, agent_cfg, shard_batch=parallel.batch_constraint(mesh, cfg.num_seeds))
         if max_traces is not None:
-            import chex
 
             update = chex.assert_max_traces(update, n=max_traces)
         state_sh, repl = parallel.state_sharding(mesh, cfg.num_seeds), parallel.replicated(mesh)
@@ -297,6 +315,7 @@ def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, s
 
 def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False) -> data_lib.NavData:
     """The NavData a config names (synthetic dataset, or real R2R files)."""
+    check_config(cfg)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
                                  features=cfg.features)
@@ -343,12 +362,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
     """
-    from tqdm.auto import tqdm
 
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     if not resume and (workdir / "checkpoints").exists():
-        import shutil
 
         print(f"vlnjax: resume=False: removing the old checkpoints in {workdir / 'checkpoints'}")
         shutil.rmtree(workdir / "checkpoints")
@@ -360,7 +377,6 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         if cfg_file.exists():
             configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
         if (workdir / "vocab.json").exists():
-            from vlnjax.env.language import tokenizer
 
             saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
     data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
@@ -469,7 +485,6 @@ def load_run(path, data: data_lib.NavData | None = None):
     Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
     saved vocabulary (so token ids match the model).
     """
-    from vlnjax.env.language import tokenizer
 
     workdir, kind, step = ckpt_lib.locate(path)
     cfg = configs_lib.load_config_json(workdir / "config.json")

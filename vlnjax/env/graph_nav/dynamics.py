@@ -17,11 +17,12 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
+from vlnjax.env import constants as C
 from vlnjax.env.graph_nav.geometry import TURN, neighbour_geometry, rel_angle, wrap
 from vlnjax.env.world.types import Episodes, Houses
 
 STOP, FORWARD, LEFT, RIGHT, UP, DOWN = range(6)
-NUM_LOWLEVEL_ACTIONS = 6
+NUM_LOWLEVEL_ACTIONS = C.NUM_LOWLEVEL_ACTIONS
 ACTION_SPACES = ("panoramic", "lowlevel")
 
 

@@ -846,16 +846,3 @@ def annotate(instructions, houses, episodes) -> dict[str, np.ndarray]:
             out["final_names_goal_room"][i, j] = gtype >= 0 and gtype in p.final_rooms()
             out["words"][i, j] = word_count(text)
     return out
-
-
-def path_rooms(houses, episodes, i: int) -> set[int]:
-    """Room indices the reference path of episode i passes: viewpoint rooms plus both rooms of
-    every door viewpoint on it (what the speaker may name)."""
-    hs = _House(houses, int(episodes.house[i]))
-    rooms = set()
-    for v in _path_nodes(episodes, i):
-        if hs.vp_room[v] >= 0:
-            rooms.add(int(hs.vp_room[v]))
-        if hs.vp_door[v] >= 0:
-            rooms.update(int(r) for r in hs.door_rooms[hs.vp_door[v]] if r >= 0)
-    return rooms

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm import tqdm
 
 from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
@@ -254,7 +255,6 @@ def compute_features(houses: Houses, cfg: FeatureConfig = FeatureConfig(), progr
     starts = range(0, len(hv), n)
     it = starts
     if progress:
-        from tqdm import tqdm
 
         it = tqdm(starts, desc="view features", unit="chunk", leave=False)
     pending = None

@@ -59,7 +59,6 @@ from vlnjax.env.world.types import Houses
 # Surface kinds (per-pixel ``View.kind``).
 SKY, WALL, FLOOR, CEILING, OBJECT = range(5)
 KIND_NAMES = ("sky", "wall", "floor", "ceiling", "object")
-NUM_KINDS = len(KIND_NAMES)
 OUTDOORS = C.ROOM_INDEX["outdoors"]
 
 # Shading (shared with the NumPy reference in render_ref.py and the maps).
@@ -172,12 +171,6 @@ def pixel_grid(cfg: RenderConfig):
     xs = (2.0 * (np.arange(cfg.width) + 0.5) / cfg.width - 1.0) * tx
     ys = (1.0 - 2.0 * (np.arange(cfg.height) + 0.5) / cfg.height) * ty
     return xs.astype(np.float32), ys.astype(np.float32)
-
-
-def make_pose(x, y, z=C.CAMERA_HEIGHT, heading=0.0, elevation=0.0):
-    """Stack pose components (broadcasting) into ``[..., 5]`` float32: (x, y, z, heading, elevation)."""
-    parts = jnp.broadcast_arrays(*[jnp.asarray(v, jnp.float32) for v in (x, y, z, heading, elevation)])
-    return jnp.stack(parts, -1)
 
 
 def panorama_poses(xyz):
@@ -541,12 +534,7 @@ def _barrier(tree):
     """Compute ``tree`` once and store it: XLA's CPU fusion otherwise duplicates a large elementwise
     producer into every consumer (it drops ``optimization_barrier`` before fusing). A max against a
     constant is the cheapest op it will not duplicate."""
-    if BARRIER_MODE == "none":
-        return tree
     return jax.tree_util.tree_map(_materialise_leaf, tree)
-
-
-BARRIER_MODE = "reduce"  # "reduce" | "none"
 
 
 def _fallback_pixels(cfg: RenderConfig) -> int:
@@ -573,24 +561,10 @@ def render_stats(house: Houses | Scene, pose, cfg: RenderConfig = RenderConfig()
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))
-def render_poses(house: Houses | Scene, poses, cfg: RenderConfig = RenderConfig()) -> View:
-    """Many poses ``[N, 5]`` in one house: View with leading N."""
-    s = scene_of(house)
-    return jax.vmap(lambda p: render_view(s, p, cfg))(poses)
-
-
-@functools.partial(jax.jit, static_argnames=("cfg",))
 def render_batch(houses: Houses | Scene, house_idx, poses, cfg: RenderConfig = RenderConfig()) -> View:
     """A batch over a stack of houses: ``house_idx [B]`` int, ``poses [B, 5]`` -> View with leading B."""
     s = scene_of(houses)
     return jax.vmap(lambda i, p: render_view(jax.tree_util.tree_map(lambda x: x[i], s), p, cfg))(house_idx, poses)
-
-
-@functools.partial(jax.jit, static_argnames=("cfg",))
-def render_panorama(house: Houses | Scene, xyz, cfg: RenderConfig = RenderConfig()) -> View:
-    """The 36-view R2R panorama (DESIGN 3.3 order) at ``xyz [3]`` of one house: View with leading 36."""
-    s = scene_of(house)
-    return jax.vmap(lambda p: render_view(s, p, cfg))(panorama_poses(xyz))
 
 
 @functools.partial(jax.jit, static_argnames=("cfg",))

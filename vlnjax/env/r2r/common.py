@@ -9,11 +9,6 @@ import re
 from pathlib import Path
 from typing import Any, Sequence
 
-import jax
-import numpy as np
-
-from vlnjax.env.world.types import Episodes
-
 _MAX_LISTED = 10  # how many offending items an error message lists
 
 
@@ -61,5 +56,3 @@ def split_name(path: str | os.PathLike) -> str:
     return m.group(1) if m else stem
 
 
-def _take(eps: Episodes, rows: np.ndarray) -> Episodes:
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], eps)

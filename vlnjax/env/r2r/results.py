@@ -16,12 +16,11 @@ from vlnjax.env.r2r.common import (
     _is_number,
     _load_json,
     _short,
-    _take,
 )
 from vlnjax.env.r2r.connectivity import R2RScans
 from vlnjax.env.r2r.tasks import R2RTasks
 from vlnjax.env.world import graph
-from vlnjax.env.world.types import Episodes, Houses, to_numpy
+from vlnjax.env.world.types import Episodes, Houses, take, to_numpy
 
 # ----------------------------------------------------------------------------- results
 
@@ -139,4 +138,4 @@ def shortest_path_results(houses: Houses, scans: R2RScans, tasks: R2RTasks) -> d
     t = max(len(p) for p in trajs)
     arr = np.array([p + [p[-1]] * (t - len(p)) for p in trajs], np.int32)
     rows = np.array([i for _, i in ids])
-    return trajectories_to_results(hs, scans, _take(ep, rows), [iid for iid, _ in ids], arr, np.array([len(p) for p in trajs]))
+    return trajectories_to_results(hs, scans, take(ep, rows), [iid for iid, _ in ids], arr, np.array([len(p) for p in trajs]))

@@ -9,16 +9,16 @@ import jax
 import numpy as np
 
 from vlnjax.env import constants as C
+from vlnjax.env import metrics as M
 from vlnjax.env.r2r.common import (
     _MAX_LISTED,
     R2RFormatError,
     _listing,
-    _take,
 )
 from vlnjax.env.r2r.connectivity import R2RScans
 from vlnjax.env.r2r.results import Trajectory, read_results
 from vlnjax.env.r2r.tasks import R2RTasks, _pair_ok
-from vlnjax.env.world.types import Episodes, Houses, to_numpy
+from vlnjax.env.world.types import Episodes, Houses, take, to_numpy
 
 # ----------------------------------------------------------------------------- scoring
 
@@ -55,7 +55,6 @@ def score_results(
     metrics where no episode is scorable); ``report`` has ``missing`` {split: [ids]}, ``extra`` [ids],
     ``unknown_goal`` {split: count of instructions}, ``scored`` {split: count}.
     """
-    from vlnjax.env import metrics as M  # the metrics module is a separate component
 
     if isinstance(results, (str, os.PathLike)):
         results_file = results_file or str(results)
@@ -139,7 +138,7 @@ def score_results(
         ei_arr = np.array([i for _, i, _ in rows])
         cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *eps_all)
         offs = np.cumsum([0] + [t.size for t in tasks])
-        eps = _take(cat, offs[ti_arr] + ei_arr)
+        eps = take(cat, offs[ti_arr] + ei_arr)
         known = np.concatenate([t.goal_known for t in tasks])[offs[ti_arr] + ei_arr]
         # unknown goals are masked out; give them a valid goal so gathers stay in range
         eps = eps.replace(goal=np.where(known, eps.goal, eps.start).astype(np.int32))

@@ -18,11 +18,10 @@ from vlnjax.env.r2r.common import (
     _listing,
     _load_json,
     _short,
-    _take,
     split_name,
 )
 from vlnjax.env.r2r.connectivity import R2RScans, connectivity_files, load_connectivity
-from vlnjax.env.world.types import Episodes, Houses, to_numpy
+from vlnjax.env.world.types import Episodes, Houses, take, to_numpy
 
 
 @dataclasses.dataclass
@@ -52,7 +51,7 @@ class R2RTasks:
         Returns ``(episodes [M], instr_ids [M], texts [M], episode_index [M])``.
         """
         rows = np.array([i for i, ids in enumerate(self.instr_ids) for _ in ids], np.int64)
-        eps = _take(self.episodes, rows)
+        eps = take(self.episodes, rows)
         ids = [x for xs in self.instr_ids for x in xs]
         texts = [x for xs in self.instructions for x in xs]
         return eps, ids, texts, rows

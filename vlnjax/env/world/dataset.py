@@ -14,9 +14,13 @@ import os
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import features as feat_lib
+from vlnjax.env.world import graph
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import Episodes, Houses
 
@@ -117,13 +121,6 @@ def hop_counts(next_hop: np.ndarray) -> np.ndarray:
     return np.where(reach, hops, -1)
 
 
-def _path(next_hop: np.ndarray, a: int, b: int) -> list[int]:
-    p = [a]
-    while p[-1] != b:
-        p.append(int(next_hop[p[-1], b]))
-    return p
-
-
 def sample_episodes(houses: Houses, house_ids: np.ndarray, n: int, rng: np.random.Generator,
                     cfg: DatasetConfig, exclude: set | None = None, first_path_id: int = 0) -> Episodes:
     """n episodes spread evenly over ``house_ids``; start-goal pairs unique and not in ``exclude``."""
@@ -146,7 +143,7 @@ def sample_episodes(houses: Houses, house_ids: np.ndarray, n: int, rng: np.rando
         pick = rng.choice(len(pairs), size=count, replace=False, p=w / w.sum())
         for i in pick:
             a, b = pairs[i]
-            rows.append((int(h), a, b, _path(nh, a, b), float(d[a, b])))
+            rows.append((int(h), a, b, graph.shortest_path(nh, a, b), float(d[a, b])))
     order = rng.permutation(len(rows))
     rows = [rows[i] for i in order]
     path = np.zeros((len(rows), max_len), np.int32)
@@ -175,7 +172,6 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
     items = [(s, i) for s, c in split_houses.items() for i in range(c)]
     it = items
     if progress:
-        from tqdm import tqdm
 
         it = tqdm(items, desc=f"houses ({cfg.name})", unit="house", leave=False)
     split_code = {"train": 0, "val_unseen": 1, "test": 2}
@@ -197,7 +193,6 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
     splits["test"] = sample_episodes(houses, np.nonzero(owner == "test")[0], cfg.test_episodes, rng, cfg, first_path_id=pid)
     ds = Dataset(config=cfg, houses=houses, house_split=owner, splits=splits)
     if cfg.with_language:
-        from vlnjax.env.language import lexicon as language
 
         lang = language.attach_language(ds, cfg.speaker)
         ds.instructions, ds.tokens, ds.lengths, ds.vocab = lang.instructions, lang.tokens, lang.lengths, lang.vocab
@@ -207,7 +202,6 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
 
 def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
-    from vlnjax.env.perception import features as feat_lib
 
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)

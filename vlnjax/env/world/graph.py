@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -115,15 +113,3 @@ def shortest_path(next_hop: np.ndarray, a: int, b: int) -> list[int]:
         if len(path) > next_hop.shape[0] + 1:
             raise RuntimeError("next-hop table has a cycle")
     return path
-
-
-@functools.partial(jax.jit, static_argnames=("length",))
-def shortest_path_padded(next_hop, a, b, length: int):
-    """Jittable: [length] nodes from a to b, padded with b. next_hop [V, V]."""
-
-    def body(node, _):
-        nxt = jnp.where(node == b, b, next_hop[node, b])
-        return nxt, node
-
-    _, nodes = jax.lax.scan(body, a, None, length=length)
-    return nodes

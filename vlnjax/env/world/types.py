@@ -104,5 +104,6 @@ def stack(trees):
     return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *trees)
 
 
-def concat(trees):
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *trees)
+def take(tree, rows):
+    """Rows ``rows`` of every leaf (NumPy or device arrays alike): ``tree_map(lambda x: x[rows], tree)``."""
+    return jax.tree_util.tree_map(lambda x: x[rows], tree)
