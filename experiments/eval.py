@@ -63,7 +63,7 @@ def evaluate(args) -> int:
     params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
     policy, env = train.policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, args.decode, **options)
-    world = data.world(cfg.blank_vision)
+    world = train.make_world(cfg, data, agent_cfg)
     print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
           f"decode {args.decode}{' ' + str(options) if options else ''}")
     per_split = {}

@@ -86,12 +86,17 @@ class World:
                                    features)
     room_label  [H, V] int32       room category of each viewpoint, -1 where unknown
     pano_depth  [H, V, 36, Fd]     optional depth descriptors (None when absent)
+    cand_features [H, V, K, F]     optional candidate-major copy of ``features``: the view containing neighbour
+                                   slot k of viewpoint v (one contiguous [K, F] block per step instead of K rows)
+    pixels      [H, V, 36, h, w, 4] optional rendered RGB-D views (pixels mode; rendered on the fly when absent)
     """
 
     houses: Houses
     features: Array
     room_label: Array
     pano_depth: Optional[Array] = None
+    cand_features: Optional[Array] = None
+    pixels: Optional[Array] = None
 
 
 @struct.dataclass

@@ -55,7 +55,7 @@ FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
-               "mesh_seed_axis", "scan_unroll")
+               "mesh_seed_axis", "scan_unroll", "candidate_table")
 
 
 class ConfigError(ValueError):
@@ -110,6 +110,8 @@ class TrainConfig:
     num_devices: int = 0  # 0 = all of jax.devices()
     mesh_seed_axis: int = 1
     scan_unroll: int = 1  # lax.scan unroll of the rollout (speed only)
+    candidate_table: bool = True  # candidate-major [H, V, K, F] feature table on the device (speed only)
+    image_size: int = 16  # pixels mode (model.obs_mode=pixels): rendered views are image_size x image_size RGB-D
 
     def __post_init__(self):
         _validate(self)
@@ -203,6 +205,7 @@ def _validate(c: TrainConfig) -> None:
         positive(f, allow_zero=True)
     positive("mesh_seed_axis")
     positive("scan_unroll")
+    positive("image_size")
     for f in ("lr", "grad_clip", "weight_action", "weight_progress", "weight_room", "rl_weight", "entropy_coef",
               "value_coef", "success_reward"):
         nonneg(f)

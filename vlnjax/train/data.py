@@ -36,6 +36,7 @@ import numpy as np
 
 from vlnjax.env import r2r
 from vlnjax.env.api import World
+from vlnjax.env.graph_nav import observations
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker
 from vlnjax.env.language import tokenizer as tok_lib
@@ -106,18 +107,29 @@ class NavData:
             raise KeyError(f"NavData {self.name!r}: unknown split {name!r}; have {sorted(self.splits)}")
         return self.splits[name]
 
-    def world(self, blank_vision: bool = False) -> World:
-        """The device tables (``api.World``). ``blank_vision``: visual features zeroed (angle features are computed by
-        the env, kept)."""
-        hs = self.houses
+    def world(self, blank_vision: bool = False, candidate_table: bool = False, pixels=None) -> World:
+        """The device tables (``api.World``). ``blank_vision``: visual features (and rendered pixels) zeroed; the
+        angle features are computed by the env, kept. ``candidate_table``: also the candidate-major [H, V, K, F]
+        copy of the features (faster candidate observations; same values). ``pixels``: a RenderConfig: the
+        [H, V, 36, h, w, 4] table of rendered views for pixels mode (needs floor plans: synthetic houses)."""
+        hs = jax.tree_util.tree_map(jnp.asarray, self.houses)
         if self.features is None:
             feats = np.zeros(np.asarray(hs.vp_mask).shape + (36, 1), np.float16)
         elif blank_vision:
             feats = np.zeros_like(self.features)
         else:
             feats = self.features
-        return World(houses=jax.tree_util.tree_map(jnp.asarray, hs), features=jnp.asarray(feats),
-                      room_label=jnp.asarray(self.room_label, jnp.int32))
+        feats = jnp.asarray(feats)
+        cand = jax.jit(observations.candidate_table)(hs, feats) if candidate_table else None
+        pix = None
+        if pixels is not None:
+            if self.source != "synthetic":
+                raise ValueError(f"NavData {self.name!r}: pixels mode renders the floor plans of synthetic houses; "
+                                 f"{self.source} data have none (use features mode)")
+            pix = observations.pixel_table(hs, pixels)
+            pix = jnp.zeros_like(pix) if blank_vision else pix
+        return World(houses=hs, features=feats, room_label=jnp.asarray(self.room_label, jnp.int32),
+                     cand_features=cand, pixels=pix)
 
     def arrays(self, split: str, blank_language: bool = False) -> SplitArrays:
         """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``."""

@@ -3,7 +3,7 @@
     data = data_lib.from_synthetic("tiny")
     cfg = configs.get_config("follower_tiny")
     fns, agent_cfg = make_agent(cfg, data)
-    world, train = data.world(cfg.blank_vision), data.arrays("train", cfg.blank_language)
+    world, train = make_world(cfg, data, agent_cfg), data.arrays("train", cfg.blank_language)
     state = init_train_state(cfg, data, fns, world, train)           # TrainState with a leading seed axis [S]
     train_step = make_train_step(cfg, data, fns)                      # jit(vmap(update over seeds))
     state, metrics = train_step(state, world, train)                  # metrics: {name: [S]} on device
@@ -49,6 +49,7 @@ from vlnjax.agents.policy import FlaxPolicy
 from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
+from vlnjax.env.perception.render import RenderConfig
 from vlnjax.env.language import tokenizer
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
@@ -108,9 +109,18 @@ def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
 def make_env(cfg: configs_lib.TrainConfig, agent_cfg) -> GraphNavEnv:
     """The graph environment a config trains in: the model's action space and observation fields, the config's
     episode length and reward."""
+    render = RenderConfig(height=cfg.image_size, width=cfg.image_size) if agent_cfg.obs_mode == "pixels" else None
     return GraphNavEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps, observe=agent_cfg.required_obs(),
-                       obs_mode=agent_cfg.obs_mode,
+                       obs_mode=agent_cfg.obs_mode, render=render,
                        reward_cfg=RewardConfig(shaping=cfg.reward_shaping, success_reward=cfg.success_reward))
+
+
+def make_world(cfg: configs_lib.TrainConfig, data: data_lib.NavData, agent_cfg) -> api.World:
+    """The device tables a config runs on: ``data.world`` with the candidate-major table when the model reads
+    candidates (``cfg.candidate_table``) and the rendered view table in pixels mode."""
+    env = make_env(cfg, agent_cfg)
+    cand = cfg.candidate_table and "cand_feat" in env.observe
+    return data.world(cfg.blank_vision, candidate_table=cand, pixels=env.render if env.obs_mode == "pixels" else None)
 
 
 def policy_and_env(cfg: configs_lib.TrainConfig, fns, agent_cfg=None):
@@ -303,7 +313,7 @@ def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, s
     if fns is None:
         fns, agent_cfg = make_agent(cfg, data)
     policy, env = policy_and_env(cfg, fns, agent_cfg)
-    world = data.world(cfg.blank_vision)
+    world = make_world(cfg, data, agent_cfg)
     return {split: eval_lib.evaluate(policy, params, env, data, split, decode or cfg.decode, cfg.seeds,
                                      batch_size or cfg.eval_batch_size, world=world,
                                      blank_language=cfg.blank_language, **options)
@@ -387,7 +397,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     mesh = parallel.mesh_for(cfg, mesh)
     parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
-    world = parallel.put_replicated(data.world(cfg.blank_vision), mesh)
+    world = parallel.put_replicated(make_world(cfg, data, agent_cfg), mesh)
     train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
     state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)

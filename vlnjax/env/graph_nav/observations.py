@@ -54,6 +54,38 @@ def panorama_angles(state):
     return angle_feature(rel_angle(vh - state.heading[..., None]), ve - state.elevation[..., None])
 
 
+def candidate_table(houses: Houses, features):
+    """[H, V, K, F]: for every viewpoint and neighbour slot, the feature of the panorama view containing that
+    neighbour (what ``candidates`` gathers per step; the view depends only on the graph). Jittable."""
+    h, v = houses.vp_mask.shape
+    hh = jnp.broadcast_to(jnp.arange(h)[:, None], (h, v))
+    nn = jnp.broadcast_to(jnp.arange(v)[None, :], (h, v))
+    heading, elev = neighbour_geometry(houses, hh, nn)
+    return features[hh[..., None], nn[..., None], view_index(heading, elev)]
+
+
+def pixel_table(houses: Houses, render_cfg, batch: int = 4096):
+    """[H, V, 36, h, w, 4] rendered RGB-D views of every viewpoint (padded viewpoints render their slot's
+    position, unused). The graph environment only ever looks from viewpoints at the 36 view directions, so
+    pixels mode can gather from this table instead of rendering inside every step."""
+    h, v = houses.vp_mask.shape
+    idx = jnp.stack(jnp.meshgrid(jnp.arange(h), jnp.arange(v), jnp.arange(C.NUM_VIEWS), indexing="ij"), -1)
+    idx = idx.reshape(-1, 3)
+    chunks = [feat_lib.pixels(houses, c[:, 0], c[:, 1], c[:, 2], render_cfg) for c in
+              (idx[i: i + batch] for i in range(0, idx.shape[0], batch))]
+    img = jnp.concatenate(chunks, 0)
+    return img.reshape((h, v, C.NUM_VIEWS) + img.shape[1:])
+
+
+def _pixels(world: World, cfg, house, node, view):
+    """Rendered views [..., h, w, 4] of (house, node, view) index arrays: from ``world.pixels`` when present."""
+    if world.pixels is not None:
+        return world.pixels[house, node, view]
+    flat = [x.reshape(-1) for x in jnp.broadcast_arrays(house, node, view)]
+    img = feat_lib.pixels(world.houses, *flat, cfg.render)
+    return img.reshape(jnp.broadcast_shapes(house.shape, node.shape, view.shape) + img.shape[1:])
+
+
 def observe(world: World, state, cfg) -> Observation:
     """The Observation of ``state`` for an environment config ``cfg`` (fields ``observe``, ``obs_mode``,
     ``render``, ``action_space``, ``hfov_deg``). Jittable."""
@@ -71,18 +103,15 @@ def observe(world: World, state, cfg) -> Observation:
     if need & {"cand_feat", "cand_angle", "cand_mask", "cand_pixels"}:
         view, out["cand_angle"], out["cand_mask"] = candidate_views(houses, state)
         if pixels:
-            k = view.shape[-1]
-            img = feat_lib.pixels(houses, jnp.repeat(hh, k), jnp.repeat(node, k), view.reshape(-1), cfg.render)
-            out["cand_pixels"] = img.reshape(view.shape + img.shape[1:])
+            out["cand_pixels"] = _pixels(world, cfg, hh[..., None], node[..., None], view)
+        elif world.cand_features is not None:
+            out["cand_feat"] = world.cand_features[hh, node]
         else:
             out["cand_feat"] = world.features[hh[..., None], node[..., None], view]
     if need & {"pano_feat", "pano_angle", "pano_depth", "pano_pixels"}:
         out["pano_angle"] = panorama_angles(state)
         if pixels:
-            n = C.NUM_VIEWS
-            img = feat_lib.pixels(houses, jnp.repeat(hh, n), jnp.repeat(node, n), jnp.tile(jnp.arange(n), hh.shape[0]),
-                                  cfg.render)
-            out["pano_pixels"] = img.reshape(hh.shape + (n,) + img.shape[1:])
+            out["pano_pixels"] = _pixels(world, cfg, hh[..., None], node[..., None], jnp.arange(C.NUM_VIEWS))
         else:
             out["pano_feat"] = world.features[hh, node]
         if "pano_depth" in need and world.pano_depth is not None:
@@ -90,7 +119,7 @@ def observe(world: World, state, cfg) -> Observation:
     if need & {"view_feat", "view_pixels"}:
         view = view_index(state.heading, state.elevation)
         if pixels:
-            out["view_pixels"] = feat_lib.pixels(houses, hh, node, view, cfg.render)
+            out["view_pixels"] = _pixels(world, cfg, hh, node, view)
         else:
             out["view_feat"] = world.features[hh, node, view]
     return Observation(**out)
