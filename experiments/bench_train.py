@@ -30,6 +30,31 @@ def _program_memory(step, *args):
         return None
 
 
+def time_train_step(cfg, data, repeats: int = 5, warmup: int = 0) -> dict:
+    """Compile time and median seconds per iteration of a config's jitted train step (after ``warmup`` extra
+    iterations); also returns the program and its inputs (``state`` is the state after the timed iterations)."""
+    fns, agent_cfg = train.make_agent(cfg, data)
+    world = train.make_world(cfg, data, agent_cfg)
+    arrays = data.arrays(cfg.train_split, False)
+    state = train.init_train_state(cfg, data, fns, world, arrays, agent_cfg)
+    step = train.make_train_step(cfg, data, fns, agent_cfg)
+    t0 = time.perf_counter()
+    state, m = step(state, world, arrays)
+    jax.block_until_ready(m)
+    compile_s = time.perf_counter() - t0
+    for _ in range(warmup):
+        state, m = step(state, world, arrays)
+    jax.block_until_ready(m)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state, m = step(state, world, arrays)
+        jax.block_until_ready(m)
+        times.append(time.perf_counter() - t0)
+    return dict(compile_s=compile_s, seconds=float(np.median(times)), state=state, step=step, world=world,
+                arrays=arrays, agent_cfg=agent_cfg)
+
+
 def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int = 5, dataset: str = "small", sink=None,
         overrides=()):
     """Rows per (model, batch); ``sink(rows)`` is called after each one so an interrupted run keeps what it measured.
@@ -44,22 +69,9 @@ def run(device_label: str, gpu: bool, models=MODELS, batches=None, repeats: int 
             cfg = configs.get_config(name, [f"dataset={dataset}", f"batch_size={b}", "seeds=0", *size, *overrides])
             if data is None:
                 data = train.build_data(cfg)
-            fns, agent_cfg = train.make_agent(cfg, data)
-            tables = data.world(False)
-            arrays = data.arrays(cfg.train_split, False)
-            state = train.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
-            step = train.make_train_step(cfg, data, fns, agent_cfg)
-            t0 = time.perf_counter()
-            state, m = step(state, tables, arrays)
-            jax.block_until_ready(m)
-            compile_s = time.perf_counter() - t0
-            times = []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                state, m = step(state, tables, arrays)
-                jax.block_until_ready(m)
-                times.append(time.perf_counter() - t0)
-            sec = float(np.median(times))
+            t = time_train_step(cfg, data, repeats)
+            state, step, tables, arrays, agent_cfg = t["state"], t["step"], t["world"], t["arrays"], t["agent_cfg"]
+            compile_s, sec = t["compile_s"], t["seconds"]
             steps_s = b * cfg.max_steps / sec
             hidden = agent_cfg.hidden
             notes = f"hidden {hidden}, T={cfg.max_steps}, {dataset}, compile {compile_s:.1f} s"

@@ -21,8 +21,8 @@ import time
 from collections import defaultdict
 
 import jax
-import numpy as np
 
+from experiments import bench_train
 from vlnjax.train import configs, train
 
 
@@ -100,24 +100,9 @@ def main(argv=None):
             t0 = time.perf_counter()
             data = train.build_data(cfg)
             print(f"data {data.name} built in {time.perf_counter() - t0:.1f} s", flush=True)
-        fns, agent_cfg = train.make_agent(cfg, data)
-        tables, arrays = data.world(False), data.arrays(cfg.train_split, False)
-        state = train.init_train_state(cfg, data, fns, tables, arrays, agent_cfg)
-        step = train.make_train_step(cfg, data, fns, agent_cfg)
-        t0 = time.perf_counter()
-        state, m = step(state, tables, arrays)
-        jax.block_until_ready(m)
-        compile_s = time.perf_counter() - t0
-        for _ in range(2):
-            state, m = step(state, tables, arrays)
-        jax.block_until_ready(m)
-        times = []
-        for _ in range(a.repeats):
-            t0 = time.perf_counter()
-            state, m = step(state, tables, arrays)
-            jax.block_until_ready(m)
-            times.append(time.perf_counter() - t0)
-        ms = 1e3 * float(np.median(times))
+        t = bench_train.time_train_step(cfg, data, a.repeats, warmup=2)
+        state, step, tables, arrays, agent_cfg = t["state"], t["step"], t["world"], t["arrays"], t["agent_cfg"]
+        compile_s, ms = t["compile_s"], 1e3 * t["seconds"]
         steps_s = a.seeds * b * cfg.max_steps / (ms / 1e3)
         row = dict(tag=tag, config=a.config, set=a.set, batch=b, seeds=a.seeds, ms_per_iteration=ms,
                    agent_steps_per_s=steps_s, compile_s=compile_s, hidden=agent_cfg.hidden, device=str(jax.devices()[0]))

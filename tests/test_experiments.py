@@ -1,10 +1,13 @@
 """End-to-end entry points on the tiny benchmark: quickstart (with a few training iterations) and export."""
 
+import json
+
 import numpy as np
 
 from experiments import export_r2r, quickstart
 from vlnjax.env import r2r
 from vlnjax.env.world import dataset
+from vlnjax.report import plots
 
 
 def test_quickstart_tiny(tmp_path, capsys):
@@ -19,7 +22,12 @@ def test_quickstart_tiny(tmp_path, capsys):
         assert f"SMNA + room head (ht) / {split}" in rows
     assert "| split |" in out and "mean degree" in out
     assert (tmp_path / "results.md").read_text().count("\n") >= 7
-    assert (tmp_path / "training_curves.png").stat().st_size > 5000
+    assert (tmp_path / "training_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the curves show the agent's logged loss terms (SMNA + room head: action, progress, room) and val SR / SPL
+    runs = plots.read_runs([tmp_path / "smna_room_ht"])
+    assert [p[1] for p in plots.training_panels(runs)] == ["loss", "action", "progress", "room", "SR", "SPL"]
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["shortest-path oracle / val_unseen"]["SR"] == 1.0 and set(saved) == set(rows)
 
 
 def test_export_round_trip_with_instructions_and_features(tmp_path):

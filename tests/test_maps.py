@@ -1,26 +1,34 @@
-"""The top-down map helper writes a readable PNG."""
+"""Top-down maps: the drawn path goes through the viewpoints of the trajectory, in order; rooms and walls drawn."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from vlnjax.env.world import graph
 from vlnjax.env.world import house as house_lib
 from vlnjax.report import maps
 
 
-def test_top_down_map_writes_png(tmp_path):
+def _labelled_line(fig, label):
+    for ax in fig.axes:
+        for line in ax.lines:
+            if line.get_label() == label:
+                return np.asarray(line.get_xydata())
+    raise AssertionError(f"no line labelled {label!r}; have {[l.get_label() for a in fig.axes for l in a.lines]}")
+
+
+def test_top_down_map_draws_the_paths_through_their_viewpoints(tmp_path):
     hs = house_lib.pad_houses([house_lib.generate_house((5, 0, 0))])
-    nh = np.asarray(hs.next_hop[0])
     nodes = np.nonzero(np.asarray(hs.vp_mask[0]))[0]
-    a, b = int(nodes[0]), int(nodes[-1])
-    path = [a]
-    while path[-1] != b:
-        path.append(int(nh[path[-1], b]))
+    path = graph.shortest_path(np.asarray(hs.next_hop[0]), int(nodes[0]), int(nodes[-1]))
+    assert len(path) >= 2
     fig = maps.top_down_map(hs, path=[(path, "tab:green", "reference"), (path[:2], "tab:red", "agent")], title="t")
+    xy = np.asarray(hs.vp_pos[0])[:, :2]
+    np.testing.assert_allclose(_labelled_line(fig, "reference"), xy[path], atol=1e-5)
+    np.testing.assert_allclose(_labelled_line(fig, "agent"), xy[path[:2]], atol=1e-5)
+    ax = fig.axes[0]
+    assert len(ax.patches) >= int(np.asarray(hs.room_mask[0]).sum())  # one patch per room at least
+    assert ax.get_title() == "t"
     out = tmp_path / "map.png"
     fig.savefig(out, dpi=40)
-    data = out.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
-    one = maps.top_down_map(house_lib.pad_houses([house_lib.generate_house((5, 0, 1))]).index(0), path=[0, 1])
-    one.savefig(tmp_path / "b.png", dpi=30)
-    assert (tmp_path / "b.png").stat().st_size > 1000
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
