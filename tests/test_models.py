@@ -14,6 +14,7 @@ from conftest import make_graph_houses
 
 from vlnjax import models as M
 from vlnjax.env import api
+from vlnjax.env import constants as C
 from vlnjax.env.graph_nav import GraphNavEnv
 from vlnjax.env.world import types
 from vlnjax.models import layers
@@ -118,7 +119,7 @@ def test_shapes_dtypes_finite(case_id):
     model, params, tokens, obs, forward = setup(case_id)
     cfg = model.cfg
     carry, out, ctx, carry0, paf = forward(params, tokens, obs)
-    a = cfg.num_actions(K)
+    a = (K + 1 if cfg.action_space == "panoramic" else C.NUM_LOWLEVEL_ACTIONS)
     chex.assert_shape(out.logits, (B, a))
     chex.assert_shape(out.value, (B,))
     chex.assert_shape(out.text_attn, (B, L))
@@ -272,7 +273,7 @@ def test_scan_compiles_once_and_gradients_reach_every_parameter(case_id):
         (loss, outs), grads = jax.device_get(loss_and_grad(
             params, make_tokens(rng, [5, 7, 2], L), obs_seq, actions.astype(np.int32), rooms.astype(np.int32), targets
         ))
-    chex.assert_shape(outs.logits, (T, B, cfg.num_actions(K)))
+    chex.assert_shape(outs.logits, (T, B, (K + 1 if cfg.action_space == "panoramic" else C.NUM_LOWLEVEL_ACTIONS)))
     assert np.isfinite(float(loss))
     chex.assert_tree_all_finite(grads)
     flat = jax.tree_util.tree_flatten_with_path(grads)[0]

@@ -18,10 +18,16 @@ forcing         which action the *training* rollout takes (labels are always the
 loss            L = weight_action * CE(action) + weight_progress * MSE(progress) + weight_room * CE(room)
                 (+ rl_weight * A2C when ``rl``). A term is skipped when the model does not produce it (no
                 progress monitor / no room head) or its weight is 0; room CE ignores viewpoints of unknown room.
-rl              advantage actor-critic on a *sampled* rollout (the IL rollout itself when forcing="student",
-                else a second rollout), learned value baseline (the model's value head), discount ``gamma``:
+rl              policy gradient on a *sampled* rollout (the IL rollout itself when forcing="student", else a
+                second rollout), discount ``gamma``. ``rl_algo="a2c"``: advantage actor-critic with the learned
+                value baseline (the model's value head):
                 A2C = -mean(log pi(a_t) * (G_t - V_t)) + value_coef * 0.5 * mean((G_t - V_t)^2)
-                      - entropy_coef * mean(entropy_t).
+                      - entropy_coef * mean(entropy_t);
+                ``rl_algo="reinforce"``: REINFORCE (Williams 1992) with a moving-average baseline b_t of the
+                returns (per step t, decay ``baseline_decay``, kept in the train state):
+                -mean(log pi(a_t) * (G_t - b_t)) - entropy_coef * mean(entropy_t).
+                ``rl_start``: the schedule of the imitation warm-up: the RL term is off (weight 0) for the first
+                ``rl_start`` iterations, then on (IL + RL, as EnvDrop trains after IL pre-training).
 reward          at a step that moves (or turns): ``reward_shaping`` "distance" -> d_t - d_{t+1} (metres of geodesic
                 distance to the goal gained), "sign" -> sign(d_t - d_{t+1}) (EnvDrop); at STOP: +success_reward if
                 the agent is within 3 m of the goal (SR), else -success_reward; running out of steps: no bonus.
@@ -53,6 +59,7 @@ from vlnjax.models import configs as model_configs
 FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
+RL_ALGOS = ("a2c", "reinforce")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
                "mesh_seed_axis", "scan_unroll", "candidate_table")
@@ -90,6 +97,9 @@ class TrainConfig:
     mixed_ratio: float = 0.5
     # reinforcement learning (A2C)
     rl: bool = False
+    rl_algo: str = "a2c"  # "a2c" | "reinforce"
+    rl_start: int = 0  # imitation-only warm-up iterations before the RL term turns on
+    baseline_decay: float = 0.99  # REINFORCE's moving-average baseline
     rl_weight: float = 1.0
     entropy_coef: float = 0.01
     value_coef: float = 0.5
@@ -199,6 +209,10 @@ def _validate(c: TrainConfig) -> None:
     choice("forcing", FORCING)
     choice("features", FEATURES)
     choice("reward_shaping", REWARD_SHAPING)
+    choice("rl_algo", RL_ALGOS)
+    positive("rl_start", allow_zero=True)
+    if not isinstance(c.baseline_decay, (int, float)) or not 0.0 <= c.baseline_decay < 1.0:
+        raise ConfigError(f"TrainConfig.baseline_decay must be in [0, 1), got {c.baseline_decay!r}")
     for f in ("max_steps", "batch_size", "iterations", "eval_batch_size"):
         positive(f)
     for f in ("eval_every", "log_every", "checkpoint_every", "num_devices"):
@@ -281,6 +295,9 @@ _NAMED = [
     _cfg("follower", "follower"),
     # The follower trained with IL + A2C (EnvDrop-style: teacher-forced IL, sampled RL rollout).
     _cfg("follower_rl", "follower", forcing="teacher", rl=True, weight_action=0.2),
+    # Imitation warm-up, then IL + REINFORCE with a moving-average baseline (Williams 1992).
+    _cfg("follower_reinforce", "follower", forcing="teacher", rl=True, rl_algo="reinforce", rl_start=2000,
+         weight_action=0.2),
     # Self-Monitoring agent (Ma et al. 2019) with the progress monitor, and the room-classification variants.
     _cfg("smna", "smna"),
     _cfg("smna_room_ht", "smna", model_kwargs={"room_head": "ht"}),
@@ -300,7 +317,7 @@ def tiny(cfg: TrainConfig) -> TrainConfig:
         mk["depth_proj"] = 16
     return dataclasses.replace(
         cfg, name=cfg.name + "_tiny", dataset="tiny", model_kwargs=_freeze_kwargs(mk), batch_size=8, iterations=20,
-        eval_every=10, log_every=5, checkpoint_every=10, eval_batch_size=64)
+        eval_every=10, log_every=5, checkpoint_every=10, eval_batch_size=64, rl_start=min(cfg.rl_start, 5))
 
 
 CONFIGS: dict[str, TrainConfig] = {c.name: c for c in _NAMED}

@@ -80,6 +80,7 @@ class TrainState:
     key: jax.Array  # PRNGKey (uint32[2]) of the seed; every draw is fold_in(key, ...) of the iteration
     bad_step: jax.Array  # int32: first iteration with a non-finite loss/update, -1 if none
     bad_term: jax.Array  # int32 index into TERMS, -1 if none
+    rl_baseline: jax.Array  # [max_steps] float32: REINFORCE's moving-average baseline of the returns G_t
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -180,7 +181,8 @@ def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
         obs, _ = env.reset(world, ep, key)
         params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
         return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
-                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32))
+                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
+                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32))
 
     return init
 
@@ -222,7 +224,7 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
-    def loss_fn(params, world, ep, tok, k_il, k_rl):
+    def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
         instruction = api.Instruction(tokens=tok)
         ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
         ex, lab = ro.extras, ro.labels
@@ -238,10 +240,15 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if cfg.rl:
             rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
                 env, world, policy, params, ep, instruction, k_rl, rl_cfg)
-            a2c = losses.a2c_loss(rr.extras["logits"], rr.action, rr.extras["value"], rr.reward, rr.live, cfg.gamma)
-            terms.update(a2c)
-            total = total + cfg.rl_weight * (a2c["rl_policy"] + cfg.value_coef * a2c["rl_value"]
-                                             - cfg.entropy_coef * a2c["rl_entropy"])
+            if cfg.rl_algo == "reinforce":
+                rl, aux["returns_mean"] = losses.reinforce_loss(rr.extras["logits"], rr.action, rr.reward, rr.live,
+                                                                cfg.gamma, baseline)
+                rl_total = rl["rl_policy"] - cfg.entropy_coef * rl["rl_entropy"]
+            else:
+                rl = losses.a2c_loss(rr.extras["logits"], rr.action, rr.extras["value"], rr.reward, rr.live, cfg.gamma)
+                rl_total = rl["rl_policy"] + cfg.value_coef * rl["rl_value"] - cfg.entropy_coef * rl["rl_entropy"]
+            terms.update(rl)
+            total = total + rl_on * cfg.rl_weight * rl_total  # rl_on: 0 during the imitation warm-up (rl_start)
             aux["rl_SR"] = rr.success(world.houses).mean()
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
@@ -258,7 +265,13 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
-        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl)
+        rl_on = (it >= cfg.rl_start).astype(jnp.float32)
+        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline)
+        baseline = state.rl_baseline
+        if "returns_mean" in aux:
+            d = cfg.baseline_decay
+            moved = d * baseline + (1.0 - d) * aux.pop("returns_mean")
+            baseline = jnp.where(rl_on > 0, moved, baseline)
         gnorm = optax.tree.norm(grads)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -269,11 +282,12 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         ok = jnp.all(flags) & (state.bad_step < 0)
         first = jnp.asarray([TERMS.index(t) for t in names], jnp.int32)[jnp.argmin(flags)]
         new_bad = (state.bad_step < 0) & ~jnp.all(flags)
-        good = state.replace(params=params, opt_state=opt_state, step=it + 1)
+        good = state.replace(params=params, opt_state=opt_state, step=it + 1, rl_baseline=baseline)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), good, state)
         new = new.replace(bad_step=jnp.where(new_bad, it, state.bad_step),
                           bad_term=jnp.where(new_bad, first, state.bad_term))
-        metrics = dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it)
+        metrics = dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it, rl_on=rl_on) if cfg.rl else \
+            dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it)
         return new, metrics
 
     return update
