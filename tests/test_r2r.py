@@ -191,17 +191,25 @@ def test_connectivity_excluded_and_asymmetric(data, tmp_path):
     ghost = {"image_id": "ghost", "pose": entries[0]["pose"], "included": False, "height": 1.5,
              "visible": [True] * (n + 1), "unobstructed": [False] + [True] * n}
     entries.insert(0, ghost)
-    # a one-sided 'unobstructed' flag: the edge exists (either end suffices)
+    # a one-sided 'unobstructed' flag: an error naming both viewpoints and entries (the official loader asserts);
+    # with allow_asymmetric the edge exists (either end suffices) and is counted
     a, b = next((a, b) for a in range(n) for b in range(a + 1, n) if not entries[a + 1]["unobstructed"][b + 1])
     entries[a + 1]["unobstructed"][b + 1] = True
     f.write_text(json.dumps(entries))
-    g = r2r.read_connectivity_file(f)
+    ida, idb = data.meta.viewpoint_ids[2][a], data.meta.viewpoint_ids[2][b]
+    with pytest.raises(R2RFormatError, match=rf"scanC_connectivity.json: field 'unobstructed' is not symmetric: "
+                                             rf"entry {a + 1} \('{ida}'\) has unobstructed\[{b + 1}\] = true but "
+                                             rf"entry {b + 1} \('{idb}'\) has unobstructed\[{a + 1}\] = false"):
+        r2r.read_connectivity_file(f)
+    g = r2r.read_connectivity_file(f, allow_asymmetric=True)
+    assert g.asymmetric == 1
     assert g.excluded == ["ghost"] and g.viewpoint_ids == data.meta.viewpoint_ids[2]
     got = {tuple(e) for e in g.edges.tolist()}
     want = {tuple(sorted(e)) for e in edges.tolist()} | {(a, b)}
     assert got == want
     np.testing.assert_allclose(g.lengths[sorted(got).index((a, b))], np.linalg.norm(pos[a].astype(float) - pos[b]), rtol=1e-6)
-    h, meta = r2r.load_connectivity(conn, ["scanC"])
+    h, meta = r2r.load_connectivity(conn, ["scanC"], allow_asymmetric=True)
+    assert meta.asymmetric == [1]
     ref = np.stack([dijkstra(pos, np.array(sorted(want)), s) for s in range(len(pos))])
     np.testing.assert_allclose(h.dist[0, : len(pos), : len(pos)], ref, rtol=1e-5, atol=1e-4)
     with pytest.raises(R2RFormatError, match=r"'ghost'.*included=false"):

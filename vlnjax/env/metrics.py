@@ -11,7 +11,9 @@ Conventions:
   * TL / NE / SR / OSR / oracle_error / steps / SPL use the raw trajectory, so heading-only moves
     (a viewpoint repeated) count as steps, like the official eval. nDTW / SDTW / CLS use the
     trajectory with consecutive repeats collapsed.
-  * All outputs are float32 scalars (SR / OSR as 0/1).
+  * Outputs are scalars in the dtype of ``dist`` (SR / OSR as 0/1): float32 normally; float64 when ``dist`` is
+    float64 under ``jax.enable_x64`` (the host-side leaderboard scorer ``r2r.score_results`` does this, so that
+    success ``NE < 3 m`` is decided in float64 as the official evaluation does).
 """
 
 from __future__ import annotations
@@ -72,8 +74,8 @@ def _dtw(cost: jax.Array, n: jax.Array, m: jax.Array) -> jax.Array:
     return last[m]
 
 
-def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius):
-    """Core for one episode; lookup(a, b) -> geodesic distances (broadcasting int arrays)."""
+def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius, dtype):
+    """Core for one episode; lookup(a, b) -> geodesic distances (broadcasting int arrays) of ``dtype``."""
     t, l = traj.shape[-1], ref.shape[-1]
     n = jnp.clip(traj_len, 1, t).astype(jnp.int32)
     m = jnp.clip(ref_len, 1, l).astype(jnp.int32)
@@ -82,8 +84,8 @@ def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius):
     # Padding may hold any value: replace it with the last real node so every gather is in range.
     traj = jnp.clip(jnp.where(tmask, traj, traj[n - 1]), 0, num_nodes - 1).astype(jnp.int32)
     ref = jnp.clip(jnp.where(rmask, ref, ref[m - 1]), 0, num_nodes - 1).astype(jnp.int32)
-    radius = jnp.asarray(radius, jnp.float32)
-    zero = jnp.zeros((), jnp.float32)
+    radius = jnp.asarray(radius, dtype)
+    zero = jnp.zeros((), dtype)
 
     start, goal, final = ref[0], ref[m - 1], traj[n - 1]
 
@@ -94,9 +96,9 @@ def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius):
     ne = lookup(final, goal)
     oracle = jnp.where(tmask, lookup(traj, goal), jnp.inf).min()
     success = ne < radius
-    sr = success.astype(jnp.float32)
-    osr = (oracle < radius).astype(jnp.float32)
-    steps = (n - 1).astype(jnp.float32)
+    sr = success.astype(dtype)
+    osr = (oracle < radius).astype(dtype)
+    steps = (n - 1).astype(dtype)
     shortest = lookup(start, goal)
     # where() rather than S * l / ... so an unreachable goal gives 0, not 0 * inf = nan.
     spl = jnp.where(success, shortest / jnp.maximum(jnp.maximum(tl, shortest), 0.01), zero)
@@ -104,11 +106,11 @@ def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius):
     p, pn = collapse_repeats(traj, n)
     pmask = jnp.arange(t) < pn
     dtw = _dtw(lookup(p[:, None], ref[None, :]), pn, m)
-    ndtw = jnp.exp(-dtw / (m.astype(jnp.float32) * radius))
+    ndtw = jnp.exp(-dtw / (m.astype(dtype) * radius))
     sdtw = sr * ndtw
 
     nearest = jnp.where(pmask[None, :], lookup(ref[:, None], p[None, :]), jnp.inf).min(axis=1)  # [L]
-    pc = jnp.where(rmask, jnp.exp(-nearest / radius), zero).sum() / m.astype(jnp.float32)
+    pc = jnp.where(rmask, jnp.exp(-nearest / radius), zero).sum() / m.astype(dtype)
     epl = pc * path_length(ref, rmask)
     denom = epl + jnp.abs(epl - path_length(p, pmask))
     # 0/0 only when both paths have length 0 (start == goal and the agent never moved): LS = 1.
@@ -117,15 +119,15 @@ def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius):
 
     out = dict(TL=tl, NE=ne, SR=sr, OSR=osr, SPL=spl, oracle_error=oracle, steps=steps,
                nDTW=ndtw, SDTW=sdtw, CLS=cls)
-    return {k: out[k].astype(jnp.float32) for k in METRIC_NAMES}
+    return {k: out[k].astype(dtype) for k in METRIC_NAMES}
 
 
 def episode_metrics(dist, traj, traj_len, ref, ref_len, success_radius=SUCCESS_RADIUS) -> dict[str, jax.Array]:
-    """Metrics of one episode. dist [V, V] float32; traj [T] int; ref [L] int (start = ref[0],
-    goal = ref[ref_len - 1]). Returns {name: float32 scalar} for METRIC_NAMES."""
+    """Metrics of one episode. dist [V, V] float; traj [T] int; ref [L] int (start = ref[0],
+    goal = ref[ref_len - 1]). Returns {name: scalar of dist's dtype} for METRIC_NAMES."""
     dist = jnp.asarray(dist)
     return _metrics(lambda a, b: dist[a, b], dist.shape[-1], jnp.asarray(traj), traj_len,
-                    jnp.asarray(ref), ref_len, success_radius)
+                    jnp.asarray(ref), ref_len, success_radius, dist.dtype)
 
 
 @jax.jit
@@ -135,16 +137,17 @@ def _batch_metrics(dist_all, house, ref, ref_len, traj, traj_len, radius):
     def one(h, tr, tr_len, rf, rf_len):
         # Index dist_all[h, a, b] element-wise so vmap gathers only the needed entries,
         # never an [N, V, V] stack of per-episode matrices.
-        return _metrics(lambda a, b: dist_all[h, a, b], num_nodes, tr, tr_len, rf, rf_len, radius)
+        return _metrics(lambda a, b: dist_all[h, a, b], num_nodes, tr, tr_len, rf, rf_len, radius, dist_all.dtype)
 
     return jax.vmap(one)(house, traj, traj_len, ref, ref_len)
 
 
 def batch_metrics(houses, episodes, traj, traj_len, success_radius=SUCCESS_RADIUS) -> dict[str, jax.Array]:
     """Metrics of N episodes. houses: Houses (dist [H, V, V]); episodes: Episodes (N, uses .house,
-    .path [N, L], .path_len); traj [N, T] int; traj_len [N]. Returns {name: float32 [N]}."""
-    out = _batch_metrics(houses.dist, episodes.house, episodes.path, episodes.path_len,
-                         traj, traj_len, jnp.asarray(success_radius, jnp.float32))
+    .path [N, L], .path_len); traj [N, T] int; traj_len [N]. Returns {name: [N]} in the dtype of dist."""
+    dist = jnp.asarray(houses.dist)
+    out = _batch_metrics(dist, episodes.house, episodes.path, episodes.path_len,
+                         traj, traj_len, jnp.asarray(success_radius, dist.dtype))
     return {k: out[k] for k in METRIC_NAMES}  # jit returns dicts key-sorted; restore METRIC_NAMES order
 
 

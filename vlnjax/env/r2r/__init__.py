@@ -15,9 +15,11 @@ Formats (DESIGN 3.6):
   ``{image_id, pose[16], included, visible[N], unobstructed[N], height}``. ``pose`` is a row-major
   4x4 camera-to-world matrix; the position is ``(pose[3], pose[7], pose[11])``. Viewpoints with
   ``included: false`` are dropped (their ids are kept in :attr:`R2RScans.excluded`). An edge (i, j)
-  needs both ends included and ``unobstructed`` true; the graph is undirected and an edge exists if
-  *either* ``unobstructed[i][j]`` or ``unobstructed[j][i]`` says so (this is what the official
-  Matterport3D/R2R code does when it adds each true entry to an undirected ``networkx.Graph``).
+  needs both ends included and ``unobstructed`` true. The graph is undirected, so ``unobstructed`` must be
+  symmetric between included viewpoints: the official Matterport3D/R2R loader asserts
+  ``unobstructed[j][i]`` for every true ``unobstructed[i][j]``, and so do we (an ``R2RFormatError`` naming
+  the file, both viewpoints and entries). ``allow_asymmetric=True`` (``--allow-asymmetric``) accepts a
+  one-sided entry as an edge and reports how many it accepted.
   The weight is the 3-D Euclidean distance of the two positions (computed in float64, stored float32).
   Required fields: ``image_id``, ``pose``, ``included``, ``unobstructed``; ``visible`` and ``height``
   are validated when present but not needed.

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -12,6 +11,7 @@ from typing import Any, Sequence
 import jax
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.env.world.types import Episodes
 
 _MAX_LISTED = 10  # how many offending items an error message lists
@@ -40,18 +40,9 @@ def _is_number(x: Any) -> bool:
 
 
 def _load_json(path: str | os.PathLike, what: str) -> Any:
-    path = Path(path)
-    if not path.exists():
-        raise R2RFormatError(f"{path}: {what} does not exist")
-    if path.is_dir():
-        raise R2RFormatError(f"{path}: expected a {what}, found a folder")
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except json.JSONDecodeError as e:
-        raise R2RFormatError(f"{path}: malformed JSON ({what}): {e.msg} at line {e.lineno} column {e.colno}") from None
-    except UnicodeDecodeError as e:
-        raise R2RFormatError(f"{path}: {what} is not UTF-8 text ({e})") from None
+    """Parse a JSON input file; every failure is an ``R2RFormatError`` naming the file (see ``fileio.read_json``:
+    missing, a folder, a FIFO or other non-regular file, not UTF-8, malformed, nested too deeply)."""
+    return fileio.read_json(path, what, error=R2RFormatError)
 
 
 def split_name(path: str | os.PathLike) -> str:

@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
+import sys
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.env.r2r.common import (
     R2RFormatError,
     _is_number,
@@ -35,6 +36,8 @@ class R2RScans:
     excluded: list[list[str]] = dataclasses.field(default_factory=list)  # [H] ids with included=false
     num_edges: list[int] = dataclasses.field(default_factory=list)  # [H] undirected edges
     files: list[str] = dataclasses.field(default_factory=list)  # [H] connectivity file (or "" if built)
+    positions: list[np.ndarray] = dataclasses.field(default_factory=list)  # [H][V_h, 3] float64 (as in the file)
+    asymmetric: list[int] = dataclasses.field(default_factory=list)  # [H] one-sided 'unobstructed' pairs accepted
     source: str = ""  # the connectivity folder
 
     @staticmethod
@@ -99,6 +102,7 @@ class ScanGraph:
     lengths: np.ndarray  # [E] float32
     excluded: list[str]
     file: str
+    asymmetric: int = 0  # one-sided 'unobstructed' pairs accepted as edges (only with allow_asymmetric)
 
 
 def _bool_list(value: Any, n: int, where: str, field: str) -> np.ndarray:
@@ -118,8 +122,21 @@ def _bool_list(value: Any, n: int, where: str, field: str) -> np.ndarray:
     raise R2RFormatError(f"{where}: field {field!r}: element {k} is {_short(value[k])}, expected true/false")
 
 
-def read_connectivity_file(path: str | os.PathLike, scan: str | None = None) -> ScanGraph:
-    """Parse and validate one ``{scan}_connectivity.json``."""
+def _asymmetric_pairs(unob: np.ndarray, included: np.ndarray) -> np.ndarray:
+    """[P, 2] (i, j) with unobstructed[i][j] true, unobstructed[j][i] false, both included (what the official
+    loader asserts against)."""
+    one_sided = unob & ~unob.T & included[:, None] & included[None, :]
+    np.fill_diagonal(one_sided, False)
+    return np.argwhere(one_sided)
+
+
+def read_connectivity_file(path: str | os.PathLike, scan: str | None = None, *,
+                           allow_asymmetric: bool = False) -> ScanGraph:
+    """Parse and validate one ``{scan}_connectivity.json``.
+
+    ``unobstructed`` must be symmetric between included viewpoints (the official R2R loader asserts it); a
+    one-sided entry is an ``R2RFormatError`` naming both viewpoints, unless ``allow_asymmetric``: then the pair is
+    an (undirected) edge and the count is kept in ``ScanGraph.asymmetric``."""
     path = Path(path)
     if scan is None:
         scan = path.name[: -len("_connectivity.json")] if path.name.endswith("_connectivity.json") else path.stem
@@ -174,9 +191,19 @@ def read_connectivity_file(path: str | os.PathLike, scan: str | None = None) -> 
     keep = np.nonzero(included)[0]
     if len(keep) == 0:
         raise R2RFormatError(f"{path}: no viewpoint has included=true (scan {scan!r} would be empty)")
+    one_sided = _asymmetric_pairs(unob, included)
+    if len(one_sided) and not allow_asymmetric:
+        shown = "; ".join(
+            f"entry {i} ({ids[i]!r}) has unobstructed[{j}] = true but entry {j} ({ids[j]!r}) has unobstructed[{i}] "
+            f"= false" for i, j in one_sided[:3])
+        more = f" (and {len(one_sided) - 3} more such pairs)" if len(one_sided) > 3 else ""
+        raise R2RFormatError(
+            f"{path}: field 'unobstructed' is not symmetric: {shown}{more}. The official R2R loader rejects such a "
+            f"graph (it must be undirected). Fix the file, or accept one-sided entries as edges with "
+            f"--allow-asymmetric (r2r_eval / r2r_check), r2r_allow_asymmetric=true (train) or allow_asymmetric=True")
     new = -np.ones(n, np.int64)
     new[keep] = np.arange(len(keep))
-    adj = unob | unob.T  # undirected: an edge if either end says unobstructed
+    adj = unob | unob.T  # undirected (symmetric already, unless allow_asymmetric accepted one-sided entries)
     adj &= included[:, None] & included[None, :]
     np.fill_diagonal(adj, False)
     i, j = np.nonzero(np.triu(adj, 1))
@@ -191,6 +218,7 @@ def read_connectivity_file(path: str | os.PathLike, scan: str | None = None) -> 
         lengths=lengths,
         excluded=[ids[k] for k in range(n) if not included[k]],
         file=str(path),
+        asymmetric=len(one_sided),
     )
 
 
@@ -262,11 +290,7 @@ def build_graph_houses(
 
 def connectivity_files(conn_dir: str | os.PathLike) -> dict[str, Path]:
     """``{scan: path}`` of every ``*_connectivity.json`` in a folder (sorted by scan)."""
-    conn_dir = Path(conn_dir)
-    if not conn_dir.exists():
-        raise R2RFormatError(f"{conn_dir}: connectivity folder does not exist")
-    if not conn_dir.is_dir():
-        raise R2RFormatError(f"{conn_dir}: expected a connectivity folder, found a file")
+    conn_dir = fileio.require_dir(conn_dir, "connectivity folder", error=R2RFormatError)
     files = {p.name[: -len("_connectivity.json")]: p for p in conn_dir.glob("*_connectivity.json")}
     if not files:
         raise R2RFormatError(f"{conn_dir}: no *_connectivity.json files in the connectivity folder")
@@ -280,10 +304,12 @@ def load_connectivity(
     max_viewpoints: int | None = None,
     max_neighbours: int | None = None,
     chunk: int | None = None,
+    allow_asymmetric: bool = False,
 ) -> tuple[Houses, R2RScans]:
     """Read a connectivity folder (all scans in it, or the named ones) into graph-only ``Houses``.
 
-    Node v of house h is the v-th *included* entry of that scan's file (file order).
+    Node v of house h is the v-th *included* entry of that scan's file (file order). ``allow_asymmetric``: see
+    ``read_connectivity_file`` (the number of one-sided entries accepted is printed to stderr).
     """
     files = connectivity_files(conn_dir)
     if scans is None:
@@ -296,7 +322,12 @@ def load_connectivity(
                 f"{conn_dir}: unknown scan id {missing[0]!r}: no file {Path(conn_dir) / (missing[0] + '_connectivity.json')}"
                 + (f" (also missing: {_listing(missing[1:])})" if len(missing) > 1 else "")
             )
-    graphs = [read_connectivity_file(files[s], s) for s in names]
+    graphs = [read_connectivity_file(files[s], s, allow_asymmetric=allow_asymmetric) for s in names]
+    n_asym = sum(g.asymmetric for g in graphs)
+    if n_asym:
+        n_files = sum(g.asymmetric > 0 for g in graphs)
+        print(f"note: {conn_dir}: accepted {n_asym} one-sided 'unobstructed' pair(s) in {n_files} connectivity "
+              f"file(s) as undirected edges (allow_asymmetric)", file=sys.stderr)
     houses = build_graph_houses(
         [g.pos for g in graphs],
         [g.edges for g in graphs],
@@ -312,6 +343,8 @@ def load_connectivity(
         excluded=[g.excluded for g in graphs],
         num_edges=[len(g.edges) for g in graphs],
         files=[g.file for g in graphs],
+        positions=[g.pos for g in graphs],
+        asymmetric=[g.asymmetric for g in graphs],
         source=str(conn_dir),
     )
     return houses, meta
@@ -356,8 +389,7 @@ def export_connectivity(
     """
     hs = to_numpy(houses)
     meta = _synthetic_scans(hs, scans)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = fileio.make_dirs(out_dir, "connectivity folder")
     for h, scan in enumerate(meta.scans):
         real = np.nonzero(hs.vp_mask[h])[0]
         pos_of = {int(v): k for k, v in enumerate(real)}
@@ -392,6 +424,5 @@ def export_connectivity(
                     "height": z,
                 }
             )
-        with open(out / f"{scan}_connectivity.json", "w", encoding="utf-8") as f:
-            json.dump(entries, f)
+        fileio.write_json(out / f"{scan}_connectivity.json", entries, "connectivity file", newline=False)
     return meta

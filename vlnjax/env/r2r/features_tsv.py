@@ -8,10 +8,10 @@ import binascii
 import csv
 import os
 import sys
-from pathlib import Path
 
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.env import constants as C
 from vlnjax.env.r2r.common import (
     R2RFormatError,
@@ -52,11 +52,7 @@ def read_features_tsv(
     """
     if missing not in ("error", "zero"):
         raise ValueError(f"missing must be 'error' or 'zero', got {missing!r}")
-    path = Path(path)
-    if not path.exists():
-        raise R2RFormatError(f"{path}: features TSV does not exist")
-    if path.is_dir():
-        raise R2RFormatError(f"{path}: expected a features TSV file, found a folder")
+    path = fileio.require_file(path, "features TSV", error=R2RFormatError)
     v_pad = max(scans.num_viewpoints) if max_viewpoints is None else int(max_viewpoints)
     if v_pad < max(scans.num_viewpoints):
         raise ValueError(f"max_viewpoints={v_pad} is smaller than the largest scan ({max(scans.num_viewpoints)})")
@@ -66,46 +62,52 @@ def read_features_tsv(
     filled = np.zeros((len(scans.scans), v_pad), bool)
     rows = used = 0
     skipped: list[tuple[str, str]] = []
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f, delimiter="\t")
-        for line_no, row in enumerate(reader, 1):
-            if not row:
-                continue
-            if line_no == 1 and row[:2] == list(TSV_FIELDS[:2]):
-                continue  # a header line
-            rows += 1
-            where = f"{path}: line {line_no}"
-            if len(row) != len(TSV_FIELDS):
-                raise R2RFormatError(
-                    f"{where}: expected {len(TSV_FIELDS)} tab-separated columns {', '.join(TSV_FIELDS)}, got {len(row)}"
-                )
-            scan, vp = row[0], row[1]
-            where = f"{path}: line {line_no} (scanId {scan!r}, viewpointId {vp!r})"
-            key = (scan, vp)
-            if key not in scans.index:
-                skipped.append(key)
-                continue
-            h, v = scans.index[key]
-            if filled[h, v]:
-                raise R2RFormatError(f"{where}: duplicate row for this viewpoint")
-            try:
-                raw = base64.b64decode(row[5], validate=True)
-            except (binascii.Error, ValueError) as e:
-                raise R2RFormatError(f"{where}: field 'features': not valid base64 ({e})") from None
-            if len(raw) % (4 * num_views):
-                raise R2RFormatError(
-                    f"{where}: field 'features': {len(raw)} bytes is not float32 [{num_views}, D] for any D"
-                )
-            d = len(raw) // (4 * num_views)
-            if dim is None:
-                dim = d
-            if d != dim:
-                raise R2RFormatError(f"{where}: field 'features': feature size D={d}, expected D={dim} (as earlier rows)")
-            if feats is None:
-                feats = np.zeros((len(scans.scans), v_pad, num_views, dim), dtype)
-            feats[h, v] = np.frombuffer(raw, dtype="<f4").reshape(num_views, dim)
-            filled[h, v] = True
-            used += 1
+    line_no = 0
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.reader(f, delimiter="\t")
+            for line_no, row in enumerate(reader, 1):
+                if not row:
+                    continue
+                if line_no == 1 and row[:2] == list(TSV_FIELDS[:2]):
+                    continue  # a header line
+                rows += 1
+                where = f"{path}: line {line_no}"
+                if len(row) != len(TSV_FIELDS):
+                    raise R2RFormatError(
+                        f"{where}: expected {len(TSV_FIELDS)} tab-separated columns {', '.join(TSV_FIELDS)}, got {len(row)}"
+                    )
+                scan, vp = row[0], row[1]
+                where = f"{path}: line {line_no} (scanId {scan!r}, viewpointId {vp!r})"
+                key = (scan, vp)
+                if key not in scans.index:
+                    skipped.append(key)
+                    continue
+                h, v = scans.index[key]
+                if filled[h, v]:
+                    raise R2RFormatError(f"{where}: duplicate row for this viewpoint")
+                try:
+                    raw = base64.b64decode(row[5], validate=True)
+                except (binascii.Error, ValueError) as e:
+                    raise R2RFormatError(f"{where}: field 'features': not valid base64 ({e})") from None
+                if len(raw) % (4 * num_views):
+                    raise R2RFormatError(
+                        f"{where}: field 'features': {len(raw)} bytes is not float32 [{num_views}, D] for any D"
+                    )
+                d = len(raw) // (4 * num_views)
+                if dim is None:
+                    dim = d
+                if d != dim:
+                    raise R2RFormatError(f"{where}: field 'features': feature size D={d}, expected D={dim} (as earlier rows)")
+                if feats is None:
+                    feats = np.zeros((len(scans.scans), v_pad, num_views, dim), dtype)
+                feats[h, v] = np.frombuffer(raw, dtype="<f4").reshape(num_views, dim)
+                filled[h, v] = True
+                used += 1
+    except UnicodeDecodeError as e:  # a bad byte anywhere: name the file and about where
+        raise R2RFormatError(f"{path}: after line {line_no}: features TSV is not UTF-8 text ({e.reason})") from None
+    except csv.Error as e:  # e.g. a NUL byte
+        raise R2RFormatError(f"{path}: line {line_no + 1}: not a valid tab-separated line ({e})") from None
     if dim is None:
         raise R2RFormatError(f"{path}: no row matches a loaded viewpoint ({rows} rows read), so D is unknown")
     if feats is None:
@@ -134,9 +136,8 @@ def write_features_tsv(
     feats = np.asarray(features)
     if feats.ndim != 4 or feats.shape[0] != len(scans.scans):
         raise ValueError(f"features must be [H={len(scans.scans)}, V, views, D], got shape {feats.shape}")
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
     n = 0
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    with fileio.atomic_open(path, "w", "features TSV", newline="") as f:
         w = csv.writer(f, delimiter="\t", lineterminator="\n")
         for h, scan in enumerate(scans.scans):
             for v, vp in enumerate(scans.viewpoint_ids[h]):

@@ -3,7 +3,6 @@ reading, writing, and trajectories of node indices turned into results."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.env.r2r.common import (
     R2RFormatError,
     _is_number,
@@ -82,9 +82,7 @@ def write_results(path: str | os.PathLike, results: Mapping[str, Sequence] | Seq
     for iid, traj in items:
         t = _parse_trajectory(list(traj), f"write_results: instr_id {iid!r}")
         out.append({"instr_id": str(iid), "trajectory": [[vp, hd, el] for vp, hd, el in t]})
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(out, f)
+    fileio.write_json(path, out, "results file", newline=False)
     return out
 
 

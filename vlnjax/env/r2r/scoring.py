@@ -18,6 +18,7 @@ from vlnjax.env.r2r.common import (
 from vlnjax.env.r2r.connectivity import R2RScans
 from vlnjax.env.r2r.results import Trajectory, read_results
 from vlnjax.env.r2r.tasks import R2RTasks, _pair_ok
+from vlnjax.env.world import graph
 from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
 # ----------------------------------------------------------------------------- scoring
@@ -28,6 +29,42 @@ def _pad_path(eps: Episodes, length: int) -> Episodes:
     if p.shape[1] < length:
         p = np.concatenate([p, np.repeat(p[:, -1:], length - p.shape[1], 1)], 1)
     return eps.replace(path=p)
+
+
+def geodesics64(houses: Houses, scans: R2RScans, house_ids: Sequence[int]) -> np.ndarray:
+    """Exact float64 all-pairs geodesics [len(house_ids), V, V] of some houses, as the official evaluation
+    computes them: edge weights are 3-D distances of the float64 positions of the connectivity files
+    (``scans.positions``; ``vp_pos`` where the houses were not read from files), shortest paths summed in float64.
+    Host side, on the CPU (``graph.all_pairs`` under ``jax.enable_x64``, ``tie_tol=0``)."""
+    hs = to_numpy(houses)
+    ids = np.asarray(house_ids, np.int64)
+    v = hs.vp_mask.shape[1]
+    pos = np.zeros((len(ids), v, 3), np.float64)
+    for k, h in enumerate(ids):
+        p = scans.positions[h] if len(scans.positions) == hs.vp_mask.shape[0] else hs.vp_pos[h, : hs.vp_mask[h].sum()]
+        pos[k, : len(p)] = np.asarray(p, np.float64)
+    nbr, mask = hs.nbr[ids], hs.nbr_mask[ids]
+    rows = np.arange(len(ids))[:, None, None]
+    elen = np.where(mask, np.linalg.norm(pos[rows, nbr] - pos[:, :, None, :], axis=-1), 0.0)
+    cpu = jax.devices("cpu")[0]
+    with jax.enable_x64(True), jax.default_device(cpu):
+        dist, _ = graph.all_pairs(nbr, mask, elen, hs.vp_mask[ids], tie_tol=0.0)
+        return np.asarray(dist, np.float64)
+
+
+def _metrics64(hs: Houses, scans: R2RScans, eps: Episodes, traj: np.ndarray, tlen: np.ndarray,
+               success_radius: float) -> dict[str, np.ndarray]:
+    """``metrics.batch_metrics`` in float64 on the CPU, on the float64 geodesics of the houses used."""
+    from vlnjax.env import metrics as M  # the metrics module is a separate component
+
+    used, house = np.unique(np.asarray(eps.house), return_inverse=True)
+    dist = geodesics64(hs, scans, used)
+    cpu = jax.devices("cpu")[0]
+    with jax.enable_x64(True), jax.default_device(cpu):
+        sub = hs.replace(dist=dist)
+        per = M.batch_metrics(sub, eps.replace(house=house.astype(np.int32)), traj, tlen,
+                              success_radius=np.float64(success_radius))
+        return {k: np.asarray(v, np.float64) for k, v in per.items()}
 
 
 def score_results(
@@ -54,8 +91,15 @@ def score_results(
     Returns ``(per_split, report)``: ``per_split[split]`` = ``metrics.summarize`` (+ ``episodes``; NaN
     metrics where no episode is scorable); ``report`` has ``missing`` {split: [ids]}, ``extra`` [ids],
     ``unknown_goal`` {split: count of instructions}, ``scored`` {split: count}.
+
+    The metrics are computed on the host in float64 (``_metrics64``): exact float64 geodesics of the file
+    positions, success ``NE < success_radius`` decided in float64, as the official evaluation does.
     """
     from vlnjax.env import metrics as M  # the metrics module is a separate component
+
+    if not (isinstance(success_radius, (int, float, np.floating)) and np.isfinite(success_radius)
+            and success_radius > 0):
+        raise ValueError(f"success_radius must be a finite number > 0 (metres), got {success_radius!r}")
 
     if isinstance(results, (str, os.PathLike)):
         results_file = results_file or str(results)
@@ -64,7 +108,10 @@ def score_results(
     hs = to_numpy(houses)
     splits = [t.split for t in tasks]
     if len(set(splits)) != len(splits):
-        raise ValueError(f"two task files have the same split name: {splits}")
+        dup = next(s for s in splits if splits.count(s) > 1)
+        files = [t.file for t in tasks if t.split == dup]
+        raise R2RFormatError(f"task files {', '.join(files)} have the same split name {dup!r}; scores are reported "
+                             f"per split, so rename one of them")
     known_ids: set[str] = set()
     missing: dict[str, list[str]] = {}
     rows: list[tuple[int, int, str]] = []  # (task index, episode index, instr_id)
@@ -143,8 +190,7 @@ def score_results(
         known = np.concatenate([t.goal_known for t in tasks])[offs[ti_arr] + ei_arr]
         # unknown goals are masked out; give them a valid goal so gathers stay in range
         eps = eps.replace(goal=np.where(known, eps.goal, eps.start).astype(np.int32))
-        per = M.batch_metrics(hs, eps, traj, tlen, success_radius=success_radius)
-        per = {k: np.asarray(v) for k, v in per.items()}
+        per = _metrics64(hs, scans, eps, traj, tlen, success_radius)
     for ti, t in enumerate(tasks):
         if m:
             sel = ti_arr == ti

@@ -4,13 +4,13 @@ writing."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.env.r2r.common import (
     _MAX_LISTED,
     R2RFormatError,
@@ -249,20 +249,46 @@ def load_r2r(
     max_viewpoints: int | None = None,
     max_neighbours: int | None = None,
     fill_missing_distance: bool = False,
+    allow_asymmetric: bool = False,
 ) -> tuple[Houses, R2RScans, list[R2RTasks]]:
     """Connectivity folder + task files -> (houses, scans metadata, one ``R2RTasks`` per file).
 
-    Loads every scan of the folder (or, with ``only_used_scans``, those the task files use).
+    Loads every scan of the folder (or, with ``only_used_scans``, those the task files use). The task files must
+    be distinct and have distinct split names (``R2R_<split>.json``): results are keyed by split. The task files
+    are checked before the (slower) graphs are loaded.
     """
+    check_task_files(task_files)
+    for f in task_files:
+        fileio.require_file(f, "R2R task file", error=R2RFormatError)
     scans = None
     if only_used_scans:
         have = connectivity_files(conn_dir)
         used = list(dict.fromkeys(s for f in task_files for s in task_scans(f)))
         # unknown scans are left to load_tasks, whose error names the task file and entry
         scans = [s for s in used if s in have] or list(have)[:1]
-    houses, meta = load_connectivity(conn_dir, scans, max_viewpoints=max_viewpoints, max_neighbours=max_neighbours)
+    houses, meta = load_connectivity(conn_dir, scans, max_viewpoints=max_viewpoints, max_neighbours=max_neighbours,
+                                     allow_asymmetric=allow_asymmetric)
     tasks = [load_tasks(f, houses, meta, fill_missing_distance=fill_missing_distance) for f in task_files]
     return houses, meta, tasks
+
+
+def check_task_files(task_files: Sequence[str | os.PathLike]) -> None:
+    """``R2RFormatError`` if no file is given, a file is given twice, or two files map to one split name."""
+    if isinstance(task_files, (str, bytes, os.PathLike)) or not task_files:
+        raise R2RFormatError(f"expected a non-empty list of R2R_<split>.json task files, got {task_files!r}")
+    seen: dict[str, str] = {}
+    by_split: dict[str, str] = {}
+    for f in task_files:
+        key = os.path.realpath(f)
+        if key in seen:
+            raise R2RFormatError(f"{f}: task file given twice (also as {seen[key]}); give each task file once")
+        seen[key] = str(f)
+        split = split_name(f)
+        if split in by_split:
+            raise R2RFormatError(
+                f"{by_split[split]} and {f} have the same split name {split!r} (from the file name R2R_<split>.json); "
+                f"scores are reported per split, so rename one of them (e.g. R2R_{split}_2.json)")
+        by_split[split] = str(f)
 
 
 def write_tasks(
@@ -316,7 +342,5 @@ def write_tasks(
             instructions=ins,
         )
         out.append(entry)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(out, f)
+    fileio.write_json(path, out, "R2R task file", newline=False)
     return out

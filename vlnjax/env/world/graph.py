@@ -55,15 +55,19 @@ def max_degree(num_nodes: int, edges: np.ndarray) -> int:
 def _weight_matrix(nbr, nbr_mask, edge_len):
     """[V, V] edge weights (inf where no edge, 0 on the diagonal)."""
     v = nbr.shape[0]
-    w = jnp.full((v, v), jnp.inf, jnp.float32)
+    w = jnp.full((v, v), jnp.inf, edge_len.dtype)
     rows = jnp.broadcast_to(jnp.arange(v)[:, None], nbr.shape)
     vals = jnp.where(nbr_mask, edge_len, jnp.inf)
     w = w.at[rows, nbr].min(vals)
     return jnp.where(jnp.eye(v, dtype=bool), 0.0, w)
 
 
-def _floyd_warshall(nbr, nbr_mask, edge_len, vp_mask):
-    """All-pairs shortest paths of one graph. Returns dist [V, V] and next_hop [V, V]."""
+def _floyd_warshall(nbr, nbr_mask, edge_len, vp_mask, tie_tol=1e-6):
+    """All-pairs shortest paths of one graph. Returns dist [V, V] (edge_len's dtype) and next_hop [V, V].
+
+    A route replaces the current one only if shorter by more than ``tie_tol`` metres, so near-ties keep the
+    earlier (fewer-hop) route: deterministic next hops, distances within ``tie_tol`` per relaxation of the exact
+    ones. ``tie_tol=0``: exact shortest distances (the leaderboard scorer, in float64)."""
     v = nbr.shape[0]
     w = _weight_matrix(nbr, nbr_mask, edge_len)
     real = vp_mask[:, None] & vp_mask[None, :]
@@ -74,7 +78,7 @@ def _floyd_warshall(nbr, nbr_mask, edge_len, vp_mask):
     def body(k, carry):
         d, n = carry
         via = d[:, k, None] + d[None, k, :]
-        better = via < d - 1e-6  # strict improvement keeps ties on the earlier (fewer-hop) route
+        better = via < d - tie_tol  # strict improvement keeps ties on the earlier (fewer-hop) route
         d = jnp.where(better, via, d)
         n = jnp.where(better, n[:, k, None], n)
         return d, n
@@ -83,10 +87,11 @@ def _floyd_warshall(nbr, nbr_mask, edge_len, vp_mask):
     return d, n
 
 
-@jax.jit
-def all_pairs(nbr, nbr_mask, edge_len, vp_mask):
-    """Batched over houses: inputs [H, V, K] / [H, V]; returns dist [H, V, V], next_hop [H, V, V]."""
-    return jax.vmap(_floyd_warshall)(nbr, nbr_mask, edge_len, vp_mask)
+@functools.partial(jax.jit, static_argnames=("tie_tol",))
+def all_pairs(nbr, nbr_mask, edge_len, vp_mask, tie_tol: float = 1e-6):
+    """Batched over houses: inputs [H, V, K] / [H, V]; returns dist [H, V, V], next_hop [H, V, V]
+    (``tie_tol``: see ``_floyd_warshall``)."""
+    return jax.vmap(lambda *a: _floyd_warshall(*a, tie_tol=tie_tol))(nbr, nbr_mask, edge_len, vp_mask)
 
 
 def all_pairs_chunked(nbr, nbr_mask, edge_len, vp_mask, chunk: int = 64):
