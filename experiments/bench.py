@@ -8,7 +8,7 @@ same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 
 import jax
@@ -17,6 +17,7 @@ import numpy as np
 
 from experiments import benchlib
 from tests.reference.numpy_env import NumpyNavEnv
+from vlnjax import cli, fileio
 from vlnjax.env.graph_nav import nav
 from vlnjax.env.world import dataset
 
@@ -122,12 +123,13 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.bench", description=__doc__)
     p.add_argument("suite", choices=["env", "render", "train", "scaling", "all", "merge"])
     p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add")
-    p.add_argument("--json-out", default=None, help="also write this run's rows to this JSON file")
-    p.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--json-out", default=None, type=cli.output_file,
+                   help="also write this run's rows to this JSON file")
+    p.add_argument("--sizes", type=cli.positive_int, nargs="*", default=None, help="batch sizes")
+    p.add_argument("--repeats", type=cli.positive_int, default=5)
     p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
     p.add_argument("--config", default="r2r", help="dataset config for the env suite")
     p.add_argument("--models", default=None,
@@ -138,10 +140,12 @@ def main(argv=None):
     gpu = jax.devices()[0].platform != "cpu"
     rows = []
     if args.suite == "merge":
-        import json
-
         for f in args.files:
-            rows += json.loads(open(f).read())
+            got = fileio.read_json(f, "benchmark JSON file")
+            if not isinstance(got, list) or not all(isinstance(r, dict) and {"name", "device", "batch"} <= set(r)
+                                                    for r in got):
+                raise ValueError(f"{f}: expected a JSON list of benchmark rows (objects with name, device, batch)")
+            rows += got
         benchlib.record(rows)
         print(f"merged {len(rows)} rows into docs/benchmarks.json")
         return rows
@@ -158,10 +162,7 @@ def main(argv=None):
 
         def sink(train_rows, done=list(rows)):
             if args.json_out:
-                import json
-
-                with open(args.json_out, "w") as f:
-                    json.dump(done + train_rows, f, indent=1)
+                fileio.write_json(args.json_out, done + train_rows, "benchmark JSON", indent=1)
 
         models = tuple(args.models.split(",")) if args.models else bench_train.MODELS
         unknown = sorted(set(models) - set(bench_train.MODELS))
@@ -175,10 +176,7 @@ def main(argv=None):
         rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],
                                   repeats=args.repeats)
     if args.json_out:
-        import json
-
-        with open(args.json_out, "w") as f:
-            json.dump(rows, f, indent=1)
+        fileio.write_json(args.json_out, rows, "benchmark JSON", indent=1)
     if not args.no_record:
         benchlib.record(rows)
     for r in rows:
@@ -189,4 +187,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

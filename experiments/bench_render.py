@@ -11,7 +11,7 @@ Rows: views/s and rays/s (pixels/s) per batch size, each with its ratio to the N
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 
 import jax
@@ -20,6 +20,7 @@ import numpy as np
 
 from experiments import benchlib
 from tests.reference import render_ref
+from vlnjax import cli
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import house as house_lib
 
@@ -100,9 +101,9 @@ def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: in
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--sizes", type=int, nargs="*", default=None)
-    p.add_argument("--res", type=int, default=32)
+    p = cli.ArgumentParser(prog="python -m experiments.bench_render", description=__doc__.split("\n\n")[0])
+    p.add_argument("--sizes", type=cli.positive_int, nargs="*", default=None)
+    p.add_argument("--res", type=cli.positive_int, default=32)
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     sizes = args.sizes or ([256, 4096, 65536, 262144] if gpu else [16, 256, 1024])
@@ -111,4 +112,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

@@ -15,11 +15,12 @@ this counts every scanned agent step, finished episodes included). ``ratio_to_re
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 import jax
 
 from experiments import benchlib
+from vlnjax import cli
 from vlnjax.train import configs, parallel
 from vlnjax.train import data as data_lib
 from vlnjax.train import train as T
@@ -73,14 +74,14 @@ def run(device_label: str, per_device_batch: int | None = None, device_counts=(1
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--per-device-batch", type=int, default=None)
-    p.add_argument("--devices", type=int, nargs="*", default=[1, 2, 4, 8])
-    p.add_argument("--repeats", type=int, default=5)
+    p = cli.ArgumentParser(prog="python -m experiments.bench_scaling", description=__doc__.split("\n\n")[0])
+    p.add_argument("--per-device-batch", type=cli.positive_int, default=None)
+    p.add_argument("--devices", type=cli.positive_int, nargs="*", default=[1, 2, 4, 8])
+    p.add_argument("--repeats", type=cli.positive_int, default=5)
     args = p.parse_args(argv)
     for r in run(benchlib.device_label(), args.per_device_batch, args.devices, args.repeats):
         print(f"{r['name']:32s} B={r['batch']:>6d} {r['value']:.4g} {r['unit']}  x{r['ratio_to_reference']:.2f}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import platform
 import statistics
 import time
 from pathlib import Path
 
 import jax
+
+from vlnjax import fileio
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 
@@ -48,12 +49,12 @@ def record(rows: list[dict], docs: Path = DOCS) -> None:
     """Merge rows into docs/benchmarks.json (replacing same name/device/batch) and rewrite the table."""
     docs.mkdir(parents=True, exist_ok=True)
     path = docs / "benchmarks.json"
-    old = json.loads(path.read_text()) if path.exists() else []
+    old = fileio.read_json(path, "benchmark table") if path.exists() else []
     keyf = lambda r: (r["name"], r["device"], r["batch"])
     new_keys = {keyf(r) for r in rows}
     merged = [r for r in old if keyf(r) not in new_keys] + rows
     merged.sort(key=lambda r: (r["name"], r["device"], r["batch"] or 0))
-    path.write_text(json.dumps(merged, indent=1) + "\n")
+    fileio.write_json(path, merged, "benchmark table", indent=1)
     write_markdown(merged, docs)
 
 
@@ -74,7 +75,7 @@ def write_markdown(rows: list[dict], docs: Path = DOCS) -> None:
     md = docs / "benchmarks.md"
     head = ""
     if md.exists():
-        text = md.read_text()
+        text = fileio.read_text(md, "benchmark table")
         marker = "<!-- table -->"
         head = text.split(marker)[0] if marker in text else ""
     if not head:
@@ -85,4 +86,4 @@ def write_markdown(rows: list[dict], docs: Path = DOCS) -> None:
         ratio = "" if r.get("ratio_to_reference") is None else f"{r['ratio_to_reference']:.0f}x" if r["ratio_to_reference"] >= 10 else f"{r['ratio_to_reference']:.2f}x"
         lines.append(f"| {r['name']} | {r['device']} | {r['batch'] if r['batch'] is not None else ''} | {_fmt(r['value'])} | "
                      f"{r['unit']} | {ratio} | {r.get('date', '')} | {r.get('notes', '')} |")
-    md.write_text(head + "\n".join(lines) + "\n")
+    fileio.write_text(md, head + "\n".join(lines) + "\n", "benchmark table")

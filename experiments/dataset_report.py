@@ -9,14 +9,15 @@ Writes ``report.md`` (+ ``map.png``) under ``--out`` (default ``runs/dataset_rep
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from vlnjax import cli, fileio
 from vlnjax.env import constants as C
 from vlnjax.env.language import speaker
 from vlnjax.env.language import tokenizer as tok_lib
@@ -103,8 +104,7 @@ def save_map(ds, ep, i: int, path: Path) -> str:
     fig, ax = plt.subplots(figsize=(9, 7))
     maps.top_down_map(house, path=nodes, ax=ax)
     ax.set_title(f"{ds.config.name}: house {h} ({ds.house_split[h]}), path {int(ep.path_id[i])}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    fileio.save_figure(fig, path, "map", dpi=120, bbox_inches="tight")
     plt.close(fig)
     return f"![top-down map]({path.name}) — house {h}, path {int(ep.path_id[i])} (example 1)."
 
@@ -144,11 +144,12 @@ def report_markdown(ds, cfg: speaker.SpeakerConfig, stats: dict, map_line: str, 
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = cli.ArgumentParser(prog="python -m experiments.dataset_report", description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="small", choices=sorted(dataset.CONFIGS))
-    ap.add_argument("--out", default=None, help="output folder (default runs/dataset_report/<config>)")
-    ap.add_argument("--seed", type=int, default=0, help="speaker seed")
-    ap.add_argument("--difficulty", type=float, default=0.5)
+    ap.add_argument("--out", default=None, type=cli.output_dir,
+                    help="output folder (default runs/dataset_report/<config>)")
+    ap.add_argument("--seed", type=cli.nonneg_int, default=0, help="speaker seed")
+    ap.add_argument("--difficulty", type=cli.fraction, default=0.5, help="speaker difficulty in [0, 1]")
     ap.add_argument("--no-map", action="store_true")
     args = ap.parse_args(argv)
     fields = {f.name for f in dataclasses.fields(dataset.DatasetConfig)}
@@ -162,12 +163,11 @@ def main(argv=None):
     map_line = "_Map skipped (--no-map)._" if args.no_map else save_map(ds, ep, examples[0], out / "map.png")
     md = report_markdown(ds, cfg, stats, map_line, examples)
     print(md)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "report.md").write_text(md)
+    fileio.write_text(out / "report.md", md, "report")
     stats["vocab"].save(out / "vocab.json")
     print(f"\nwrote {out / 'report.md'}" + (f" and {out / 'map.png'}" if (out / "map.png").exists() else ""))
     return stats
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

@@ -13,32 +13,36 @@ one checkpoint, ``--seed-index`` picks the model (default 0). ``--decode`` names
 
 The decoder's per-episode extras are averaged into the printed / ``--metrics-out`` metrics (beam search:
 ``TL_explored``, the length the search walks, besides ``TL`` of the chosen path; progress inference:
-``backtracks``; greedy with a room head: ``room_acc``). Exit status 2 on bad input.
+``backtracks``; greedy with a room head: ``room_acc``). The checkpoint is verified against the checksums written
+with it. Exit status 2 on bad input or a damaged checkpoint (one ``error:`` line naming the file, array or value;
+``--debug`` for the traceback).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from vlnjax.env import r2r
+from vlnjax import cli, fileio
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import decode as decode_lib
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.eval", description=__doc__.split("\n\n")[0])
-    p.add_argument("--checkpoint", required=True, help="workdir, checkpoints/<best|latest>, or a step folder")
+    p = cli.ArgumentParser(prog="python -m experiments.eval", description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True, type=cli.nonempty,
+                   help="workdir, checkpoints/<best|latest>, or a step folder")
     p.add_argument("--split", nargs="+", default=["val_unseen"], help="split(s) to decode")
-    p.add_argument("--out", default=None, help="results JSON (default <workdir>/results/<split>_<decode>.json); "
-                                               "with several splits, {split} in the name is replaced")
+    p.add_argument("--out", default=None, type=cli.output_file,
+                   help="results JSON (default <workdir>/results/<split>_<decode>.json); "
+                        "with several splits, {split} in the name is replaced")
     p.add_argument("--decode", default="greedy", choices=sorted(decode_lib.DECODERS), help="decoding strategy")
     p.add_argument("-o", "--decode-option", action="append", default=[], metavar="KEY=VALUE",
                    help="decoder option (repeatable), e.g. beam_width=8, progress_weight=0.5, threshold=0.1")
-    p.add_argument("--seed-index", type=int, default=0, help="which seed's model (multi-seed checkpoints)")
-    p.add_argument("--batch-size", type=int, default=None, help="episodes per decoding batch (default: config)")
-    p.add_argument("--metrics-out", default=None, help="also write the metrics JSON here")
+    p.add_argument("--seed-index", type=cli.nonneg_int, default=0, help="which seed's model (multi-seed checkpoints)")
+    p.add_argument("--batch-size", type=cli.positive_int, default=None,
+                   help="episodes per decoding batch (default: config)")
+    p.add_argument("--metrics-out", default=None, type=cli.output_file, help="also write the metrics JSON here")
     return p.parse_args(argv)
 
 
@@ -50,30 +54,34 @@ def evaluate(args) -> int:
     from vlnjax.train import train
 
     options = decode_lib.parse_options(args.decode, args.decode_option)  # bad options fail before loading
+    if args.out and len(args.split) > 1 and "{split}" not in args.out:
+        raise ValueError(f"--out {args.out}: with several splits ({' '.join(args.split)}) the name must contain "
+                         f"{{split}} (e.g. results_{{split}}.json), or each split would overwrite the last")
     cfg, data, fns, agent_cfg, state, meta = train.load_run(args.checkpoint)
     workdir = ckpt_lib.locate(args.checkpoint)[0]
     s = args.seed_index
     if not 0 <= s < cfg.num_seeds:
-        print(f"error: --seed-index {s} out of range: the checkpoint holds {cfg.num_seeds} seed(s) {list(cfg.seeds)}",
-              file=sys.stderr)
-        return 2
+        raise ValueError(f"--seed-index {s} out of range: the checkpoint holds {cfg.num_seeds} seed(s) "
+                         f"{list(cfg.seeds)}")
     params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
     eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode, **options)
     tables = data.tables(cfg.blank_vision)
     print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
           f"decode {args.decode}{' ' + str(options) if options else ''}")
-    per_split = {}
-    for split in args.split:
+    outs = {}
+    for split in args.split:  # every split and output path is checked before the first is decoded
         if split not in data.splits:
-            print(f"error: unknown split {split!r}; the data have {sorted(data.splits)}", file=sys.stderr)
-            return 2
+            raise ValueError(f"--split {split}: unknown split; the data have {sorted(data.splits)}")
+        if args.out:
+            outs[split] = Path(args.out.replace("{split}", split) if len(args.split) > 1 else args.out)
+        else:
+            outs[split] = workdir / "results" / f"{split}_{args.decode}.json"
+        fileio.check_output_file(outs[split], "results file")
+    per_split = {}
+    for split, out in outs.items():
         arrays = data.arrays(split, cfg.blank_language)
         traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, tables, arrays,
                                                        args.batch_size or cfg.eval_batch_size, return_extras=True)
-        if args.out:
-            out = Path(args.out.replace("{split}", split) if len(args.split) > 1 else args.out)
-        else:
-            out = workdir / "results" / f"{split}_{args.decode}.json"
         eval_lib.write_results(out, data, split, traj[0], traj_len[0])
         scored, report = eval_lib.score_results_file(out, data, split)
         for e in eval_lib.summarize_extras(extras, data.split(split).goal_known):
@@ -93,12 +101,7 @@ def evaluate(args) -> int:
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
-    try:
-        return evaluate(args)
-    except (r2r.R2RFormatError, FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return cli.run_main(lambda a: evaluate(parse_args(a)), argv)
 
 
 if __name__ == "__main__":

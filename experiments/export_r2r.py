@@ -10,8 +10,10 @@ dataset has view features) and ``scans.txt`` listing which scans belong to which
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from vlnjax import cli, fileio
 from vlnjax.env import r2r
 from vlnjax.env.world import dataset
 
@@ -30,14 +32,15 @@ def export(ds: dataset.Dataset, out: Path, with_features: bool = True) -> dict:
     if with_features and ds.features is not None:
         files["features"] = out / "features.tsv"
         r2r.write_features_tsv(files["features"], ds.features.astype("float32"), scans)
-    (out / "scans.txt").write_text("".join(f"{n}\t{s}\n" for n, s in zip(names, ds.house_split)))
+    fileio.write_text(out / "scans.txt", "".join(f"{n}\t{s}\n" for n, s in zip(names, ds.house_split)), "scan list")
     return {"scans": scans, "files": files}
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default="small")
-    p.add_argument("--out", required=True)
+    p = cli.ArgumentParser(prog="python -m experiments.export_r2r", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="small", choices=sorted(dataset.CONFIGS))
+    p.add_argument("--out", required=True, type=cli.output_dir)
     p.add_argument("--no-features", action="store_true", help="skip the feature TSV")
     args = p.parse_args(argv)
     ds = dataset.build(args.config, progress=True)
@@ -48,4 +51,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

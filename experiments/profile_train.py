@@ -17,12 +17,14 @@ import gzip
 import json
 import os
 import re
+import sys
 import time
 from collections import defaultdict
 
 import jax
 import numpy as np
 
+from vlnjax import cli
 from vlnjax.train import configs, train
 
 
@@ -81,12 +83,14 @@ def _kernel_summary(trace_dir: str, iterations: int, wall_ms: float, top: int = 
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(prog="python -m experiments.profile_train", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="smna_room_ht")
-    ap.add_argument("--batches", type=int, nargs="+", default=[64, 1024])
-    ap.add_argument("--seeds", type=int, default=1, help="vmapped seeds in the program (batch is per seed)")
+    ap.add_argument("--batches", type=cli.positive_int, nargs="+", default=[64, 1024])
+    ap.add_argument("--seeds", type=cli.positive_int, default=1,
+                    help="vmapped seeds in the program (batch is per seed)")
     ap.add_argument("--set", nargs="*", default=[], help="key=value config overrides")
-    ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--repeats", type=cli.positive_int, default=10)
     ap.add_argument("--trace", default="", help="trace the last batch into this folder and summarise it")
     ap.add_argument("--tag", default="", help="label printed on every row (e.g. the XLA flags of this process)")
     ap.add_argument("--json-out", default="")
@@ -141,4 +145,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

@@ -12,13 +12,14 @@ training curves as a PNG. ``--iterations 0`` skips training.
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
+from vlnjax import cli, fileio
 from vlnjax.agents import baselines
 from vlnjax.env.world import dataset
 from vlnjax.report import plots
@@ -27,11 +28,13 @@ from vlnjax.train import configs, train
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default="small", help=f"dataset config: {sorted(dataset.CONFIGS)}")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="runs/quickstart", help="where results.md / results.json go")
-    p.add_argument("--iterations", type=int, default=None, help="agent training iterations (default: 1000 on CPU, "
+    p = cli.ArgumentParser(prog="python -m experiments.quickstart", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="small", choices=sorted(dataset.CONFIGS), help="dataset config")
+    p.add_argument("--seed", type=cli.nonneg_int, default=0)
+    p.add_argument("--out", default="runs/quickstart", type=cli.output_dir, help="where results.md / results.json go")
+    p.add_argument("--iterations", type=cli.nonneg_int, default=None,
+                   help="agent training iterations (default: 1000 on CPU, "
                    "3000 on GPU; 0 = baselines only)")
     p.add_argument("overrides", nargs="*", help="TrainConfig overrides for the agent, e.g. model.hidden=256")
     args = p.parse_args(argv)
@@ -68,12 +71,11 @@ def main(argv=None):
     table = tables_lib.markdown_table(rows)
     print("## Results\n")
     print(table)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "results.md").write_text(table + "\n")
-    (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")
+    fileio.write_text(out / "results.md", table + "\n", "results table")
+    fileio.write_json(out / "results.json", rows, "results JSON", indent=1)
     print(f"\nwrote {out / 'results.md'} in {time.time() - t0:.1f} s total")
     return rows
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

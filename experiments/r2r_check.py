@@ -6,36 +6,39 @@ Prints scans, viewpoints, edges and degree statistics of the graphs, episodes / 
 file, and how many episodes' ``distance`` field equals the geodesic start-goal distance on the graph
 within ``--tolerance`` metres (listing the ones that do not). Exit status: 0 if everything loads
 (with ``--strict``: and every distance matches), 1 on distance mismatches under ``--strict``, 2 on
-bad input (the error names the file, field and value).
+bad input (one ``error:`` line naming the file, field and value; ``--debug`` for the traceback). A connectivity file
+whose ``unobstructed`` matrix is not symmetric is an error (``--allow-asymmetric`` accepts it, counted).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import numpy as np
 
+from vlnjax import cli
 from vlnjax.env import r2r
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.r2r_check", description=__doc__.split("\n\n")[0])
+    p = cli.ArgumentParser(prog="python -m experiments.r2r_check", description=__doc__.split("\n\n")[0])
     p.add_argument("--connectivity", required=True, help="folder of {scan}_connectivity.json files")
     p.add_argument("--tasks", nargs="+", required=True, help="R2R_<split>.json task files")
-    p.add_argument("--tolerance", type=float, default=0.01, help="metres (default 0.01)")
+    p.add_argument("--tolerance", type=cli.nonneg_float, default=0.01, help="metres (default 0.01)")
     p.add_argument("--only-used-scans", action="store_true", help="load only the scans the task files use")
     p.add_argument("--fill-missing-distance", action="store_true",
                    help="accept episodes without 'distance' (use the geodesic)")
-    p.add_argument("--list", type=int, default=20, help="list at most this many mismatches per file")
+    p.add_argument("--list", type=cli.nonneg_int, default=20, help="list at most this many mismatches per file")
     p.add_argument("--strict", action="store_true", help="exit 1 if any distance does not match")
+    p.add_argument("--allow-asymmetric", action="store_true",
+                   help="accept one-sided 'unobstructed' entries of connectivity files as edges (counted)")
     return p.parse_args(argv)
 
 
 def check(args) -> int:
     houses, scans, tasks = r2r.load_r2r(
         args.connectivity, args.tasks, only_used_scans=args.only_used_scans,
-        fill_missing_distance=args.fill_missing_distance,
+        fill_missing_distance=args.fill_missing_distance, allow_asymmetric=args.allow_asymmetric,
     )
     nv = np.asarray(scans.num_viewpoints)
     ne = np.asarray(scans.num_edges)
@@ -81,12 +84,7 @@ def check(args) -> int:
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
-    try:
-        return check(args)
-    except r2r.R2RFormatError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return cli.run_main(lambda a: check(parse_args(a)), argv)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,6 @@
-"""Shared helpers of the study reports (results, room_aux, sweep): seed statistics and table cells."""
+"""Shared helpers of the study reports (results, room_aux, sweep): seed statistics and table cells.
+
+(Their command-line error handling is ``vlnjax.cli.run_main``, as for every tool.)"""
 
 from __future__ import annotations
 
@@ -30,23 +32,3 @@ def seed_numbers(per_seed: list) -> dict:
         m, s = stats(vals)
         out[k] = {"per_seed": vals, "mean": m, "std": s}
     return out
-
-
-def cli_status(fn) -> int:
-    """Run ``fn()`` for a study's ``main``: 0 on success, 2 (with ``error: ...``) on a bad config, grid or input
-    file, 3 when a loss became NaN/Inf."""
-    import sys
-
-    from vlnjax.env import r2r
-    from vlnjax.train import configs
-    from vlnjax.train import train as T
-
-    try:
-        fn()
-    except (ValueError, configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except T.NonFiniteError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
-    return 0

@@ -29,7 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, cli_status, seed_numbers
+from experiments.report import cell, seed_numbers
+from vlnjax import cli, fileio
 
 # (job, named config, extra overrides, label)
 JOBS = (
@@ -203,8 +204,7 @@ def plot_curves(rows: dict, path: Path):
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fileio.save_figure(fig, path, "curves plot", dpi=110)
     plt.close(fig)
     return path
 
@@ -290,20 +290,21 @@ def markdown(doc: dict) -> str:
 
 
 def write(doc: dict, out: Path) -> None:
-    out.with_suffix(".json").write_text(json.dumps(doc, indent=1, default=float))
-    out.write_text(markdown(doc))
+    fileio.write_json(out.with_suffix(".json"), doc, "results JSON", newline=False, indent=1, default=float)
+    fileio.write_text(out, markdown(doc), "results report")
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.results", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.results", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--dataset", default="r2r")
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--iterations", type=int, default=None, help="training iterations per job (default: the config's)")
+    p.add_argument("--seeds", type=cli.positive_int, default=5)
+    p.add_argument("--iterations", type=cli.positive_int, default=None,
+                   help="training iterations per job (default: the config's)")
     p.add_argument("--only", default=None, help="comma-separated jobs to train here ('none': no training)")
     p.add_argument("--set", nargs="*", default=list(DEFAULT_SET), metavar="KEY=VALUE", help="overrides for every job")
-    p.add_argument("--workdir", default="runs/results")
-    p.add_argument("--out", default="docs/results.md")
+    p.add_argument("--workdir", default="runs/results", type=cli.output_dir)
+    p.add_argument("--out", default="docs/results.md", type=cli.output_file)
     p.add_argument("--merge", nargs="*", default=[], help="results JSON files whose rows to include")
     p.add_argument("--from-room-aux", default=None, help="a room_aux JSON: take its SMNA baseline and ht rows")
     p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
@@ -312,15 +313,16 @@ def parse_args(argv=None):
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
     only = None if args.only is None else ([] if args.only == "none" else args.only.split(","))
-
-    def go():
-        doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
-                  args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
-        print(markdown(doc))
-
-    return cli_status(go)
+    doc = run(args.dataset, args.seeds, args.iterations, tuple(args.set), only, args.workdir, args.out,
+              args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
+    print(markdown(doc))
+    return 0
 
 
 if __name__ == "__main__":

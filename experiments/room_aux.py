@@ -33,14 +33,14 @@ compilation dominates a smoke run and this cuts it ~3x. Exit status 2 on a bad c
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, cli_status, seed_numbers, stats
+from experiments.report import cell, seed_numbers, stats
+from vlnjax import cli, fileio
 
 VARIANTS = (("baseline", None), ("ht", "ht"), ("img", "img"), ("img+ht", "img+ht"))
 LABELS = {"baseline": "SMNA (baseline)", "ht": "+ room head (ht)", "img": "+ room head (img)",
@@ -219,10 +219,10 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
                                          f"{os.cpu_count()} CPU cores)",
                 date=time.strftime("%Y-%m-%d %H:%M"), timing=timing, workdir=str(workdir), quick=quick, note=note,
                 xla_flags=os.environ.get("XLA_FLAGS", ""))
-    out.write_text(markdown(meta, numbers, curves_png, map_info, out))
-    Path(f"{stem}.json").write_text(json.dumps({"meta": meta, "numbers": numbers, "maps": map_info}, indent=1,
-                                               default=lambda x: float(x) if isinstance(x, (np.floating, float)) else
-                                               str(x)))
+    fileio.write_text(out, markdown(meta, numbers, curves_png, map_info, out), "report")
+    fileio.write_json(f"{stem}.json", {"meta": meta, "numbers": numbers, "maps": map_info}, "report JSON",
+                      newline=False, indent=1,
+                      default=lambda x: float(x) if isinstance(x, (np.floating, float)) else str(x))
     print(f"room_aux: wrote {out} ({timing['total_s']:.0f} s)")
     return {"meta": meta, "numbers": numbers, "maps": map_info, "out": out, "results": results, "runs": runs}
 
@@ -308,7 +308,7 @@ def plot_curves(cfgs, workdir: Path, path: Path) -> Path:
         ax.plot([], [], color=COLOURS[tag], label=LABELS[tag])
     ax.legend(loc="center", fontsize=10, frameon=False, title="mean ± std over seeds")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fileio.save_figure(fig, path, "curves plot", dpi=110)
     return path
 
 
@@ -362,7 +362,7 @@ def draw_maps(data, results, numbers, stem: Path, k: int) -> list[dict]:
             (ref, "tab:green", "reference"), (bt, COLOURS["baseline"], LABELS["baseline"]),
             (rt, COLOURS[best], LABELS[best])], title=f"{s.instr_ids[i]} ({data.scans.scans[h]})")
         path = Path(f"{stem}_map{j + 1}.png")
-        fig.savefig(path, dpi=90)
+        fileio.save_figure(fig, path, "map", dpi=90)
         k_ = int(str(s.instr_ids[i]).rsplit("_", 1)[-1])
         texts = s.tasks.instructions[int(s.episode_index[i])]
         out.append(dict(png=str(path), instr_id=s.instr_ids[i], instruction=texts[min(k_, len(texts) - 1)],
@@ -481,21 +481,26 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.room_aux", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.room_aux", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", default="smna", help="SMNA config (default smna; --quick uses its _tiny variant)")
-    p.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 per variant (default 5; --quick 2)")
-    p.add_argument("--iterations", type=int, default=None, help="training iterations (default: the config's)")
-    p.add_argument("--workdir", default=None, help="runs folder (default runs/room_aux)")
-    p.add_argument("--out", default=None, help="markdown report (default docs/results_room_aux.md; --quick: in the "
-                                               "workdir); PNGs and JSON beside it")
+    p.add_argument("--seeds", type=cli.positive_int, default=None,
+                   help="seeds 0..N-1 per variant (default 5; --quick 2)")
+    p.add_argument("--iterations", type=cli.positive_int, default=None,
+                   help="training iterations (default: the config's)")
+    p.add_argument("--workdir", default=None, type=cli.output_dir, help="runs folder (default runs/room_aux)")
+    p.add_argument("--out", default=None, type=cli.output_file,
+                   help="markdown report (default docs/results_room_aux.md; --quick: in the "
+                        "workdir); PNGs and JSON beside it")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides for every variant")
-    p.add_argument("--beam-width", type=int, default=None, help="beam search width (default 4; --quick 2)")
-    p.add_argument("--progress-weight", type=float, default=0.0, help="beam search: weight of the progress monitor")
-    p.add_argument("--length-penalty", type=float, default=0.0,
+    p.add_argument("--beam-width", type=cli.positive_int, default=None, help="beam search width (default 4; --quick 2)")
+    p.add_argument("--progress-weight", type=cli.nonneg_float, default=0.0,
+                   help="beam search: weight of the progress monitor")
+    p.add_argument("--length-penalty", type=cli.nonneg_float, default=0.0,
                    help="beam search: rank finished paths by logprob / n_actions ** this (0 = summed logprob)")
-    p.add_argument("--threshold", type=float, default=0.1, help="progress inference: step back on a larger drop")
-    p.add_argument("--maps", type=int, default=3, help="trajectory maps to draw (default 3)")
+    p.add_argument("--threshold", type=cli.nonneg_float, default=0.1,
+                   help="progress inference: step back on a larger drop")
+    p.add_argument("--maps", type=cli.nonneg_int, default=3, help="trajectory maps to draw (default 3)")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: _tiny config, 2 seeds, 4 iterations")
     p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -503,6 +508,10 @@ def parse_args(argv=None):
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
     if args.quick and "jax" not in sys.modules and "xla_backend_optimization_level" not in os.environ.get(
             "XLA_FLAGS", ""):
@@ -512,10 +521,10 @@ def main(argv=None) -> int:
     overrides = list(args.set)
     if args.quick and not any(o.startswith(("log_every=", "eval_every=")) for o in overrides):
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
-    return cli_status(lambda: run_study(
-        args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
-        progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold,
-        maps=args.maps, progress=not args.no_progress, note=args.note))
+    run_study(args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
+              progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold,
+              maps=args.maps, progress=not args.no_progress, note=args.note)
+    return 0
 
 
 if __name__ == "__main__":

@@ -20,14 +20,14 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import re
 import sys
 import time
 from pathlib import Path
 
-from experiments.report import cell, cli_status, seed_numbers
+from experiments.report import cell, seed_numbers
+from vlnjax import cli, fileio
 
 RANK_SPLIT = "val_unseen"
 COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
@@ -129,10 +129,10 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
 
     rows.sort(key=spl, reverse=True)  # stable: ties keep the grid order
     total = time.time() - t0
-    (workdir / "sweep.md").write_text(markdown(config, grid, rows, rank, seeds, fixed, total))
-    (workdir / "sweep.json").write_text(json.dumps({"config": config, "grid": grid, "fixed": list(fixed),
-                                                    "seeds": seeds, "rank_split": rank, "wall_s": total,
-                                                    "rows": rows}, indent=1, default=float))
+    fileio.write_text(workdir / "sweep.md", markdown(config, grid, rows, rank, seeds, fixed, total), "sweep table")
+    fileio.write_json(workdir / "sweep.json", {"config": config, "grid": grid, "fixed": list(fixed), "seeds": seeds,
+                                               "rank_split": rank, "wall_s": total, "rows": rows},
+                      "sweep JSON", newline=False, indent=1, default=float)
     return rows
 
 
@@ -167,24 +167,25 @@ def markdown(config, grid, rows, rank_split, seeds, fixed, wall_s) -> str:
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.sweep", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", required=True, help="named config (python -m experiments.train --list)")
     p.add_argument("--grid", nargs="+", required=True, metavar="KEY=V1,V2", help="grid axes")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="overrides shared by every point")
-    p.add_argument("--seeds", type=int, default=1, help="seeds per point, trained together (default 1)")
-    p.add_argument("--workdir", default=None, help="sweep folder (default runs/sweep_<config>)")
+    p.add_argument("--seeds", type=cli.positive_int, default=1, help="seeds per point, trained together (default 1)")
+    p.add_argument("--workdir", default=None, type=cli.output_dir, help="sweep folder (default runs/sweep_<config>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
-    rows = []
-    status = cli_status(lambda: rows.extend(run_sweep(args.config, parse_grid(args.grid), args.seeds, args.workdir,
-                                                      args.set, progress=not args.no_progress)))
-    if status:
-        return status
+    rows = run_sweep(args.config, parse_grid(args.grid), args.seeds, args.workdir, args.set,
+                     progress=not args.no_progress)
     workdir = Path(args.workdir or Path("runs") / f"sweep_{args.config}")
     print()
     print((workdir / "sweep.md").read_text())

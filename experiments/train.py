@@ -8,8 +8,10 @@ Named configs: see ``--list``. Real R2R: ``r2r_connectivity=DIR r2r_tasks=R2R_tr
 R2R_val_unseen.json [r2r_features=feats.tsv]``.
 
 Writes ``workdir/{config.json, vocab.json, metrics.jsonl, tb/, checkpoints/{latest,best}/, results/<split>.json,
-final_metrics.json}``; rerunning the same command resumes from ``checkpoints/latest``. Exit status 2 on a bad
-config or input, 3 when a loss became NaN/Inf (the last good checkpoint is kept).
+final_metrics.json}``; rerunning the same command resumes from ``checkpoints/latest`` (verified against the
+checksums written with it; a damaged newest checkpoint falls back to the previous one, saying so). Exit status 2 on
+a bad config, input or checkpoint (one ``error:`` line; ``--debug`` for the traceback), 3 when a loss became NaN/Inf
+(the last good checkpoint is kept).
 """
 
 from __future__ import annotations
@@ -18,49 +20,42 @@ import argparse
 import sys
 from pathlib import Path
 
-from vlnjax.env import r2r
+from vlnjax import cli, fileio
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import configs
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.train", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.train", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", default="follower", help="named config (see --list)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
-    p.add_argument("--workdir", default=None, help="run folder (default runs/<config name>)")
+    p.add_argument("--workdir", default=None, type=cli.nonempty, help="run folder (default runs/<config name>)")
     p.add_argument("--no-resume", action="store_true", help="start over: delete the workdir's old checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)  # simulate a crash (tests)
+    p.add_argument("--stop-after", type=cli.positive_int, default=None, help=argparse.SUPPRESS)  # simulate a crash
     p.add_argument("--list", action="store_true", help="list the named configs and exit")
     return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
     if args.list:
         for name, c in configs.CONFIGS.items():
             print(f"{name:24s} model={c.model} dataset={c.dataset} forcing={c.forcing} rl={c.rl} "
                   f"{dict(c.model_kwargs) if c.model_kwargs else ''}")
         return 0
-    try:
-        cfg = configs.get_config(args.config, args.overrides)
-    except configs.ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    from vlnjax.train import train
+    cfg = configs.get_config(args.config, args.overrides)
+    from vlnjax.train import train  # jax/flax: only once the arguments are known to be good
 
-    workdir = Path(args.workdir or Path("runs") / cfg.name)
+    workdir = fileio.make_dirs(args.workdir or Path("runs") / cfg.name, "workdir (--workdir)")
     print(f"config {cfg.name}: model {cfg.model} {dict(cfg.model_kwargs)}, seeds {list(cfg.seeds)}, workdir {workdir}")
-    try:
-        out = train.train_and_evaluate(cfg, workdir, stop_after=args.stop_after, progress=not args.no_progress,
-                                       resume=not args.no_resume)
-    except (configs.ConfigError, r2r.R2RFormatError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except train.NonFiniteError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 3
+    out = train.train_and_evaluate(cfg, workdir, stop_after=args.stop_after, progress=not args.no_progress,
+                                   resume=not args.no_resume)
     if out["interrupted"]:
         print(f"stopped after iteration {out['iterations']} (--stop-after); rerun to resume")
         return 0

@@ -75,12 +75,14 @@ def describe(exc: BaseException) -> tuple[int, str]:
 
 def run_main(main: Callable[[list[str]], int | None], argv: Sequence[str] | None = None) -> int:
     """Run ``main(argv)`` (``argv`` default ``sys.argv[1:]``) and return its exit status, reporting errors as
-    described in the module docstring. Never raises (except ``SystemExit`` codes are returned, not raised)."""
+    described in the module docstring. ``main`` returns its exit status (an int), or None or any other value (a tool
+    whose ``main`` returns its results, e.g. quickstart's rows) for 0. Never raises: ``SystemExit`` codes are
+    returned."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = debug_enabled(argv)
     try:
         rc = main(argv)
-        return 0 if rc is None else int(rc)
+        return rc if isinstance(rc, int) and not isinstance(rc, bool) else 0
     except SystemExit as e:  # argparse (--help, usage errors) and explicit exits
         if e.code is None:
             return 0

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vlnjax import fileio
 from vlnjax.train import logger as logger_lib
 
 LOSS_KEYS = ("loss", "loss_action", "loss_progress", "loss_room", "loss_rl")
@@ -53,8 +54,6 @@ def training_curves(workdirs, out_png, labels=None, title: str = "training curve
         ax.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
+    out_png = fileio.save_figure(fig, out_png, "training-curves plot", dpi=110)
     plt.close(fig)
     return out_png

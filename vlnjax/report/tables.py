@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+
+from vlnjax import fileio
 
 
 def markdown_table(per_split: Mapping[str, Mapping[str, float]], digits: int = 2) -> str:
@@ -55,7 +55,5 @@ def metrics_json(per_split: Mapping[str, Mapping[str, float]]) -> dict:
 
 
 def write_metrics_json(path: str | os.PathLike, per_split: Mapping[str, Mapping[str, float]]) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(metrics_json(per_split), f, indent=2)
-        f.write("\n")
+    """``metrics_json(per_split)`` written atomically (``fileio.write_json``)."""
+    fileio.write_json(path, metrics_json(per_split), "metrics JSON", indent=2)

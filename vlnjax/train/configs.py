@@ -47,6 +47,8 @@ import json
 import typing
 from typing import Any, Sequence
 
+from vlnjax import fileio
+
 FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
@@ -71,6 +73,7 @@ class TrainConfig:
     r2r_connectivity: str = ""
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
+    r2r_allow_asymmetric: bool = False  # accept one-sided 'unobstructed' entries as edges (counted; see r2r)
     train_split: str = "train"
     eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
     # environment
@@ -218,7 +221,7 @@ def _validate(c: TrainConfig) -> None:
         raise ConfigError(f"TrainConfig.mixed_ratio must be in [0, 1], got {c.mixed_ratio!r}")
     if not isinstance(c.gamma, (int, float)) or not 0.0 <= c.gamma <= 1.0:
         raise ConfigError(f"TrainConfig.gamma must be in [0, 1], got {c.gamma!r}")
-    for f in ("rl", "blank_language", "blank_vision"):
+    for f in ("rl", "blank_language", "blank_vision", "r2r_allow_asymmetric"):
         if not isinstance(getattr(c, f), bool):
             raise ConfigError(f"TrainConfig.{f} must be true/false, got {getattr(c, f)!r}")
     if not c.seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in c.seeds):
@@ -241,8 +244,9 @@ def _validate(c: TrainConfig) -> None:
         if c.dataset not in dataset_lib.CONFIGS:
             raise ConfigError(f"TrainConfig.dataset={c.dataset!r} is not a synthetic dataset config "
                               f"{sorted(dataset_lib.CONFIGS)}{_suggest(c.dataset, dataset_lib.CONFIGS)}")
-        if c.r2r_tasks or c.r2r_features:
-            raise ConfigError("TrainConfig.r2r_tasks / r2r_features need r2r_connectivity (real R2R mode)")
+        if c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
+            raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
+                              "(real R2R mode)")
     # model
     from vlnjax.models import registry
 
@@ -275,6 +279,16 @@ def _validate(c: TrainConfig) -> None:
     if agent.action_space == "lowlevel" and c.max_steps < 10:
         raise ConfigError(f"max_steps={c.max_steps} is too short for the low-level action space (turns and tilts "
                           f"each spend a step; use ~40)")
+    if c.real_r2r:
+        from vlnjax.env.r2r.common import split_name  # the split of R2R_<split>.json (jax-heavy module: lazily)
+
+        have = [split_name(f) for f in c.r2r_tasks]
+        for need in (c.train_split, *c.eval_splits):
+            if need not in have:
+                raise ConfigError(
+                    f"TrainConfig.r2r_tasks {list(c.r2r_tasks)} has no R2R_{need}.json (splits {have}); the run "
+                    f"trains on train_split={c.train_split!r} and evaluates on eval_splits={list(c.eval_splits)}: add "
+                    f"the file, or set train_split / eval_splits to splits it has")
 
 
 # ----------------------------------------------------------------------------- named configs
@@ -450,13 +464,4 @@ def check_resume(saved: TrainConfig, current: TrainConfig, where: str = "checkpo
 
 
 def load_config_json(path) -> TrainConfig:
-    from pathlib import Path
-
-    p = Path(path)
-    try:
-        d = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{p}: malformed JSON: {e}") from None
-    return TrainConfig.from_dict(d, str(p))
+    return TrainConfig.from_dict(fileio.read_json(path, "config file", error=ConfigError), str(path))

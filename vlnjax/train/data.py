@@ -293,17 +293,19 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
 
 def from_r2r(connectivity_dir, task_files: Sequence, features_tsv=None, *, vocab: tok_lib.Vocab | None = None,
              features: str = "auto", only_used_scans: bool = False, fill_missing_distance: bool = False,
-             min_count: int = 1, report: bool = True) -> NavData:
+             min_count: int = 1, report: bool = True, allow_asymmetric: bool = False) -> NavData:
     """NavData of real R2R files via ``vlnjax.env.r2r`` (connectivity folder + ``R2R_<split>.json`` files).
 
     The vocabulary is built on the ``train`` task file (``R2R_train.json``) unless ``vocab`` is given (e.g. the
     one saved with a checkpoint). ``features_tsv``: a features TSV (``[36, D]`` per viewpoint); without it the
     candidates carry only angle/geometry features. ``features="random"`` replaces the table by noise (benchmarks).
+    ``allow_asymmetric``: accept one-sided ``unobstructed`` entries (``r2r.read_connectivity_file``).
     """
     if isinstance(task_files, (str, bytes)) or not task_files:
         raise ValueError(f"from_r2r: task_files must be a non-empty list of R2R_<split>.json paths, got {task_files!r}")
     houses, scans, tasks = r2r.load_r2r(connectivity_dir, list(task_files), only_used_scans=only_used_scans,
-                                        fill_missing_distance=fill_missing_distance)
+                                        fill_missing_distance=fill_missing_distance,
+                                        allow_asymmetric=allow_asymmetric)
     houses = to_numpy(houses)
     by_split = {t.split: t for t in tasks}
     if len(by_split) != len(tasks):

@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+from vlnjax import fileio
+
 
 def _clean(v):
     if isinstance(v, dict):
@@ -48,7 +50,7 @@ class MetricsLogger:
         self.path = self.workdir / "metrics.jsonl"
         if resume_from is not None:
             keep = [r for r in read_jsonl(self.path) if r.get("iteration", 0) <= resume_from]
-            self.path.write_text("".join(json.dumps(r) + "\n" for r in keep))
+            fileio.write_text(self.path, "".join(json.dumps(r) + "\n" for r in keep), "metrics log")
         elif self.path.exists():
             self.path.unlink()
         self._f = open(self.path, "a", encoding="utf-8")

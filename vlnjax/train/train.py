@@ -307,7 +307,7 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     """The NavData a config names (synthetic dataset, or real R2R files)."""
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
-                                 features=cfg.features)
+                                 features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
     ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
@@ -368,9 +368,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         if cfg_file.exists():
             configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
         if (workdir / "vocab.json").exists():
-            from vlnjax.env.language import tokenizer
-
-            saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+            saved_vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
     if saved_vocab is not None and saved_vocab != data.vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the data's "
@@ -385,7 +383,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     state = init_train_state(cfg, data, fns, tables, train_arrays, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
-        state, meta = ck.restore("latest", state)
+        state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
         best_spl = meta.get("best_spl", -math.inf)
         best_spl = -math.inf if best_spl is None else best_spl
         start = int(np.asarray(state.step).reshape(-1)[0])
@@ -476,11 +474,9 @@ def load_run(path, data: data_lib.NavData | None = None):
     Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
     saved vocabulary (so token ids match the model).
     """
-    from vlnjax.env.language import tokenizer
-
     workdir, kind, step = ckpt_lib.locate(path)
     cfg = configs_lib.load_config_json(workdir / "config.json")
-    vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+    vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=vocab)
     if data.vocab != vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the "

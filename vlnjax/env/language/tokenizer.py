@@ -11,13 +11,13 @@ kept) and unknown words map to ``<unk>``; both are counted and reported in one l
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 import re
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
+
+from vlnjax import fileio
 
 PAD, UNK, BOS, EOS = "<pad>", "<unk>", "<bos>", "<eos>"
 SPECIALS = (PAD, UNK, BOS, EOS)
@@ -131,22 +131,14 @@ class Vocab:
             raise ValueError(f"{source}: {e}") from None
 
     def save(self, path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(self.to_json(), indent=0))
-        os.replace(tmp, path)
+        fileio.write_json(path, self.to_json(), "vocabulary file", indent=0)
 
     @classmethod
     def load(cls, path) -> "Vocab":
         path = Path(path)
-        try:
-            obj = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise FileNotFoundError(f"vocabulary file not found: {path}") from None
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{path}: not valid JSON ({e})") from None
-        return cls.from_json(obj, str(path))
+        if not path.exists():
+            raise FileNotFoundError(f"vocabulary file not found: {path}")
+        return cls.from_json(fileio.read_json(path, "vocabulary file", error=ValueError), str(path))
 
     # ------------------------------------------------------------------ encode / decode
 
