@@ -32,7 +32,8 @@ def export(ds: dataset.Dataset, out: Path, with_features: bool = True) -> dict:
     if with_features and ds.features is not None:
         files["features"] = out / "features.tsv"
         r2r.write_features_tsv(files["features"], ds.features.astype("float32"), scans)
-    fileio.write_text(out / "scans.txt", "".join(f"{n}\t{s}\n" for n, s in zip(names, ds.house_split)), "scan list")
+    fileio.write_text(out / "scans.txt", "".join(f"{n}\t{s}\n" for n, s in zip(names, ds.house_split)),
+                      "scan list")
     return {"scans": scans, "files": files}
 
 

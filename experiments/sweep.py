@@ -129,7 +129,8 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
 
     rows.sort(key=spl, reverse=True)  # stable: ties keep the grid order
     total = time.time() - t0
-    fileio.write_text(workdir / "sweep.md", markdown(config, grid, rows, rank, seeds, fixed, total), "sweep table")
+    fileio.write_text(workdir / "sweep.md", markdown(config, grid, rows, rank, seeds, fixed, total),
+                      "sweep table")
     fileio.write_json(workdir / "sweep.json", {"config": config, "grid": grid, "fixed": list(fixed), "seeds": seeds,
                                                "rank_split": rank, "wall_s": total, "rows": rows},
                       "sweep JSON", newline=False, indent=1, default=float)

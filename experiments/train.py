@@ -35,7 +35,7 @@ def parse_args(argv=None):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--stop-after", type=cli.positive_int, default=None, help=argparse.SUPPRESS)  # simulate a crash
     p.add_argument("--list", action="store_true", help="list the named configs and exit")
-    return p.parse_args(argv)
+    return p.parse_intermixed_args(argv)  # key=value overrides may come before or after the options
 
 
 def main(argv=None) -> int:

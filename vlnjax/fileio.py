@@ -54,7 +54,8 @@ def require_file(path: str | os.PathLike, what: str = "file", error: type[ValueE
     if stat.S_ISDIR(st.st_mode):
         raise error(f"{p}: expected a {what}, found a folder")
     if not stat.S_ISREG(st.st_mode):
-        raise error(f"{p}: expected a {what} (a regular file), found {_kind(st)}; copy the data to a file first")
+        raise error(f"{p}: the {what} is {_kind(st)}, not a regular file (reading it could block forever); copy the "
+                    f"data to a regular file first")
     if not os.access(p, os.R_OK):
         raise error(f"{p}: the {what} is not readable (permission denied)")
     return p
@@ -105,13 +106,15 @@ def _nearest_existing(p: Path) -> Path:
     return q
 
 
-def _check_creatable(p: Path, what: str) -> None:
-    """Raise PathError unless the folder ``p`` exists or could be created (no file in the way, writable)."""
-    anc = _nearest_existing(p if str(p) else Path("."))
+def _check_creatable(folder: Path, what: str, shown: Path | None = None) -> None:
+    """Raise PathError (naming ``shown``, default ``folder``) unless ``folder`` exists or could be created: no file in
+    the way, writable."""
+    shown = folder if shown is None else shown
+    anc = _nearest_existing(folder if str(folder) else Path("."))
     if not anc.is_dir():
-        raise PathError(f"{p}: cannot create the {what}: {anc} is a file, not a folder; choose another path")
+        raise PathError(f"{shown}: cannot create the {what}: {anc} is a file, not a folder; choose another path")
     if not os.access(anc, os.W_OK | os.X_OK):
-        raise PathError(f"{p}: cannot create the {what}: {anc} is not writable; choose another path")
+        raise PathError(f"{shown}: cannot create the {what}: {anc} is not writable; choose another path")
 
 
 def check_output_file(path: str | os.PathLike, what: str = "output file") -> Path:
@@ -126,7 +129,7 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
         raise PathError(f"{p}: the {what} exists and is not a regular file; choose another path")
     if p.exists() and not os.access(p, os.W_OK):
         raise PathError(f"{p}: the {what} is not writable (permission denied); choose another path")
-    _check_creatable(p.parent, f"folder of the {what}")
+    _check_creatable(p.parent, what, shown=p)
     return p
 
 
@@ -164,7 +167,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", what: str = "output fi
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open: mode must be 'w' or 'wb', got {mode!r}")
     p = check_output_file(path, what)
-    make_dirs(p.parent if str(p.parent) else Path("."), f"folder of the {what}")
+    make_dirs(p.parent, f"folder of the {what}")
     if "b" not in mode:
         kw.setdefault("encoding", "utf-8")
     try:

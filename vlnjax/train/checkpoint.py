@@ -233,8 +233,8 @@ class Checkpoints:
         try:
             state = m.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(template))).state
         except Exception as e:  # noqa: BLE001
-            raise CheckpointError(f"{where}: cannot read its arrays: {diagnose(d) or _root_cause(e)}"
-                                  f"{self._others(kind, step, hint)}") from None
+            why = diagnose(d) or f"{_root_cause(e)} (a damaged or truncated file)"
+            raise CheckpointError(f"{where}: cannot read its arrays: {why}{self._others(kind, step, hint)}") from None
         if manifest:
             verify_arrays(state, manifest, where)
         else:

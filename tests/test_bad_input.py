@@ -1,0 +1,450 @@
+"""Bad and unusual input to the command-line tools (issue 13): a corpus generated here, run in-process through
+each tool's ``main(argv)``.
+
+Every case ends in one ``error:`` line naming the file / field / value, exit status 2, and no traceback; or, for
+the cases a flag accepts, in a printed count. The silent-wrong-result cases are checked on their numbers: an
+asymmetric ``unobstructed`` matrix (a shortcut), a success decided at NE = 2.9999999 m (float64, as the official
+evaluation), flipped bytes in a checkpoint (checksums), and training resume falling back to the previous good
+checkpoint. One tiny training run (follower_tiny, 4 iterations, checkpoints at 2 and 4) serves every checkpoint
+case; its program compiles once (trainlib's cache).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import re
+import shutil
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trainlib
+
+from experiments import eval as eval_cli
+from experiments import r2r_check, r2r_eval, room_aux, sweep
+from experiments import train as train_cli
+from vlnjax import cli, fileio
+from vlnjax.report import tables as tables_lib
+from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import train as T
+
+trainlib.enable_compile_cache()
+
+REPO = Path(__file__).resolve().parents[1]
+TRAIN = ["--config", "follower_tiny", "--no-progress", "features=none", "eval_every=0", "log_every=2",
+         "checkpoint_every=2"]
+
+
+def one_error(capsys, rc, want_rc=2) -> str:
+    """The captured stderr holds exactly one ``error:`` line and no traceback; returns that line."""
+    err = capsys.readouterr().err
+    assert rc == want_rc, err
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------- hand-written R2R files
+
+
+def pose(x, y=0.0, z=1.5):
+    return [1.0, 0.0, 0.0, x, 0.0, 1.0, 0.0, y, 0.0, 0.0, 1.0, z, 0.0, 0.0, 0.0, 1.0]
+
+
+def write_scan(folder: Path, scan: str, xs, edges, one_sided=()) -> list[str]:
+    """A connectivity file of viewpoints at (x, 0, 1.5), ``edges`` undirected, ``one_sided`` (i, j) only i -> j."""
+    n = len(xs)
+    ids = [f"{scan}_{k}" for k in range(n)]
+    unob = np.zeros((n, n), bool)
+    for a, b in edges:
+        unob[a, b] = unob[b, a] = True
+    for a, b in one_sided:
+        unob[a, b] = True
+    entries = [{"image_id": ids[k], "pose": pose(xs[k]), "included": True, "height": 1.5,
+                "visible": unob[k].tolist(), "unobstructed": unob[k].tolist()} for k in range(n)]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{scan}_connectivity.json").write_text(json.dumps(entries))
+    return ids
+
+
+def write_task(path: Path, scan: str, ids, path_nodes, distance, path_id=7):
+    path.write_text(json.dumps([{"distance": distance, "scan": scan, "path_id": path_id, "heading": 0.0,
+                                 "path": [ids[k] for k in path_nodes], "instructions": ["walk ahead and stop"]}]))
+
+
+def write_results(path: Path, iid: str, ids, nodes):
+    path.write_text(json.dumps([{"instr_id": iid, "trajectory": [[ids[k], 0.0, 0.0] for k in nodes]}]))
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    """A 4-viewpoint corridor scan (1 m apart), its task file and the oracle's results."""
+    root = tmp_path_factory.mktemp("corpus")
+    ids = write_scan(root / "conn", "line", [0.0, 1.0, 2.0, 3.0], [(0, 1), (1, 2), (2, 3)])
+    write_task(root / "R2R_val_unseen.json", "line", ids, [0, 1, 2, 3], 3.0)
+    write_results(root / "res.json", "7_0", ids, [0, 1, 2, 3])
+    (root / "nested.json").write_text("[" * 100_000 + "]" * 100_000)
+    (root / "afile").write_text("x")
+    (root / "outdir").mkdir()
+    return root
+
+
+def eval_args(c, **kw):
+    a = {"--connectivity": c / "conn", "--tasks": c / "R2R_val_unseen.json", "--results": c / "res.json"}
+    a.update(kw)
+    out = []
+    for k, v in a.items():
+        out += [k, *map(str, v)] if isinstance(v, (list, tuple)) else [k, str(v)]
+    return out
+
+
+# ----------------------------------------------------------------------------- numeric options
+
+
+@pytest.mark.parametrize("tool, argv, match", [
+    (r2r_eval, ["--success-radius", "-1"], "argument --success-radius: must be a finite number > 0, got '-1'"),
+    (r2r_eval, ["--success-radius", "0"], "argument --success-radius: .*got '0'"),
+    (r2r_eval, ["--success-radius", "nan"], "argument --success-radius: .*got 'nan'"),
+    (r2r_eval, ["--success-radius", "inf"], "argument --success-radius: .*got 'inf'"),
+    (r2r_check, ["--tolerance", "nan"], "argument --tolerance: must be a finite number >= 0, got 'nan'"),
+    (r2r_check, ["--tolerance", "-5"], "argument --tolerance: .*got '-5'"),
+    (r2r_check, ["--list", "-1"], "argument --list: must be an integer >= 0, got '-1'"),
+    (eval_cli, ["--batch-size", "-5"], "argument --batch-size: must be an integer >= 1, got '-5'"),
+    (eval_cli, ["--batch-size", "0"], "argument --batch-size: .*got '0'"),
+    (eval_cli, ["--seed-index", "-1"], "argument --seed-index: .*got '-1'"),
+    (train_cli, ["--workdir", ""], "argument --workdir: must not be empty"),
+    (sweep, ["--seeds", "0"], "argument --seeds: must be an integer >= 1"),
+    (room_aux, ["--threshold", "nan"], "argument --threshold: .*got 'nan'"),
+])
+def test_numeric_and_path_options_are_validated(capsys, tool, argv, match):
+    line = one_error(capsys, tool.main(argv))
+    assert re.search(match, line), line
+
+
+# ----------------------------------------------------------------------------- the boundary itself
+
+
+def _raiser(exc):
+    def main(argv):
+        raise exc
+    return main
+
+
+@pytest.mark.parametrize("exc, rc, match", [
+    (ValueError("x.json: field 'a': bad"), 2, r"^error: x\.json: field 'a': bad$"),
+    (IsADirectoryError(21, "Is a directory", "outdir"), 2, r"^error: outdir: Is a directory$"),
+    (FloatingPointError("non-finite value at iteration 3"), 3, r"^error: non-finite value at iteration 3$"),
+    (RuntimeError("boom"), 1, r"^error: unexpected RuntimeError: boom \(at test_bad_input.py:\d+ in main\)\. "
+                              r"This is probably a bug.*--debug"),
+    (KeyboardInterrupt(), 130, r"^error: interrupted$"),
+])
+def test_run_main_reports_one_line_and_an_exit_status(capsys, monkeypatch, exc, rc, match):
+    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+    line = one_error(capsys, cli.run_main(_raiser(exc), []), rc)
+    assert re.search(match, line), line
+    # --debug or VLNJAX_DEBUG=1 adds the traceback (before the error line)
+    assert cli.run_main(_raiser(exc), ["--debug"]) == rc
+    assert "Traceback" in capsys.readouterr().err
+    monkeypatch.setenv(cli.DEBUG_ENV, "1")
+    assert cli.run_main(_raiser(exc), []) == rc
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_usage_errors_are_one_line(capsys):
+    line = one_error(capsys, r2r_eval.main(["--connectivity", "c"]))
+    assert "the following arguments are required: --tasks, --results" in line and "--help" in line
+    assert r2r_eval.main(["--help"]) == 0
+    assert "--debug" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- files in and out
+
+
+def test_atomic_writes_leave_the_old_file_or_the_new_one(tmp_path):
+    f = tmp_path / "m.json"
+    fileio.write_json(f, {"a": 1})
+    with pytest.raises(RuntimeError):
+        with fileio.atomic_open(f) as fh:
+            fh.write('{"a": 2, "half')
+            raise RuntimeError("crash mid-write")
+    assert json.loads(f.read_text()) == {"a": 1}
+    with pytest.raises(TypeError):  # not serialisable: nothing is written
+        tables_lib.write_metrics_json(f, {"s": {"SR": object()}})
+    assert json.loads(f.read_text()) == {"a": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json"]  # no temporary files left behind
+    tables_lib.write_metrics_json(tmp_path / "new" / "sub" / "m.json", {"s": {"SR": 0.5, "NE": float("nan")}})
+    assert json.loads((tmp_path / "new" / "sub" / "m.json").read_text()) == {"s": {"SR": 0.5, "NE": None}}
+    with pytest.raises(fileio.PathError, match=r"m.json/x.json: cannot create the output file: .*m.json is a file"):
+        fileio.write_text(f / "x.json", "x")
+    with pytest.raises(fileio.PathError, match=r"new: the output file is a folder"):
+        fileio.write_text(tmp_path / "new", "x")
+
+
+def test_every_writer_goes_through_fileio():
+    """No output file is written except through vlnjax.fileio (atomic): grep the sources for direct writes."""
+    direct = re.compile(r"(?<!fileio)\.write_text\(|(?<!fileio)\.write_bytes\(|\bopen\([^)]*[\"'][wx]b?[\"']|"
+                        r"json\.dump\(|\.savefig\(|np\.save\(|np\.savez")
+    allowed = {"vlnjax/fileio.py",  # the helper itself
+               "vlnjax/env/world/dataset.py",  # the dataset cache: np.savez to a temp file + os.replace
+               "vlnjax/report/maps.py"}  # a usage example in its docstring
+    bad = []
+    for f in sorted(glob.glob(str(REPO / "vlnjax" / "**" / "*.py"), recursive=True)
+                    + glob.glob(str(REPO / "experiments" / "*.py"))):
+        rel = os.path.relpath(f, REPO)
+        if rel in allowed:
+            continue
+        for k, line in enumerate(Path(f).read_text().splitlines(), 1):
+            if direct.search(line):
+                bad.append(f"{rel}:{k}: {line.strip()}")
+    assert not bad, "direct (non-atomic) writes:\n" + "\n".join(bad)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+def test_a_fifo_is_refused_not_read(corpus, capsys, tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+
+    def hang(*_):
+        raise TimeoutError("the FIFO was opened for reading (it blocks forever)")
+
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(60)
+    try:
+        line = one_error(capsys, r2r_eval.main(eval_args(corpus, **{"--results": fifo})))
+        assert f"{fifo}: the results file is a FIFO (named pipe), not a regular file" in line
+        line = one_error(capsys, r2r_check.main(["--connectivity", str(corpus / "conn"), "--tasks", str(fifo)]))
+        assert f"{fifo}: the R2R task file is a FIFO" in line
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+# ----------------------------------------------------------------------------- r2r_eval / r2r_check
+
+
+def test_r2r_eval_bad_files_are_named(corpus, capsys):
+    c = corpus
+    assert r2r_eval.main(eval_args(c)) == 0
+    capsys.readouterr()
+    cases = [
+        (dict(**{"--results": c / "nested.json"}), rf"{c / 'nested.json'}: malformed results file: JSON nested too "
+                                                   rf"deeply"),
+        (dict(**{"--tasks": c / "nested.json"}), r"nested.json: malformed R2R task file: JSON nested too deeply"),
+        (dict(**{"--tasks": [c / "R2R_val_unseen.json"] * 2}), r"R2R_val_unseen.json: task file given twice"),
+        (dict(**{"--out": c / "outdir"}), r"argument --out: .*outdir: the output file is a folder; give a file name"),
+        (dict(**{"--out": c / "afile" / "m.json"}), r"argument --out: .*afile/m.json: cannot create the output file: "
+                                                    r".*afile is a file"),
+        (dict(**{"--connectivity": c / "nowhere"}), r"nowhere: connectivity folder does not exist"),
+    ]
+    for kw, pattern in cases:
+        line = one_error(capsys, r2r_eval.main(eval_args(c, **kw)))
+        assert re.search(pattern, line), (kw, line)
+    other = c / "other"
+    other.mkdir(exist_ok=True)
+    shutil.copy(c / "R2R_val_unseen.json", other / "R2R_val_unseen.json")
+    line = one_error(capsys, r2r_eval.main(eval_args(c, **{"--tasks": [c / "R2R_val_unseen.json",
+                                                                        other / "R2R_val_unseen.json"]})))
+    assert "R2R_val_unseen.json and " in line and "have the same split name 'val_unseen'" in line and "rename" in line
+
+
+def test_asymmetric_unobstructed_is_an_error_unless_allowed(tmp_path, capsys):
+    # a bent corridor 0-1-2-3 (7 m) plus a one-sided 0 -> 3 entry: OR-ed in, it is a 1 m shortcut to the goal and
+    # the agent that takes it scores SR 1, SPL 1 on a graph the official loader rejects
+    conn = tmp_path / "conn"
+    ids = write_scan(conn, "bent", [0.0, 2.0, 4.0, 1.0], [(0, 1), (1, 2), (2, 3)], one_sided=[(0, 3)])
+    write_task(tmp_path / "R2R_val_seen.json", "bent", ids, [0, 1, 2, 3], 7.0)
+    write_results(tmp_path / "res.json", "7_0", ids, [0, 3])
+    argv = ["--connectivity", str(conn), "--tasks", str(tmp_path / "R2R_val_seen.json"), "--results",
+            str(tmp_path / "res.json"), "--out", str(tmp_path / "m.json")]
+    line = one_error(capsys, r2r_eval.main(argv))
+    assert ("bent_connectivity.json: field 'unobstructed' is not symmetric: entry 0 ('bent_0') has unobstructed[3] = "
+            "true but entry 3 ('bent_3') has unobstructed[0] = false") in line and "--allow-asymmetric" in line
+    line = one_error(capsys, r2r_check.main(argv[:4]))
+    assert "is not symmetric" in line
+    # accepted on request, with the count printed
+    assert r2r_eval.main(argv + ["--allow-asymmetric"]) == 0
+    err = capsys.readouterr().err
+    assert "accepted 1 one-sided 'unobstructed' pair(s) in 1 connectivity file(s)" in err
+    m = json.loads((tmp_path / "m.json").read_text())["val_seen"]
+    assert m["SR"] == 1.0 and m["TL"] == pytest.approx(1.0)
+
+
+def test_success_is_decided_in_float64(tmp_path, capsys):
+    # stop 2.9999999 m before the goal: float32 rounds the distance to 3.0 (a failure); the official evaluation
+    # (float64) counts it a success (NE < 3 m)
+    conn = tmp_path / "conn"
+    ids = write_scan(conn, "edge", [0.0, 1.0, 3.9999999], [(0, 1), (1, 2)])
+    assert np.float32(3.9999999 - 1.0) == 3.0 and 3.9999999 - 1.0 < 3.0
+    write_task(tmp_path / "R2R_val_seen.json", "edge", ids, [0, 1, 2], 3.9999999)
+    write_results(tmp_path / "res.json", "7_0", ids, [0, 1])
+    out = tmp_path / "m.json"
+    assert r2r_eval.main(["--connectivity", str(conn), "--tasks", str(tmp_path / "R2R_val_seen.json"), "--results",
+                          str(tmp_path / "res.json"), "--out", str(out)]) == 0
+    m = json.loads(out.read_text())["val_seen"]
+    assert m["SR"] == 1.0 and m["NE"] == pytest.approx(2.9999999, abs=1e-12)
+    assert m["SPL"] == pytest.approx(3.9999999 / 3.9999999)  # path length 1 m < shortest: SPL = l / max(p, l) = 1
+    assert r2r_eval.main(["--connectivity", str(conn), "--tasks", str(tmp_path / "R2R_val_seen.json"), "--results",
+                          str(tmp_path / "res.json"), "--out", str(out), "--success-radius", "2.9999999"]) == 0
+    assert json.loads(out.read_text())["val_seen"]["SR"] == 0.0  # not < 2.9999999
+
+
+# ----------------------------------------------------------------------------- train and eval
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A tiny training run with latest checkpoints at iterations 2 and 4 (no best: eval_every=0)."""
+    wd = tmp_path_factory.mktemp("run") / "run"
+    assert train_cli.main(TRAIN + ["--workdir", str(wd), "iterations=4"]) == 0
+    assert sorted(os.listdir(wd / "checkpoints" / "latest")) == ["2", "4"]
+    return wd
+
+
+def copy_run(run, tmp_path) -> Path:
+    dst = tmp_path / "c"
+    shutil.copytree(run, dst)
+    return dst
+
+
+def data_file(wd: Path, step: int) -> Path:
+    d = wd / "checkpoints" / "latest" / str(step) / "state" / "ocdbt.process_0" / "d"
+    return max(d.iterdir(), key=lambda p: p.stat().st_size)
+
+
+def flip_bytes(f: Path) -> None:
+    b = bytearray(f.read_bytes())
+    for i in range(len(b) // 2, len(b) // 2 + 64):
+        b[i] ^= 0xFF
+    f.write_bytes(bytes(b))
+
+
+def manifest(wd: Path, step: int) -> dict:
+    return json.loads((wd / "checkpoints" / "latest" / str(step) / "meta" / "metadata").read_text())["arrays"]
+
+
+def corrupt(kind: str, wd: Path) -> None:
+    step = wd / "checkpoints" / "latest" / "4"
+    if kind == "flipped":
+        flip_bytes(data_file(wd, 4))
+    elif kind == "truncated":
+        f = data_file(wd, 4)
+        f.write_bytes(f.read_bytes()[:1000])
+    elif kind == "emptied":
+        data_file(wd, 4).write_bytes(b"")
+    elif kind == "no_ocdbt":
+        shutil.rmtree(step / "state" / "ocdbt.process_0")
+    elif kind == "empty_newer_step":
+        (wd / "checkpoints" / "latest" / "9").mkdir()
+    elif kind == "metadata":
+        f = step / "state" / "_METADATA"
+        f.write_text(f.read_text()[:300])
+    else:
+        raise ValueError(kind)
+
+
+EVAL_CASES = {
+    "flipped": r"checkpoint .*latest/4 \(step 4\): array '[^']+' does not match the checksum written with it",
+    "truncated": r"checkpoint .*latest/4 \(step 4\): cannot read its arrays: .*Error reading \"params\.",
+    "emptied": r"checkpoint .*latest/4 \(step 4\): cannot read its arrays: file state/ocdbt.process_0/d/\w+ is empty",
+    "no_ocdbt": r"latest/4 \(step 4\): cannot read its arrays: its array data folder state/ocdbt.process_0/ is missing",
+    "empty_newer_step": r"checkpoint .*latest/9 \(step 9\) is an empty folder, not a checkpoint.*Other latest "
+                        r"checkpoints: 2, 4",
+    "metadata": r"latest/4 \(step 4\): cannot read its arrays: metadata file state/_METADATA is not valid JSON",
+}
+
+
+@pytest.mark.parametrize("kind", list(EVAL_CASES))
+def test_eval_names_the_damaged_checkpoint(run, tmp_path, capsys, kind):
+    wd = copy_run(run, tmp_path)
+    corrupt(kind, wd)
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(wd), "--split", "val_unseen"]))
+    assert re.search(EVAL_CASES[kind], line), line
+
+
+def test_eval_other_bad_input(run, tmp_path, capsys):
+    wd = copy_run(run, tmp_path)
+    cfg = json.loads((wd / "config.json").read_text())
+    cfg["model_kwargs"]["hidden"] = 48
+    (wd / "config.json").write_text(json.dumps(cfg))
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(wd)]))
+    assert re.search(r"step 4\): array 'params/[^']+' is \[1, \d+\] float32 in the checkpoint but \[1, \d+\] float32 "
+                     r"in the model built from the config.*config.json edited", line), line
+    (wd / "outdir").mkdir()
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(run), "--out", str(wd / "outdir")]))
+    assert "argument --out: " in line and "outdir: the output file is a folder" in line
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(run), "--split", "val_seen", "val_unseen", "--out",
+                                            str(wd / "r.json")]))
+    assert "must contain {split}" in line
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(run), "--split", "nope"]))
+    assert "--split nope: unknown split" in line
+    line = one_error(capsys, eval_cli.main(["--checkpoint", str(tmp_path / "nowhere")]))
+    assert "nowhere does not exist" in line
+
+
+@pytest.mark.parametrize("kind", ["flipped", "truncated", "empty_newer_step"])
+def test_resume_falls_back_to_the_previous_good_checkpoint(run, tmp_path, capsys, kind):
+    clean, bad = tmp_path / "clean", tmp_path / "bad"
+    shutil.copytree(run, clean)
+    shutil.copytree(run, bad)
+    corrupt(kind, bad)
+    assert train_cli.main(TRAIN + ["--workdir", str(clean), "iterations=6"]) == 0
+    capsys.readouterr()
+    assert train_cli.main(TRAIN + ["--workdir", str(bad), "iterations=6"]) == 0
+    err = capsys.readouterr().err
+    step, back = ("9", "4") if kind == "empty_newer_step" else ("4", "2")
+    assert re.search(rf"warning: checkpoint .*latest/{step} \(step {step}\).*Resuming from the previous good "
+                     rf"checkpoint, step {back}, instead; the unusable one was moved to .*unusable/latest-{step}",
+                     err), err
+    assert (bad / "checkpoints" / "unusable" / f"latest-{step}").is_dir()
+    # the resumed run is the uninterrupted one, array for array (the SHA-256 written with each checkpoint)
+    assert manifest(bad, 6) == manifest(clean, 6)
+
+
+def test_resume_with_no_usable_checkpoint_or_a_bad_vocab_says_what_to_do(run, tmp_path, capsys):
+    wd = copy_run(run, tmp_path)
+    flip_bytes(data_file(wd, 4))
+    flip_bytes(data_file(wd, 2))
+    line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", str(wd), "iterations=6"]))
+    assert "no usable checkpoint to resume from" in line and "latest/4 (step 4)" in line and "latest/2 (step 2)" in line
+    assert "--no-resume" in line
+    wd = copy_run(run, tmp_path / "v")
+    (wd / "vocab.json").write_text('{"format": ')
+    line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", str(wd), "iterations=6"]))
+    assert "vocab.json: malformed JSON (vocabulary file)" in line and "--no-resume" in line
+
+
+def test_train_workdir_and_data_errors(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    for wd, pattern in ((tmp_path / "afile", r"afile: the workdir \(--workdir\) is a file, not a folder"),
+                        (tmp_path / "afile" / "sub", r"afile/sub: cannot create the workdir .*afile is a file")):
+        line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", str(wd)]))
+        assert re.search(pattern, line), line
+    if sys.platform.startswith("linux"):  # not writable, even for root
+        line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", "/proc/vlnjax_test/run"]))
+        assert "/proc/vlnjax_test/run: cannot create the workdir" in line
+    line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", str(tmp_path / "r"), "r2r_connectivity=conn",
+                                                     "r2r_tasks=R2R_val_seen.json,R2R_val_unseen.json"]))
+    assert "r2r_tasks" in line and "has no R2R_train.json" in line
+    assert not (tmp_path / "r").exists()  # the config is checked before anything is created
+
+
+def test_checkpoint_without_checksums_restores_with_a_note(run, tmp_path, capsys):
+    """Checkpoints written before checksums existed (no 'arrays' in meta) still restore, saying so."""
+    wd = copy_run(run, tmp_path)
+    meta_file = wd / "checkpoints" / "latest" / "4" / "meta" / "metadata"
+    meta = json.loads(meta_file.read_text())
+    meta.pop("arrays")
+    meta_file.write_text(json.dumps(meta))
+    *_, template, _ = T.load_run(run / "checkpoints" / "latest" / "4")  # verified restore of the intact run
+    capsys.readouterr()
+    ck = ckpt_lib.Checkpoints(wd)
+    restored, got = ck.restore("latest", template)
+    ck.close()
+    assert got == meta
+    assert "has no array checksums (written by an older vlnjax): restored unverified" in capsys.readouterr().err
+    assert ckpt_lib.array_manifest(restored) == manifest(run, 4)
