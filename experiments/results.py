@@ -22,7 +22,6 @@ stop within the iteration budgets of a single GPU call (see the quickstart); eve
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -108,7 +107,10 @@ def baseline_rows(data, seeds: int) -> dict:
 
 def from_room_aux(path) -> dict:
     """SMNA baseline / room-head (ht) rows out of a room_aux JSON (greedy decoding)."""
-    doc = json.loads(Path(path).read_text())
+    doc = fileio.read_json(path, "room_aux JSON (--from-room-aux)")
+    if not isinstance(doc, dict) or not {"meta", "numbers"} <= set(doc):
+        raise ValueError(f"{path}: not a room_aux JSON (expected an object with 'meta' and 'numbers', as "
+                         f"python -m experiments.room_aux writes)")
     meta, rows = doc["meta"], {}
     labels = {j: lab for j, _, _, lab in JOBS}
     for tag, job in ROOM_AUX_ROWS.items():
@@ -135,7 +137,11 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     out.parent.mkdir(parents=True, exist_ok=True)
     doc = {"meta": {}, "rows": {}}
     for f in merge:
-        doc["rows"].update(json.loads(Path(f).read_text())["rows"])
+        got = fileio.read_json(f, "results JSON (--merge)")
+        if not isinstance(got, dict) or not isinstance(got.get("rows"), dict):
+            raise ValueError(f"{f}: not a results JSON (expected an object with 'rows', as "
+                             f"python -m experiments.results writes)")
+        doc["rows"].update(got["rows"])
     if room_aux:
         doc["rows"].update(from_room_aux(room_aux))
     device = jax.devices()[0]

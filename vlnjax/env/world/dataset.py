@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -262,7 +263,7 @@ def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None =
     if path.exists():
         try:
             return _load(cfg, path)
-        except (OSError, KeyError, ValueError, EOFError) as e:  # corrupt or stale: rebuild, don't trust it
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:  # corrupt or stale: rebuild
             print(f"vlnjax: ignoring unreadable dataset cache {path}: {e}")
     ds = _generate(cfg, progress)
     _save(ds, path)
