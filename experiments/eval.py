@@ -64,8 +64,9 @@ def evaluate(args) -> int:
         raise ValueError(f"--seed-index {s} out of range: the checkpoint holds {cfg.num_seeds} seed(s) "
                          f"{list(cfg.seeds)}")
     params = jax.tree_util.tree_map(lambda x: x[s : s + 1], state.params)
-    eval_fn = train.make_eval_fn(cfg, fns, agent_cfg, decode=args.decode, **options)
-    tables = data.tables(cfg.blank_vision)
+    policy, env = train.policy_and_env(cfg, fns, agent_cfg)
+    eval_fn = eval_lib.make_eval_fn(policy, env, args.decode, **options)
+    world = data.world(cfg.blank_vision)
     print(f"checkpoint {args.checkpoint}: config {cfg.name!r}, iteration {meta.get('iteration')}, seed {cfg.seeds[s]}, "
           f"decode {args.decode}{' ' + str(options) if options else ''}")
     outs = {}
@@ -80,8 +81,9 @@ def evaluate(args) -> int:
     per_split = {}
     for split, out in outs.items():
         arrays = data.arrays(split, cfg.blank_language)
-        traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, tables, arrays,
-                                                       args.batch_size or cfg.eval_batch_size, return_extras=True)
+        traj, traj_len, extras = eval_lib.decode_split(eval_fn, params, world, arrays,
+                                                       args.batch_size or cfg.eval_batch_size, (cfg.seeds[s],),
+                                                       return_extras=True)
         eval_lib.write_results(out, data, split, traj[0], traj_len[0])
         scored, report = eval_lib.score_results_file(out, data, split)
         for e in eval_lib.summarize_extras(extras, data.split(split).goal_known):
