@@ -20,12 +20,18 @@ with it. Exit status 2 on bad input or a damaged checkpoint (one ``error:`` line
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
+import jax
+
 from vlnjax import cli, fileio
 from vlnjax.report import tables as tables_lib
+from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import configs, train
 from vlnjax.train import decode as decode_lib
+from vlnjax.train import evaluate as eval_lib
 
 
 def parse_args(argv=None):
@@ -37,8 +43,9 @@ def parse_args(argv=None):
                    help="results JSON (default <workdir>/results/<split>_<decode>.json); "
                         "with several splits, {split} in the name is replaced")
     p.add_argument("--decode", default="greedy", choices=sorted(decode_lib.DECODERS), help="decoding strategy")
-    p.add_argument("-o", "--decode-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="decoder option (repeatable), e.g. beam_width=8, progress_weight=0.5, threshold=0.1")
+    p.add_argument("options", nargs="*", metavar="key=value",
+                   help="decoder options, e.g. beam_width=8 progress_weight=0.5 (beam), threshold=0.1 (progress)")
+    p.add_argument("-o", "--decode-option", action="append", default=[], help=argparse.SUPPRESS)  # deprecated
     p.add_argument("--seed-index", type=cli.nonneg_int, default=0, help="which seed's model (multi-seed checkpoints)")
     p.add_argument("--batch-size", type=cli.positive_int, default=None,
                    help="episodes per decoding batch (default: config)")
@@ -47,13 +54,10 @@ def parse_args(argv=None):
 
 
 def evaluate(args) -> int:
-    import jax
 
-    from vlnjax.train import checkpoint as ckpt_lib
-    from vlnjax.train import evaluate as eval_lib
-    from vlnjax.train import train
 
-    options = decode_lib.parse_options(args.decode, args.decode_option)  # bad options fail before loading
+    options = decode_lib.parse_options(  # bad options fail before loading
+        args.decode, configs.cli_overrides(args.options, args.decode_option, flag="-o"))
     if args.out and len(args.split) > 1 and "{split}" not in args.out:
         raise ValueError(f"--out {args.out}: with several splits ({' '.join(args.split)}) the name must contain "
                          f"{{split}} (e.g. results_{{split}}.json), or each split would overwrite the last")

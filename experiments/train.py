@@ -22,7 +22,7 @@ from pathlib import Path
 
 from vlnjax import cli, fileio
 from vlnjax.report import tables as tables_lib
-from vlnjax.train import configs
+from vlnjax.train import configs, train
 
 
 def parse_args(argv=None):
@@ -50,8 +50,7 @@ def _main(argv) -> int:
                   f"{dict(c.model_kwargs) if c.model_kwargs else ''}")
         return 0
     cfg = configs.get_config(args.config, args.overrides)
-    from vlnjax.train import train  # jax/flax: only once the arguments are known to be good
-
+    train.check_config(cfg)  # every config error before the workdir is made
     workdir = fileio.make_dirs(args.workdir or Path("runs") / cfg.name, "workdir (--workdir)")
     print(f"config {cfg.name}: model {cfg.model} {dict(cfg.model_kwargs)}, seeds {list(cfg.seeds)}, workdir {workdir}")
     out = train.train_and_evaluate(cfg, workdir, stop_after=args.stop_after, progress=not args.no_progress,
