@@ -5,8 +5,8 @@ Every case ends in one ``error:`` line naming the file / field / value, exit sta
 the cases a flag accepts, in a printed count. The silent-wrong-result cases are checked on their numbers: an
 asymmetric ``unobstructed`` matrix (a shortcut), a success decided at NE = 2.9999999 m (float64, as the official
 evaluation), flipped bytes in a checkpoint (checksums), and training resume falling back to the previous good
-checkpoint. One tiny training run (follower_tiny, 4 iterations, checkpoints at 2 and 4) serves every checkpoint
-case; its program compiles once (trainlib's cache).
+checkpoint. One tiny training workdir (follower_tiny, checkpoints at iterations 2 and 4, written without training so
+that nothing but the model init compiles) serves every checkpoint case.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import signal
 import sys
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import trainlib
@@ -30,6 +31,7 @@ from experiments import train as train_cli
 from vlnjax import cli, fileio
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import configs
 from vlnjax.train import train as T
 
 trainlib.enable_compile_cache()
@@ -298,10 +300,23 @@ def test_success_is_decided_in_float64(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """A tiny training run with latest checkpoints at iterations 2 and 4 (no best: eval_every=0)."""
+    """A training workdir as ``experiments.train`` writes it (config.json, vocab.json, latest checkpoints at
+    iterations 2 and 4, no best), holding initial parameters: written by the library rather than trained, so that
+    no training program is compiled (training and its bit-identical resume are tested in test_train.py)."""
     wd = tmp_path_factory.mktemp("run") / "run"
-    assert train_cli.main(TRAIN + ["--workdir", str(wd), "iterations=4"]) == 0
+    cfg = configs.get_config("follower_tiny", TRAIN[3:] + ["iterations=4"])
+    data = T.build_data(cfg)
+    fns, agent_cfg = T.make_agent(cfg, data)
+    state = T.init_train_state(cfg, data, fns, T.make_world(cfg, data, agent_cfg), data.arrays(cfg.train_split),
+                               agent_cfg)
+    ckpt_lib.save_run_files(wd, cfg, data.vocab)
+    ck = ckpt_lib.Checkpoints(wd)
+    for it in (2, 4):  # a different key per step, so the two checkpoints differ
+        ck.save("latest", state.replace(step=jnp.full_like(state.step, it), key=state.key + it),
+                {"iteration": it, "best_spl": None})
+    ck.close()
     assert sorted(os.listdir(wd / "checkpoints" / "latest")) == ["2", "4"]
+    assert manifest(wd, 2) != manifest(wd, 4)
     return wd
 
 
@@ -388,21 +403,23 @@ def test_eval_other_bad_input(run, tmp_path, capsys):
 
 @pytest.mark.parametrize("kind", ["flipped", "truncated", "empty_newer_step"])
 def test_resume_falls_back_to_the_previous_good_checkpoint(run, tmp_path, capsys, kind):
-    clean, bad = tmp_path / "clean", tmp_path / "bad"
-    shutil.copytree(run, clean)
-    shutil.copytree(run, bad)
-    corrupt(kind, bad)
-    assert train_cli.main(TRAIN + ["--workdir", str(clean), "iterations=6"]) == 0
-    capsys.readouterr()
-    assert train_cli.main(TRAIN + ["--workdir", str(bad), "iterations=6"]) == 0
+    wd = copy_run(run, tmp_path)
+    corrupt(kind, wd)
+    step, back = (9, 4) if kind == "empty_newer_step" else (4, 2)
+    # iterations=back: the run resumes at the fallback and is done (no training program to compile here)
+    assert train_cli.main(TRAIN + ["--workdir", str(wd), f"iterations={back}"]) == 0
     err = capsys.readouterr().err
-    step, back = ("9", "4") if kind == "empty_newer_step" else ("4", "2")
+    assert "Traceback" not in err
     assert re.search(rf"warning: checkpoint .*latest/{step} \(step {step}\).*Resuming from the previous good "
                      rf"checkpoint, step {back}, instead; the unusable one was moved to .*unusable/latest-{step}",
                      err), err
-    assert (bad / "checkpoints" / "unusable" / f"latest-{step}").is_dir()
-    # the resumed run is the uninterrupted one, array for array (the SHA-256 written with each checkpoint)
-    assert manifest(bad, 6) == manifest(clean, 6)
+    assert (wd / "checkpoints" / "unusable" / f"latest-{step}").is_dir()
+    ck = ckpt_lib.Checkpoints(wd)
+    assert ck.steps("latest") == [s for s in (2, 4) if s <= back]
+    # what was restored is the fallback checkpoint, array for array
+    template, _ = ck.restore("latest", T.load_run(run / "checkpoints" / "latest" / "2")[4], back)
+    ck.close()
+    assert ckpt_lib.array_manifest(template) == manifest(run, back)
 
 
 def test_resume_with_no_usable_checkpoint_or_a_bad_vocab_says_what_to_do(run, tmp_path, capsys):
