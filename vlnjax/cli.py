@@ -155,7 +155,6 @@ def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
 
 positive_float = number(0, lo_open=True)
 nonneg_float = number(0)
-finite_float = number()
 positive_int = number(1, integer=True)
 nonneg_int = number(0, integer=True)
 fraction = number(0, 1)
@@ -181,6 +180,5 @@ def nonempty(text: str) -> str:
 
 
 nonempty.__name__ = "path"
-input_file = _path_type(lambda t: fileio.require_file(t, "input file"))
 output_file = _path_type(lambda t: fileio.check_output_file(t, "output file"))
 output_dir = _path_type(lambda t: fileio.check_output_dir(t, "output folder"))
