@@ -22,7 +22,6 @@ stop within the iteration budgets of a single GPU call (see the quickstart); eve
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -31,7 +30,8 @@ from pathlib import Path
 
 import jax
 
-from experiments.report import cell, cli_status, seed_numbers
+from experiments.report import cell, seed_numbers
+from vlnjax import cli, fileio
 from vlnjax.agents import baselines
 from vlnjax.report import plots
 from vlnjax.train import configs
@@ -108,7 +108,10 @@ def baseline_rows(data, seeds: int) -> dict:
 
 def from_room_aux(path) -> dict:
     """SMNA baseline / room-head (ht) rows out of a room_aux JSON (greedy decoding)."""
-    doc = json.loads(Path(path).read_text())
+    doc = fileio.read_json(path, "room_aux JSON (--from-room-aux)")
+    if not isinstance(doc, dict) or not {"meta", "numbers"} <= set(doc):
+        raise ValueError(f"{path}: not a room_aux JSON (expected an object with 'meta' and 'numbers', as "
+                         f"python -m experiments.room_aux writes)")
     meta, rows = doc["meta"], {}
     labels = {j: lab for j, _, _, lab in JOBS}
     for tag, job in ROOM_AUX_ROWS.items():
@@ -133,7 +136,11 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     out.parent.mkdir(parents=True, exist_ok=True)
     doc = {"meta": {}, "rows": {}}
     for f in merge:
-        doc["rows"].update(json.loads(Path(f).read_text())["rows"])
+        got = fileio.read_json(f, "results JSON (--merge)")
+        if not isinstance(got, dict) or not isinstance(got.get("rows"), dict):
+            raise ValueError(f"{f}: not a results JSON (expected an object with 'rows', as "
+                             f"python -m experiments.results writes)")
+        doc["rows"].update(got["rows"])
     if room_aux:
         doc["rows"].update(from_room_aux(room_aux))
     device = jax.devices()[0]
@@ -261,21 +268,22 @@ def markdown(doc: dict) -> str:
 
 
 def write(doc: dict, out: Path) -> None:
-    out.with_suffix(".json").write_text(json.dumps(doc, indent=1, default=float))
-    out.write_text(markdown(doc))
+    fileio.write_json(out.with_suffix(".json"), doc, "results JSON", newline=False, indent=1, default=float)
+    fileio.write_text(out, markdown(doc), "results report")
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.results", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.results", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--dataset", default="r2r")
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--iterations", type=int, default=None, help="training iterations per job (default: the config's)")
+    p.add_argument("--seeds", type=cli.positive_int, default=5)
+    p.add_argument("--iterations", type=cli.positive_int, default=None,
+                   help="training iterations per job (default: the config's)")
     p.add_argument("--only", default=None, help="comma-separated jobs to train here ('none': no training)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides for every job")
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
-    p.add_argument("--workdir", default="runs/results")
-    p.add_argument("--out", default="docs/results.md")
+    p.add_argument("--workdir", default="runs/results", type=cli.output_dir)
+    p.add_argument("--out", default="docs/results.md", type=cli.output_file)
     p.add_argument("--merge", nargs="*", default=[], help="results JSON files whose rows to include")
     p.add_argument("--from-room-aux", default=None, help="a room_aux JSON: take its SMNA baseline and ht rows")
     p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
@@ -284,16 +292,17 @@ def parse_args(argv=None):
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
     only = None if args.only is None else ([] if args.only == "none" else args.only.split(","))
-
-    def go():
-        shared = tuple(configs.cli_overrides(args.overrides, args.set))
-        doc = run(args.dataset, args.seeds, args.iterations, shared, only, args.workdir, args.out,
-                  args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
-        print(markdown(doc))
-
-    return cli_status(go)
+    shared = tuple(configs.cli_overrides(args.overrides, args.set))
+    doc = run(args.dataset, args.seeds, args.iterations, shared, only, args.workdir, args.out,
+              args.merge, args.from_room_aux, progress=not args.no_progress, note=args.note)
+    print(markdown(doc))
+    return 0
 
 
 if __name__ == "__main__":

@@ -51,9 +51,9 @@ import dataclasses
 import difflib
 import json
 import typing
-from pathlib import Path
 from typing import Any, Sequence
 
+from vlnjax import fileio
 from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
@@ -81,6 +81,7 @@ class TrainConfig:
     r2r_connectivity: str = ""
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
+    r2r_allow_asymmetric: bool = False  # accept one-sided 'unobstructed' entries as edges (counted; see r2r)
     train_split: str = "train"
     eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
     # environment
@@ -227,7 +228,7 @@ def _validate(c: TrainConfig) -> None:
         raise ConfigError(f"TrainConfig.mixed_ratio must be in [0, 1], got {c.mixed_ratio!r}")
     if not isinstance(c.gamma, (int, float)) or not 0.0 <= c.gamma <= 1.0:
         raise ConfigError(f"TrainConfig.gamma must be in [0, 1], got {c.gamma!r}")
-    for f in ("rl", "blank_language", "blank_vision"):
+    for f in ("rl", "blank_language", "blank_vision", "r2r_allow_asymmetric"):
         if not isinstance(getattr(c, f), bool):
             raise ConfigError(f"TrainConfig.{f} must be true/false, got {getattr(c, f)!r}")
     if not c.seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in c.seeds):
@@ -242,8 +243,9 @@ def _validate(c: TrainConfig) -> None:
         if not c.r2r_tasks:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
-    elif c.r2r_tasks or c.r2r_features:
-        raise ConfigError("TrainConfig.r2r_tasks / r2r_features need r2r_connectivity (real R2R mode)")
+    elif c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
+        raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
+                          "(real R2R mode)")
     # model
     if c.model not in model_configs.MODEL_CONFIGS:
         raise ConfigError(f"TrainConfig.model={c.model!r} is not a registered model {list(model_configs.MODEL_NAMES)}"
@@ -464,11 +466,4 @@ def check_resume(saved: TrainConfig, current: TrainConfig, where: str = "checkpo
 
 
 def load_config_json(path) -> TrainConfig:
-    p = Path(path)
-    try:
-        d = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{p}: malformed JSON: {e}") from None
-    return TrainConfig.from_dict(d, str(p))
+    return TrainConfig.from_dict(fileio.read_json(path, "config file", error=ConfigError), str(path))

@@ -46,11 +46,10 @@ import optax
 from tqdm.auto import tqdm
 
 from vlnjax.agents.policy import FlaxPolicy
-from vlnjax.env import api
+from vlnjax.env import api, r2r
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
 from vlnjax.env.perception.render import RenderConfig
-from vlnjax.env.language import tokenizer
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
@@ -88,7 +87,8 @@ class TrainState:
 
 def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
     """What ``configs`` (a leaf module) cannot check without the code it configures: the synthetic dataset's and
-    the decoder's names. Returns ``cfg``; raises ConfigError naming the field and the value."""
+    the decoder's names, the real-R2R task files' splits. Returns ``cfg``; raises ConfigError naming the field and
+    the value."""
     if not cfg.real_r2r and cfg.dataset not in dataset_lib.CONFIGS:
         raise configs_lib.ConfigError(
             f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
@@ -97,6 +97,14 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
         raise configs_lib.ConfigError(
             f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
             f"{configs_lib._suggest(cfg.decode, decode_lib.DECODERS)}")
+    if cfg.real_r2r:  # the splits the run needs must be among the task files (before any file is read)
+        have = [r2r.split_name(f) for f in cfg.r2r_tasks]
+        for need in (cfg.train_split, *cfg.eval_splits):
+            if need not in have:
+                raise configs_lib.ConfigError(
+                    f"TrainConfig.r2r_tasks {list(cfg.r2r_tasks)} has no R2R_{need}.json (splits {have}); the run "
+                    f"trains on train_split={cfg.train_split!r} and evaluates on eval_splits={list(cfg.eval_splits)}: "
+                    f"add the file, or set train_split / eval_splits to splits it has")
     return cfg
 
 
@@ -342,7 +350,7 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     check_config(cfg)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
-                                 features=cfg.features)
+                                 features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
     ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
@@ -401,8 +409,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         if cfg_file.exists():
             configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
         if (workdir / "vocab.json").exists():
-
-            saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+            saved_vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
     if saved_vocab is not None and saved_vocab != data.vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the data's "
@@ -417,7 +424,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
-        state, meta = ck.restore("latest", state)
+        state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
         best_spl = meta.get("best_spl", -math.inf)
         best_spl = -math.inf if best_spl is None else best_spl
         start = int(np.asarray(state.step).reshape(-1)[0])
@@ -509,10 +516,9 @@ def load_run(path, data: data_lib.NavData | None = None):
     Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
     saved vocabulary (so token ids match the model).
     """
-
     workdir, kind, step = ckpt_lib.locate(path)
     cfg = configs_lib.load_config_json(workdir / "config.json")
-    vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+    vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=vocab)
     if data.vocab != vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the "
