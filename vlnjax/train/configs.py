@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import sys
 import typing
 from typing import Any, Sequence
 
@@ -400,8 +401,6 @@ def parse_value(text: str, typ, where: str) -> Any:
 def cli_overrides(positional: Sequence[str], deprecated: Sequence[str] = (), flag: str = "--set") -> list[str]:
     """The one override syntax of every CLI: trailing ``key=value`` arguments. ``deprecated``: the values of an old
     flag (``--set`` / ``-o``) that still works, with a note; both lists are checked for ``key=value`` form."""
-    import sys
-
     out = list(deprecated) + list(positional)
     if deprecated:
         print(f"note: {flag} is deprecated; give overrides as trailing key=value arguments", file=sys.stderr)

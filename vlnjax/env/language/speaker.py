@@ -40,6 +40,7 @@ from collections import Counter
 import numpy as np
 
 from vlnjax.env import constants as C
+from vlnjax.env.language.tokenizer import tokenize
 
 # Bump when the wording or the choices change: it is a SpeakerConfig field, so dataset cache keys
 # built from ``dataclasses.asdict(config)`` change with it and stale stored instructions are not reused.
@@ -93,7 +94,6 @@ for _w, _t in ROOM_EXTRA.items():
 _OBJECT_WORD = {f: C.OBJECT_INDEX[c] for c, forms in OBJECT_WORDS.items() for f in forms}
 _COLOUR_WORD = {f: C.COLOUR_INDEX[c] for c, forms in COLOUR_WORDS.items() for f in forms}
 
-_TOKEN_RE = re.compile(r"[a-z0-9]+(?:'[a-z]+)?|[^\sa-z0-9]")
 _WORD_RE = re.compile(r"[A-Za-z0-9]+(?:'[A-Za-z]+)?")
 
 
@@ -772,8 +772,7 @@ def generate_instructions(houses, episodes, cfg: SpeakerConfig = SpeakerConfig()
 # ----------------------------------------------------------------------------- annotation from text
 
 
-def tokens(text: str) -> list[str]:
-    return _TOKEN_RE.findall(text.lower())
+tokens = tokenize  # the tokenizer's word and punctuation split (one definition, in tokenizer.py)
 
 
 @dataclasses.dataclass

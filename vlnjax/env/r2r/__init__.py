@@ -63,4 +63,11 @@ from vlnjax.env.r2r.results import (
     write_results,
 )
 from vlnjax.env.r2r.scoring import score_results
-from vlnjax.env.r2r.tasks import R2RTasks, check_task_files, load_r2r, load_tasks, task_scans, write_tasks
+from vlnjax.env.r2r.tasks import (
+    R2RTasks,
+    check_task_files,
+    load_r2r,
+    load_tasks,
+    task_scans,
+    write_tasks,
+)
