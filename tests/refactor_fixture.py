@@ -65,7 +65,7 @@ def compute_case(case, config, overrides, decoders, data=None) -> dict:
     losses = []
     for _ in range(ITERATIONS):
         state, m = step(state, tables, train)
-        losses.append({k: float(np.asarray(v)[0]) for k, v in m.items() if k not in ("iteration",)})
+        losses.append({k: float(np.asarray(v)[0]) for k, v in m.items() if k not in ("iteration", "rl_on")})
     leaves = [np.asarray(x, np.float64) for x in jax.tree_util.tree_leaves(state.params)]
     out = {"losses": losses, "param_sum": float(sum(x.sum() for x in leaves)),
            "param_sumsq": float(sum((x * x).sum() for x in leaves)), "decode": {}}
