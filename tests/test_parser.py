@@ -1,0 +1,188 @@
+"""Instruction parser (tier 1): the hand-written R2R-style gold set, the template speaker, properties, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vlnjax.env import constants as C
+from vlnjax.env.language import parser as P
+from vlnjax.env.language import speaker
+from vlnjax.env.world import dataset
+
+GOLD = Path(__file__).parent / "data" / "parser_r2r_style.txt"
+
+
+@pytest.fixture(scope="module")
+def gold():
+    return P.read_gold(GOLD)
+
+
+def test_gold_set_size_and_format(gold):
+    pairs = [p for v in gold.values() for p in v]
+    sentences = sum(t.count(".") for t, _ in pairs)
+    assert len(pairs) >= 100 and sentences >= 100
+    assert set(gold) == {"dev", "held-out"}
+    assert len({t for t, _ in pairs}) == len(pairs), "duplicate instructions in the gold set"
+
+
+def test_gold_exact_match_and_slot_precision_recall(gold):
+    scores = {name: P.score_gold(pairs) for name, pairs in gold.items()}
+    print("\n" + P.gold_markdown(scores))  # the report (pytest -s shows it)
+    for name, s in scores.items():
+        for text, g, p in s["failures"]:
+            print(f"[{name}] {text}\n   gold {g}\n   got  {p}")
+        assert s["exact"] >= 0.9, name
+        assert s["stop"] >= 0.95, name
+        for slot in P.SLOT_NAMES:
+            assert s["precision"][slot] >= 0.9 and s["recall"][slot] >= 0.9, (name, slot)
+
+
+def test_score_gold_counts_errors():
+    """The scorer itself: a wrong landmark costs obj precision and recall, a missing sub-goal costs recall."""
+    gold = (("pass", "none", -1, C.OBJECT_INDEX["sofa"], -1, 0), ("stop", "none", -1, -1, C.ROOM_INDEX["kitchen"], 0))
+    s = P.score_gold([("Walk past the chair. Stop in the kitchen.", gold)])
+    assert s["exact"] == 0.0 and s["stop"] == 1.0
+    assert s["precision"]["obj"] == 0.0 and s["recall"]["obj"] == 0.0
+    assert s["recall"]["room"] == 1.0 and s["precision"]["action"] == 1.0
+    s = P.score_gold([("Stop in the kitchen.", gold)])
+    assert s["recall"]["action"] == 0.5 and s["precision"]["action"] == 1.0
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("Walk out of the bedroom and turn left. Go down the hall and take the second door on the right. Wait by the sink.",
+     [("exit", "none", -1, -1, "bedroom", 0), ("turn", "left", -1, -1, -1, 0), ("go", "none", -1, -1, "hallway", 0),
+      ("enter", "right", -1, -1, -1, 2), ("stop", "none", -1, "sink", -1, 0)]),
+    ("Go up the stairs into the lounge and wait by the red family room sofa.",
+     [("go", "up", -1, -1, "stairs", 0), ("enter", "none", -1, -1, "living room", 0),
+      ("stop", "none", "red", "sofa", "living room", 0)]),
+    ("At the blue chair, turn slightly right.",
+     [("turn", "slight right", "blue", "chair", -1, 0), ("stop", "none", -1, -1, -1, 0)]),
+])
+def test_hand_checked_parses(text, expected):
+    def idx(v, table):
+        return table[v] if isinstance(v, str) else v
+
+    want = [(a, d, idx(c, C.COLOUR_INDEX), idx(o, C.OBJECT_INDEX), idx(r, C.ROOM_INDEX), n) for a, d, c, o, r, n in expected]
+    assert [s.slots() for s in P.parse(text).subgoals] == want
+
+
+def test_template_speaker_landmarks_and_rooms_recovered():
+    """Every landmark (colour + class) and room the speaker says is in the parse, and nothing else."""
+    ds = dataset.build(dataset.get_config("tiny", with_features=False, with_language=False))
+    ep = ds.splits["val_unseen"]
+    texts, infos = speaker.generate_instructions(ds.houses, ep, speaker.SpeakerConfig(), return_info=True)
+    hs = ds.houses
+    n = 0
+    for i, (ts, ins) in enumerate(zip(texts, infos)):
+        h = int(ep.house[i])
+        for t, info in zip(ts, ins):
+            p = P.parse(t)
+            got = Counter((s.colour, s.obj) for s in p.subgoals if s.has_landmark)
+            said = Counter((int(hs.obj_colour[h, o]) if c else -1, int(hs.obj_class[h, o]))
+                           for o, c in zip(info.landmarks, info.coloured))
+            assert got == said, t
+            rooms = Counter(s.room for s in p.subgoals if s.room >= 0)
+            assert rooms == Counter(int(hs.room_type[h, r]) for r in info.rooms), t
+            assert p.unknown_words == (), (t, p.unknown_words)
+            assert [s.action for s in p.subgoals].count("stop") == 1 and p.stop.action == "stop"
+            n += 1
+    assert n == 3 * ep.house.shape[0]
+
+
+LEX = P.lexicon()
+
+
+@settings(max_examples=150, deadline=None)
+@given(colour=st.sampled_from(sorted(LEX["colour"])), obj=st.sampled_from(sorted(LEX["object"])),
+       room=st.sampled_from(sorted(LEX["room"])),
+       frame=st.sampled_from(["Walk past the {c} {o}.", "Turn left at the {c} {o}, then go forward.",
+                              "Go towards the {c} {o} and turn right."]))
+def test_every_landmark_word_is_found(colour, obj, room, frame):
+    """Every colour / object / room form of the lexicon (speaker's and the parser's synonyms) parses to its index."""
+    p = P.parse(frame.format(c=colour, o=obj) + f" Stop next to the {obj} in the {room}.")
+    first = p.subgoals[0]
+    assert (first.colour, first.obj) == (LEX["colour"][colour], LEX["object"][obj])
+    assert (p.stop.obj, p.stop.room) == (LEX["object"][obj], LEX["room"][room])
+    p = P.parse(f"Walk into the {room} and wait.")
+    assert p.subgoals[0].action == "enter" and p.subgoals[0].room == LEX["room"][room]
+    assert p.unknown_words == ()
+
+
+CLAUSES = ["turn left", "walk down the hallway", "enter the kitchen", "exit the bedroom into the hall", "bear right",
+           "walk past the red chair", "go up the stairs", "take the second door on the left", "turn around",
+           "walk forward", "go through the lounge past the blue sofa"]
+STOPS = ["stop next to the green plant", "wait by the door of the bathroom", "halt in the dining room", "stop",
+         "wait there"]
+
+
+@settings(max_examples=100, deadline=None)
+@given(moves=st.lists(st.sampled_from(CLAUSES), min_size=0, max_size=6), stop=st.sampled_from(STOPS + [None]),
+       joiners=st.lists(st.sampled_from([", then ", " and ", ". ", ", ", " and then "]), min_size=6, max_size=6))
+def test_stop_clause_is_the_last_subgoal(moves, stop, joiners):
+    parts = moves + ([stop] if stop else [])
+    text = ""
+    for k, c in enumerate(parts):
+        text += (joiners[k - 1] if k else "") + c
+    p = P.parse(text + ".")
+    acts = [s.action for s in p.subgoals]
+    assert acts[-1] == "stop" and acts.count("stop") == 1
+    stop_sg = P.parse((stop or "") + ".").stop
+    assert p.stop.slots() == stop_sg.slots()
+    if not moves and not stop:
+        assert p.empty
+
+
+def test_bad_input_empty_unknown_and_type():
+    p = P.parse("")
+    assert p.empty and len(p.subgoals) == 1 and p.stop.action == "stop"
+    p = P.parse("Saunter past the fireplace and loiter near the banister.")
+    assert p.unknown_words == ("saunter", "fireplace", "loiter", "banister")
+    assert p.stop.action == "stop"
+    with pytest.raises(TypeError, match="str"):
+        P.parse(None)
+    with pytest.raises(ValueError, match="action"):
+        P.SubGoal("fly", "none", -1, -1, -1, 0, "")
+
+
+def test_read_gold_rejects_malformed(tmp_path):
+    f = tmp_path / "g.txt"
+    f.write_text("Walk.\tgo q=1 ; stop\n")
+    with pytest.raises(ValueError, match=r"g.txt:1: unknown slot 'q'"):
+        P.read_gold(f)
+    f.write_text("Walk.\tgo ; stop ; go\n")
+    with pytest.raises(ValueError, match="last sub-goal"):
+        P.read_gold(f)
+    f.write_text("Walk. no tab\n")
+    with pytest.raises(ValueError, match="g.txt:1"):
+        P.read_gold(f)
+
+
+def test_to_slots_shapes_padding_and_truncation(capsys):
+    parses = [P.parse("Turn left and walk past the red chair. Stop in the kitchen."), P.parse(""),
+              P.parse(". ".join(["Turn left", "turn right"] * 6) + ". Stop by the sofa.")]
+    s = P.to_slots(parses, max_subgoals=5)
+    out = capsys.readouterr().out
+    assert "1 of 3 instructions had more than 5 sub-goals" in out
+    assert s.action.shape == (3, 5) and s.action.dtype == np.int32 and s.mask.dtype == bool
+    np.testing.assert_array_equal(s.num, [3, 1, 5])
+    assert s.action[0].tolist() == [1, 4, 5, 5, 5] and s.mask[0].tolist() == [True, True, True, False, False]
+    assert s.obj[0, 1] == C.OBJECT_INDEX["chair"] and s.colour[0, 1] == C.COLOUR_INDEX["red"]
+    assert s.room[0, 2] == C.ROOM_INDEX["kitchen"] and s.room[0, 3] == -1
+    assert s.action[2, 4] == P.STOP_ACTION and s.obj[2, 4] == C.OBJECT_INDEX["sofa"]  # the stop survives truncation
+    stats = P.parse_stats(parses, max_subgoals=5)
+    assert stats.empty == 1 and stats.over_max == 1
+    with pytest.raises(ValueError, match="max_subgoals"):
+        P.to_slots(parses, max_subgoals=0)
+
+
+def test_subgoal_is_frozen():
+    sg = P.parse("Stop.").stop
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sg.action = "go"
