@@ -4,8 +4,9 @@ Every detector maps one viewpoint's panorama to the same ``PanoDetections``:
 
 - ``present [36, KEYS]``: confidence that a landmark key is visible in each of the 36 views, a key being an
   (object class, colour) pair indexed ``class * NUM_COLOURS + colour`` (the layout of ``features.obj_entry``);
-- ``near [36, KEYS]``: confidence that such an object is visible *and* within ``near_radius`` metres (horizontal
-  distance from the camera to the object's surface) -- "the landmark is at this viewpoint";
+- ``near [36, KEYS]``: confidence that such an object is visible *and* close -- "the landmark is at this viewpoint":
+  the detection confidence times a nearness that is 1 up to ``near_full`` metres (horizontal distance from the camera
+  to the object's surface) and falls linearly to 0 at ``near_radius``;
 - ``room [NUM_ROOM_TYPES]``: probabilities of the room category the viewpoint stands in.
 
 The three detectors, so that errors can be attributed (ground truth > classical > learned is not assumed):
@@ -53,7 +54,7 @@ from vlnjax.env.world.types import Houses
 
 KEYS = C.NUM_OBJECT_CLASSES * C.NUM_COLOURS
 DETECTORS = ("ground_truth", "classical", "learned")
-TABLE_VERSION = "1"
+TABLE_VERSION = "2"
 
 # Catalogue of nominal object sizes (radius, z0, z1) by class index: what a classical detector knows about objects.
 _SHAPES = np.array([house_lib.OBJECT_SHAPE[c] for c in C.OBJECT_CLASSES], np.float32)
@@ -80,7 +81,8 @@ class DetectorConfig:
     """Settings shared by the detectors (hashable: static under jit, part of the table cache key).
 
     resolution: square render size per view for ground truth and classical (pixels, 60 deg FOV).
-    near_radius: metres from the camera to an object's surface for "the landmark is at this viewpoint".
+    near_full, near_radius: metres from the camera to an object's surface where "the landmark is at this viewpoint"
+      is fully true / no longer true (linear in between).
     colour_tol: max per-channel |rgb - palette| for an object-colour pixel (palette colours are >= 0.04 apart from
       every wall / floor / ceiling shade of the renderer; see ``test_modular``).
     floor_tol: the same for floor colours (floor palette entries are 0.03 apart).
@@ -92,7 +94,8 @@ class DetectorConfig:
     """
 
     resolution: int = 32
-    near_radius: float = 2.5
+    near_full: float = 1.0
+    near_radius: float = 3.0
     colour_tol: float = 0.02
     floor_tol: float = 0.012
     min_pixels: int = 2
@@ -122,6 +125,11 @@ class DetectionMaps:
     near: jax.Array  # [H, V, KEYS] max over the 36 views of PanoDetections.near
     present: jax.Array  # [H, V, 36, KEYS] PanoDetections.present (uint8 = round(255 p) on the host)
     room: jax.Array  # [H, V, NUM_ROOM_TYPES]
+
+
+def nearness(d, cfg: DetectorConfig):
+    """1 up to ``near_full`` metres, linear down to 0 at ``near_radius``."""
+    return jnp.clip((cfg.near_radius - d) / (cfg.near_radius - cfg.near_full), 0.0, 1.0)
 
 
 # ----------------------------------------------------------------------------- camera geometry of a view
@@ -157,8 +165,8 @@ def ground_truth(view: R.View, obj_class, obj_colour, obj_pos, obj_radius, obj_m
     dist = jnp.linalg.norm(obj_pos - xyz[None, :2], axis=-1) - obj_radius  # [O] surface distance
     key = jnp.where(obj_mask, obj_class * C.NUM_COLOURS + obj_colour, KEYS)
     present = jax.vmap(lambda v: jnp.zeros((KEYS + 1,)).at[key].max(v.astype(jnp.float32))[:KEYS])(visible)
-    near_obj = visible & (dist[None] < cfg.near_radius)
-    near = jax.vmap(lambda v: jnp.zeros((KEYS + 1,)).at[key].max(v.astype(jnp.float32))[:KEYS])(near_obj)
+    near_obj = jnp.where(visible, nearness(dist, cfg)[None], 0.0)
+    near = jax.vmap(lambda v: jnp.zeros((KEYS + 1,)).at[key].max(v)[:KEYS])(near_obj)
     room = jnp.where(room_type_here >= 0, jax.nn.one_hot(room_type_here, C.NUM_ROOM_TYPES),
                      jnp.full((C.NUM_ROOM_TYPES,), 1.0 / C.NUM_ROOM_TYPES))
     return PanoDetections(present=present, near=near, room=room)
@@ -258,8 +266,8 @@ def classical_view(view: R.View, elevation, cam_z, cfg: DetectorConfig = Detecto
     probs = jnp.where(ok[:, None], probs, 0.0)
     key = jnp.arange(C.NUM_OBJECT_CLASSES)[None, :] * C.NUM_COLOURS + jnp.maximum(blob_col, 0)[:, None]  # [m, 21]
     present = jnp.zeros((KEYS,)).at[key.reshape(-1)].max(probs.reshape(-1))
-    close = (rmin < cfg.near_radius)[:, None]
-    near = jnp.zeros((KEYS,)).at[key.reshape(-1)].max(jnp.where(close, probs, 0.0).reshape(-1))
+    close = nearness(rmin, cfg)[:, None]
+    near = jnp.zeros((KEYS,)).at[key.reshape(-1)].max((close * probs).reshape(-1))
     if debug:
         return present, near, dict(ok=ok, colour=blob_col, range=rmin, radius=r_est, top=zmax + pad, bottom=zmin - pad,
                                    cut_side=cut_side, cut_top=cut_top, cut_bottom=cut_bot, probs=probs)
@@ -288,9 +296,9 @@ def classical(view: R.View, cam_z, cfg: DetectorConfig = DetectorConfig()) -> Pa
 # ----------------------------------------------------------------------------- tables (render once)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
-def _detect_chunk(houses: Houses, house_idx, node, cfg: DetectorConfig):
-    """Ground truth and classical detections of B viewpoints: two PanoDetections with leading B."""
+@functools.partial(jax.jit, static_argnames=("cfg", "which"))
+def _detect_chunk(houses: Houses, house_idx, node, cfg: DetectorConfig, which=("ground_truth", "classical")):
+    """Detections of B viewpoints by the detectors named in ``which``: a tuple of PanoDetections with leading B."""
     s = R.scene_of(houses)
     xyz = houses.vp_pos[house_idx, node]
 
@@ -299,10 +307,16 @@ def _detect_chunk(houses: Houses, house_idx, node, cfg: DetectorConfig):
         pano = jax.vmap(lambda q: R.render_view(sc, q, cfg.render_config))(R.panorama_poses(p))
         r = houses.vp_room[h, v]
         rtype = jnp.where(r >= 0, houses.room_type[h, jnp.maximum(r, 0)], -1)
-        gt = ground_truth(pano, houses.obj_class[h], houses.obj_colour[h], houses.obj_pos[h], houses.obj_radius[h],
-                          houses.obj_mask[h], p, rtype, cfg)
-        cl = classical(pano, p[2], cfg)
-        return gt, cl
+        out = []
+        for name in which:
+            if name == "ground_truth":
+                out.append(ground_truth(pano, houses.obj_class[h], houses.obj_colour[h], houses.obj_pos[h],
+                                        houses.obj_radius[h], houses.obj_mask[h], p, rtype, cfg))
+            elif name == "classical":
+                out.append(classical(pano, p[2], cfg))
+            else:
+                raise ValueError(f"unknown rendered detector {name!r}; choose from ('ground_truth', 'classical')")
+        return tuple(out)
 
     return jax.vmap(one)(house_idx, node, xyz)
 
@@ -311,15 +325,15 @@ def _q8(x):
     return np.round(np.clip(np.asarray(x, np.float32), 0.0, 1.0) * 255).astype(np.uint8)
 
 
-def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk: int = 16,
-                   progress: bool = True) -> dict[str, DetectionMaps]:
-    """Render every real viewpoint's panorama once; {"ground_truth", "classical"} -> DetectionMaps (NumPy; present
-    as uint8 = round(255 p); padded viewpoints are zero)."""
+def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk: int = 16, progress: bool = True,
+                   which: tuple[str, ...] = ("ground_truth", "classical")) -> dict:
+    """Render every real viewpoint's panorama once; {detector in ``which``: DetectionMaps} (NumPy; present as uint8 =
+    round(255 p); padded viewpoints are zero) plus "labels_near_view" (ground truth per view) when it is computed."""
     vm = np.asarray(houses.vp_mask)
     n_h, n_v = vm.shape
     out = {name: dict(near=np.zeros((n_h, n_v, KEYS), np.float16), present=np.zeros((n_h, n_v, C.NUM_VIEWS, KEYS),
                       np.uint8), room=np.zeros((n_h, n_v, C.NUM_ROOM_TYPES), np.float32))
-           for name in ("ground_truth", "classical")}
+           for name in which}
     near_view = np.zeros((n_h, n_v, C.NUM_VIEWS, KEYS), np.uint8)  # ground truth per view: the learned one's labels
     hv = np.argwhere(vm).astype(np.int32)
     dev = jax.tree_util.tree_map(jnp.asarray, houses)
@@ -331,8 +345,8 @@ def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk
     for st in starts:
         part = hv[st: st + chunk]
         pad = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), 0)]) if len(part) < chunk else part
-        res = _detect_chunk(dev, jnp.asarray(pad[:, 0]), jnp.asarray(pad[:, 1]), cfg)
-        for name, det in zip(("ground_truth", "classical"), res):
+        res = _detect_chunk(dev, jnp.asarray(pad[:, 0]), jnp.asarray(pad[:, 1]), cfg, tuple(which))
+        for name, det in zip(which, res):
             det = jax.device_get(det)
             k = len(part)
             t = out[name]
@@ -342,7 +356,8 @@ def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk
             if name == "ground_truth":
                 near_view[part[:, 0], part[:, 1]] = _q8(det.near[:k])
     tables = {k: DetectionMaps(**v) for k, v in out.items()}
-    tables["labels_near_view"] = near_view
+    if "ground_truth" in which:
+        tables["labels_near_view"] = near_view
     return tables
 
 

@@ -25,8 +25,9 @@ backward dynamic programme over the sub-goals gives the cost-to-go of every view
 so following ``argmin_k len_k + min_v dist(nbr_k, v) + J_g(v)`` walks the shortest path through one waypoint per
 located sub-goal in instruction order (``plan_path`` returns that path, for tests and maps). When the agent stands on
 its current sub-goal's best waypoint the pointer advances; a sub-goal's direction ("turn left", "enter the room on
-the right", "go straight") is armed when the pointer reaches it and adds ``direction_bonus`` to neighbours in that
-half-plane of the current heading at the next move. STOP is chosen when every sub-goal (the stop clause's last) is
+the right", "go straight") is armed when it is done (a free one at once, a located one at its waypoint) and adds
+``direction_bonus`` to neighbours in that half-plane of the current heading at the next move; while a cue is armed no
+later sub-goal is done, so "turn left, then stop" moves once before stopping. STOP is chosen when every sub-goal (the stop clause's last) is
 done; an instruction that parsed to no located sub-goal follows its direction cues (one move each) and stops (a fully
 empty parse stops at once: counted as such in the report). Ordinals ("the second door") are parsed but not used.
 """
@@ -51,7 +52,7 @@ INF = 1e9
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     knowledge: str = "map"  # "map" (pre-explored detections everywhere) | "visited"
-    miss_cost: float = 8.0  # metres charged for a located sub-goal at a viewpoint where p_g = 0
+    miss_cost: float = 15.0  # metres charged for a located sub-goal at a viewpoint where p_g = 0
     direction_bonus: float = 2.0  # metres of preference for a neighbour in the cued half-plane
     unknown_prior: float = 0.5  # "visited": p_g of viewpoints not yet seen
     seen_gain: float = 0.9  # "visited": p_g of a neighbour whose view shows the landmark
@@ -179,7 +180,8 @@ def advance(hm: HouseMap, slots, memory: Memory, cands: Candidates, cfg: Planner
         live = g < slots.num
         gi = jnp.minimum(g, g_max - 1)
         wp, _ = _waypoint(hm, j[gi], here)
-        done = live & (~located[gi] | (wp == here))
+        # an armed cue waits for its move: nothing after it is done before the agent has moved
+        done = live & (~located[gi] | (wp == here)) & (m.direction == 0)
         d = slots.direction[gi]
         return m.replace(subgoal=jnp.where(done, g + 1, g), direction=jnp.where(done & (d > 0), d, m.direction),
                          anchor_room=jnp.where(done, hm.room[here], m.anchor_room))
@@ -192,8 +194,8 @@ def direction_match(direction, rel_heading):
     a = jnp.degrees(rel_heading)
     table = jnp.stack([
         jnp.zeros_like(a),  # none
-        (a < -20.0).astype(jnp.float32),  # left
-        (a > 20.0).astype(jnp.float32),  # right
+        ((a < -20.0) & (a > -150.0)).astype(jnp.float32),  # left (not straight back)
+        ((a > 20.0) & (a < 150.0)).astype(jnp.float32),  # right
         ((a < -10.0) & (a > -100.0)).astype(jnp.float32),  # slight left
         ((a > 10.0) & (a < 100.0)).astype(jnp.float32),  # slight right
         (jnp.abs(a) > 110.0).astype(jnp.float32),  # around
