@@ -24,7 +24,8 @@ def _one(house):
                                 "obj_pos", "obj_radius", "obj_colour", "obj_mask", "vp_pos", "vp_mask", "nbr", "nbr_mask")}
 
 
-def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: bool = False, figsize=None):
+def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: bool = False, figsize=None,
+                 markers=None):
     """Draw one house from above and return the matplotlib Figure.
 
     Rooms are filled with their category colour (``ROOM_RGB``) and labelled; wall faces are dark lines
@@ -33,6 +34,8 @@ def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: 
     ``(nodes, colour, label)`` (``nodes``: viewpoint indices) drawn on top, each with a start circle
     and a goal star; a bare sequence of nodes is drawn in red. ``ax``: draw into an existing Axes;
     ``figsize`` defaults to 10 inches wide with the house's aspect ratio; ``node_ids`` labels viewpoints.
+    ``markers``: a list of ``(nodes, colour, marker, label)`` drawn as large markers on those viewpoints under the paths
+    (e.g. where a detector puts a landmark).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
@@ -81,6 +84,11 @@ def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: 
     if node_ids:
         for i in np.nonzero(vm)[0]:
             ax.text(xy[i, 0], xy[i, 1], str(i), fontsize=5, color="0.1", zorder=7)
+    for nodes, colour, marker, label in markers or ():
+        nodes = np.asarray(nodes, np.int64).reshape(-1)
+        if len(nodes):
+            ax.scatter(xy[nodes, 0], xy[nodes, 1], marker=marker, s=120, facecolors="none", edgecolors=colour,
+                       linewidths=1.8, zorder=7, label=label)
     if path is not None:
         if len(path) and not isinstance(path[0], (tuple, list)):
             path = [(path, "tab:red", None)]
@@ -92,8 +100,9 @@ def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: 
             ax.plot(p[:, 0], p[:, 1], "-", color=colour, linewidth=2.4, alpha=0.9, label=label, zorder=8)
             ax.scatter(p[:1, 0], p[:1, 1], marker="o", s=90, facecolors="white", edgecolors=colour, linewidths=2.0, zorder=9)
             ax.scatter(p[-1:, 0], p[-1:, 1], marker="*", s=220, c=colour, edgecolors="black", linewidths=0.6, zorder=9)
-        if any(lbl for _, _, lbl in path):
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=8, frameon=False)
+    labelled = any(lbl for _, _, lbl in path) if path is not None else False
+    if labelled or any(m[3] for m in markers or ()):
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=8, frameon=False)
     if len(boxes):
         ax.set_xlim(boxes[:, 0].min() - 0.5, boxes[:, 2].max() + 0.5)
         ax.set_ylim(boxes[:, 1].min() - 0.5, boxes[:, 3].max() + 0.5)

@@ -57,6 +57,10 @@ class PlannerConfig:
     unknown_prior: float = 0.5  # "visited": p_g of viewpoints not yet seen
     seen_gain: float = 0.9  # "visited": p_g of a neighbour whose view shows the landmark
     stop_score: float = 1e6  # STOP's score once every sub-goal is done
+    move_length: float = 1.5  # metres of walking implied by each free move between two waypoints (0: off)
+    move_weight: float = 1.0  # charge per metre of a leg shorter than that
+    stop_weight: float = 1.0  # the stop sub-goal's miss cost is miss_cost * stop_weight
+    stop_spread: float = 0.0  # metres per metre of expected distance to the stop target's other matches (see doc)
 
     def __post_init__(self):
         if self.knowledge not in ("map", "visited"):
@@ -125,22 +129,31 @@ def _node_probs(hm: HouseMap, slots, anchor_room):
     return p, located & slots.mask
 
 
-def cost_to_go(hm: HouseMap, slots, cost, located):
+def cost_to_go(hm: HouseMap, slots, cost, located, free_move=None, cfg: "PlannerConfig | None" = None):
     """J [G + 1, V]: metres to complete sub-goals g.. from a waypoint of g at v (row G = 0: all done).
 
-    cost [G, V]: the charge for taking v as sub-goal g's waypoint; located [G]: sub-goals that have waypoints."""
+    cost [G, V]: the charge for taking v as sub-goal g's waypoint; located [G]: sub-goals that have waypoints;
+    free_move [G]: free sub-goals that imply a move ("turn left", "walk forward"). Between two waypoints with k such
+    sub-goals in between, a leg shorter than k * ``cfg.move_length`` metres is charged the shortfall times
+    ``cfg.move_weight`` (the instruction says to walk on, so the next match is unlikely to be right there)."""
     g_max = slots.action.shape[0]
     c = jnp.where(hm.vp_mask[None], cost, INF)
     dist = jnp.where(jnp.isfinite(hm.dist), hm.dist, INF)
+    free_move = jnp.zeros((g_max,), bool) if free_move is None else free_move
+    unit = 0.0 if cfg is None else cfg.move_length
+    weight = 0.0 if cfg is None else cfg.move_weight
 
-    def back(j_next, g):
-        moved = jnp.min(dist + j_next[None, :], -1)  # [V] min_u dist(v, u) + J_{g+1}(u)
+    def back(carry, g):
+        j_next, k = carry  # J of the next located sub-goal; free moves between g and it
+        leg = dist + weight * jnp.maximum(k * unit - dist, 0.0)
+        moved = jnp.min(leg + j_next[None, :], -1)  # [V] min_u leg(v, u) + J_{g+1}(u)
         j = jnp.where(located[g], c[g] + moved, j_next)
         j = jnp.where(slots.mask[g], j, 0.0)
-        return j, j
+        k = jnp.where(located[g] | ~slots.mask[g], 0.0, k + free_move[g].astype(jnp.float32))
+        return (j, k), j
 
     zero = jnp.zeros_like(c[0])
-    _, js = jax.lax.scan(back, zero, jnp.arange(g_max), reverse=True)
+    _, js = jax.lax.scan(back, (zero, jnp.zeros(())), jnp.arange(g_max), reverse=True)
     return jnp.concatenate([js, zero[None]], 0)
 
 
@@ -156,7 +169,17 @@ def plan_tables(hm: HouseMap, slots, memory: Memory, cands: Candidates | None, c
             cur = p[:, cands.node]
             upd = jnp.where((cands.mask & ~known[cands.node])[None], jnp.maximum(cur, cfg.seen_gain * seen), cur)
             p = p.at[:, cands.node].set(upd)
-    return p, located, cost_to_go(hm, slots, cfg.miss_cost * (1.0 - p), located)
+    cost = cfg.miss_cost * (1.0 - p)
+    is_stop = (slots.action == _A["stop"])[:, None]
+    cost = jnp.where(is_stop, cost * cfg.stop_weight, cost)
+    if cfg.stop_spread > 0:
+        # stand in the middle of the stop target's matches: + spread * E_u[d(v, u)] over nearby u weighted by p(u)
+        dist = jnp.where(jnp.isfinite(hm.dist), hm.dist, INF)
+        w = p[:, None, :] * (dist[None] < 6.0)  # [G, V, U]
+        spread = (w * jnp.minimum(dist[None], 6.0)).sum(-1) / jnp.maximum(w.sum(-1), 1e-6)
+        cost = jnp.where(is_stop, cost + cfg.stop_spread * spread, cost)
+    free_move = ~located & slots.mask & ((slots.direction > 0) | (slots.action == _A["go"]))
+    return p, located, cost_to_go(hm, slots, cost, located, free_move, cfg)
 
 
 def _waypoint(hm: HouseMap, j_g, here):

@@ -1,0 +1,408 @@
+"""Tier 1, the modular navigator (parse -> detect -> plan): evaluation, error attribution, maps.
+
+    python -m experiments.modular [datasets=small,r2r] [splits=val_seen,val_unseen] \\
+        [detectors=ground_truth,classical,learned] [knowledge=map,visited] [seeds=5] [learned_steps=1500] \\
+        [out=docs/results_modular.md] [maps=3] [miss_cost=15] [direction_bonus=2] [max_subgoals=12]
+    python -m experiments.modular quick=1      # tiny smoke run (tiny dataset, 2 seeds, 50 learned steps)
+
+For every dataset: renders every viewpoint's panorama once and runs the ground-truth and classical detectors on it
+(``detectors.build_tables``, cached under $VLNJAX_CACHE), trains the learned detector (``seeds`` seeds at once, train
+houses only, labels from the ground-truth detector) and reports its precision / recall on val_unseen houses against
+the ground truth (the classical one's too), parses every instruction (``parser.parse``; coverage: empty parses,
+unknown words), then runs the navigator with each detector and each knowledge setting on every split: greedy, one
+deterministic run for ground truth and classical (nothing is random), one run per seed for the learned detector,
+scored with the official metrics (``vlnjax.env.metrics``; SR is NE < 3 m). Failures are attributed, in this order,
+to the parser (no located sub-goal; stop clause without a target), the detector (the stop target is detected at no
+viewpoint within 3 m of the goal; the agent stopped where the detector puts the target but >= 3 m from the goal),
+or the planner (passed within 3 m of the goal but stopped elsewhere; other). The Markdown report (``out``, plus
+``<out>.json`` and PNG maps beside it) also holds the parser's score on the hand-written R2R-style set
+(``tests/data/parser_r2r_style.txt``) and the rows for docs/results.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from experiments.report import cell, stats
+from vlnjax.agents.modular import detectors as Det
+from vlnjax.agents.modular import planner as PL
+from vlnjax.agents.modular import policy as Pol
+from vlnjax.env import constants as C
+from vlnjax.env import metrics as M
+from vlnjax.env.graph_nav import nav
+from vlnjax.env.language import parser as P
+from vlnjax.env.world import dataset as D
+from vlnjax.env.world.types import to_device
+from vlnjax.report import maps as maps_lib
+
+GOLD = Path(__file__).resolve().parent.parent / "tests" / "data" / "parser_r2r_style.txt"
+DET_LABEL = {"ground_truth": "ground truth (upper bound)", "classical": "classical (colour + depth)",
+             "learned": "learned (view features)"}
+KNOW_LABEL = {"map": "pre-explored map", "visited": "visited only"}
+COLS = (("TL", "TL (m)", False), ("NE", "NE (m)", False), ("oracle_error", "OE (m)", False), ("SR", "SR (%)", True),
+        ("OSR", "OSR (%)", True), ("SPL", "SPL (%)", True), ("nDTW", "nDTW (%)", True), ("SDTW", "SDTW (%)", True),
+        ("CLS", "CLS (%)", True), ("steps", "steps", False))
+CAUSES = ("parser: no located sub-goal", "parser: stop clause without target", "detector: target not found near goal",
+          "detector: false target where it stopped", "planner: stopped at another true match",
+          "planner: passed the goal, stopped elsewhere", "planner: other")
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    datasets: tuple[str, ...] = ("small", "r2r")
+    splits: tuple[str, ...] = ("val_seen", "val_unseen")
+    detectors: tuple[str, ...] = ("ground_truth", "classical", "learned")
+    knowledge: tuple[str, ...] = ("map", "visited")
+    seeds: int = 5
+    learned_steps: int = 1500
+    out: str = "docs/results_modular.md"
+    maps: int = 3
+    miss_cost: float = 15.0
+    direction_bonus: float = 2.0
+    move_length: float = 1.5
+    max_subgoals: int = 12
+    batch: int = 512
+    quick: bool = False
+
+    def __post_init__(self):
+        for name, allowed in (("detectors", Det.DETECTORS), ("knowledge", ("map", "visited")),
+                              ("splits", D.SPLITS), ("datasets", tuple(D.CONFIGS))):
+            bad = [v for v in getattr(self, name) if v not in allowed]
+            if bad:
+                raise ValueError(f"modular: {name}={','.join(bad)} not in {allowed}")
+        if self.seeds < 1:
+            raise ValueError(f"modular: seeds must be >= 1, got {self.seeds}")
+
+
+def parse_overrides(argv) -> StudyConfig:
+    """key=value arguments -> StudyConfig (tuples comma-separated)."""
+    fields = {f.name: f for f in dataclasses.fields(StudyConfig)}
+    kw = {}
+    for a in argv:
+        if "=" not in a:
+            raise ValueError(f"modular: expected key=value, got {a!r} (keys: {', '.join(fields)})")
+        k, v = a.split("=", 1)
+        if k not in fields:
+            raise ValueError(f"modular: unknown key {k!r} (keys: {', '.join(fields)})")
+        default = getattr(StudyConfig, k) if not isinstance(fields[k].default, dataclasses._MISSING_TYPE) else None
+        if isinstance(default, tuple):
+            kw[k] = tuple(x for x in v.split(",") if x)
+        elif isinstance(default, bool):
+            kw[k] = v.lower() in ("1", "true", "yes")
+        elif isinstance(default, int):
+            kw[k] = int(v)
+        elif isinstance(default, float):
+            kw[k] = float(v)
+        else:
+            kw[k] = v
+    if kw.get("quick"):
+        kw = {"datasets": ("tiny",), "seeds": 2, "learned_steps": 50, "out": "runs/modular_quick/results_modular.md",
+              **{k: v for k, v in kw.items() if k != "quick"}, "quick": True}
+    return StudyConfig(**kw)
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+@dataclasses.dataclass
+class SplitData:
+    name: str
+    episodes: object  # Episodes [M] (device), one row per instruction
+    texts: list
+    parses: list
+    instruction: dict
+
+
+def split_data(ds: D.Dataset, split: str, max_subgoals: int) -> SplitData:
+    ep = ds.splits[split]
+    n = ep.house.shape[0]
+    k = len(ds.instructions[split][0])
+    idx = np.repeat(np.arange(n), k)
+    texts = [t for row in ds.instructions[split] for t in row]
+    parses = [P.parse(t) for t in texts]
+    slots = P.to_slots(parses, max_subgoals)
+    instr = {"slots": jax.tree_util.tree_map(jnp.asarray, slots), "house": jnp.asarray(np.asarray(ep.house)[idx])}
+    return SplitData(split, to_device(jax.tree_util.tree_map(lambda x: x[idx], ep)), texts, parses, instr)
+
+
+_RUNNERS: dict = {}
+
+
+def _runner(policy, env_cfg):
+    """One jitted rollout per (policy, env config); houses, params and batches are arguments (no recompiles)."""
+    key = (policy, env_cfg)
+    if key not in _RUNNERS:
+        _RUNNERS[key] = jax.jit(lambda p, h, e, i: Pol.run_episodes(policy, p, h, e, i, jax.random.PRNGKey(0), env_cfg))
+    return _RUNNERS[key]
+
+
+def run_split(policy, params, houses_dev, sd: SplitData, batch: int, env_cfg=nav.EnvConfig()):
+    """Trajectories of every instruction of a split (batches padded to one shape: one compile)."""
+    fn = _runner(policy, env_cfg)
+    m = sd.episodes.house.shape[0]
+    b = min(batch, m)
+    trajs, lens = [], []
+    for s in range(0, m, b):
+        idx = np.arange(s, s + b)
+        idx = jnp.asarray(np.where(idx < m, idx, m - 1))
+        take = lambda t: jax.tree_util.tree_map(lambda x: x[idx], t)  # noqa: E731
+        tr, tl = fn(params, houses_dev, take(sd.episodes), take(sd.instruction))
+        trajs.append(np.asarray(tr))
+        lens.append(np.asarray(tl))
+    return np.concatenate(trajs)[:m], np.concatenate(lens)[:m]
+
+
+def stop_probability(maps: Det.DetectionMaps, houses, sd: SplitData):
+    """[M, V] the planner's waypoint likelihood of each instruction's stop sub-goal at every viewpoint."""
+    near = np.asarray(maps.near, np.float32)
+    room = np.asarray(maps.room, np.float32)
+    h = np.asarray(sd.episodes.house)
+    out = np.zeros((len(sd.parses), near.shape[1]), np.float32)
+    for i, p in enumerate(sd.parses):
+        st = p.stop
+        km = np.asarray(Det.key_mask(st.obj, st.colour))
+        pl = near[h[i]][:, km].max(-1) if km.any() else np.ones(near.shape[1], np.float32)
+        pr = room[h[i], :, st.room] if st.room >= 0 else np.ones(near.shape[1], np.float32)
+        out[i] = pl * pr
+    return out
+
+
+def attribute(sd: SplitData, houses, per_ep: dict, traj, tlen, p_stop, p_true) -> list[str | None]:
+    """The cause of each failure (None for a success), the first that applies in the order of CAUSES: no located
+    sub-goal; a stop clause without landmark or room; the variant's detector puts the stop target (likelihood >= 0.5)
+    at no viewpoint within 3 m of the goal; it stopped where its detector puts the target but the ground-truth
+    detector does not; it stopped at a viewpoint that truly matches the target (ground truth) >= 3 m from the goal
+    (a duplicate landmark or a wide match: the planner chose the wrong match); it passed within 3 m of the goal;
+    anything else. ``p_stop`` / ``p_true`` [M, V]: stop-target likelihood under the variant's / ground-truth
+    detector."""
+    dist = np.asarray(houses.dist)
+    ep = sd.episodes
+    h, goal = np.asarray(ep.house), np.asarray(ep.goal)
+    vm = np.asarray(houses.vp_mask)
+    out = []
+    for i, p in enumerate(sd.parses):
+        if per_ep["SR"][i] > 0.5:
+            out.append(None)
+            continue
+        located = [s for s in p.subgoals if s.has_landmark or s.room >= 0 or s.action in ("enter", "exit")]
+        st = p.stop
+        final = int(traj[i, int(tlen[i]) - 1])
+        d_goal = dist[h[i], :, goal[i]]
+        close = vm[h[i]] & (d_goal < C.SUCCESS_RADIUS)
+        if not located:
+            out.append(CAUSES[0])
+        elif not (st.has_landmark or st.room >= 0):
+            out.append(CAUSES[1])
+        elif p_stop[i][close].max(initial=0.0) < 0.5:
+            out.append(CAUSES[2])
+        elif p_stop[i][final] >= 0.5 and p_true[i][final] < 0.5:
+            out.append(CAUSES[3])
+        elif p_true[i][final] >= 0.5:
+            out.append(CAUSES[4])
+        elif per_ep["OSR"][i] > 0.5:
+            out.append(CAUSES[5])
+        else:
+            out.append(CAUSES[6])
+    return out
+
+
+# ----------------------------------------------------------------------------- report helpers
+
+
+def metric_row(label: str, per_seed: list[dict], seeds: int) -> str:
+    cells = []
+    for key, _, rate in COLS:
+        m, s = stats([d[key] for d in per_seed])
+        cells.append(cell(m, s, rate))
+    return f"| {label} | {seeds} | " + " | ".join(cells) + " |"
+
+
+def table_head() -> list[str]:
+    return ["| navigator | seeds | " + " | ".join(c[1] for c in COLS) + " |", "|---|---:|" + "---:|" * len(COLS)]
+
+
+def draw_map(path, houses, h, sd: SplitData, i, traj, tlen, maps: Det.DetectionMaps, title):
+    one = houses.index(h)
+    near = np.asarray(maps.near[h], np.float32)
+    room = np.asarray(maps.room[h], np.float32)
+    markers = []
+    palette = ("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black")
+    for g, s in enumerate(sd.parses[i].subgoals):
+        km = np.asarray(Det.key_mask(s.obj, s.colour))
+        if not km.any():
+            continue
+        p = near[:, km].max(-1) * (room[:, s.room] if s.room >= 0 else 1.0)
+        nodes = np.nonzero(p >= 0.5)[0]
+        name = " ".join(x for x in ((C.COLOURS[s.colour] if s.colour >= 0 else ""),
+                                    (C.OBJECT_CLASSES[s.obj] if s.obj >= 0 else "")) if x)
+        markers.append((nodes, palette[g % len(palette)], "^" if s.action == "stop" else "s",
+                        f"detected: {name} ({s.action})"))
+    ep = sd.episodes
+    ref = np.asarray(ep.path[i])[: int(ep.path_len[i])]
+    agent = traj[i, : int(tlen[i])]
+    fig = maps_lib.top_down_map(one, path=[(ref, "tab:green", "reference"), (agent, "tab:red", "navigator")],
+                                markers=markers, title=title)
+    fig.savefig(path, dpi=90)
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def study(cfg: StudyConfig) -> dict:
+    t0 = time.time()
+    out_path = Path(cfg.out)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    gold = P.read_gold(GOLD)
+    gold_scores = {k: P.score_gold(v) for k, v in gold.items()}
+    report = {"config": dataclasses.asdict(cfg), "parser_gold": {k: {kk: vv for kk, vv in v.items() if kk != "failures"}
+                                                                for k, v in gold_scores.items()}, "datasets": {}}
+    lines = ["# Tier 1: the modular navigator (parse -> detect -> plan)", ""]
+    lines += [
+        f"Device: {jax.default_backend()} ({jax.devices()[0].device_kind}); {time.strftime('%Y-%m-%d %H:%M')}. "
+        f"Produced by `python -m experiments.modular {' '.join(sys.argv[1:])}`.", "",
+        "**What the navigator knows** (compare with the learned agents, which see only their current panorama): the "
+        "viewpoint graph of the house as a map (geodesics `Houses.dist` / `next_hop`) and, with the *pre-explored map* "
+        "setting, the detector's output at every viewpoint before the episode starts (a house mapped beforehand); with "
+        "*visited only*, detections at the viewpoints it has stood on plus the landmarks its current panorama shows "
+        "toward each neighbour (unvisited viewpoints count as a 50% match: frontier exploration). It never sees the "
+        "goal, the reference path or navigation data; nothing is trained on navigation. Greedy (argmax of the "
+        "planner's scores), panoramic actions, 15 steps, official metrics (SR: NE < 3 m).", "",
+        "## Parser: the hand-written R2R-style set", "",
+        f"{sum(len(v) for v in gold.values())} instructions ({sum(t.count('.') for v in gold.values() for t, _ in v)} "
+        "sentences) written for this project in the R2R style, with gold slots (`tests/data/parser_r2r_style.txt`). "
+        "*dev* was used while writing the parser, *held-out* was written before it and not looked at while tuning; "
+        "both were labelled by the parser's author with the parser's conventions, so these numbers measure coverage "
+        "of the phrasings and conventions, not agreement with independent annotators. Exact = the whole sub-goal "
+        "sequence; per-slot precision / recall over each instruction's multiset of slot values (%).", "",
+        P.gold_markdown(gold_scores), ""]
+    results_rows = []
+    for dname in cfg.datasets:
+        dres = {}
+        ds = D.build(dname, progress=True)
+        houses = ds.houses
+        hdev = to_device(houses)
+        lines += [f"## Dataset `{dname}`", ""]
+        tables = Det.build_tables(houses, name=dname, progress=True)
+        maps = {"ground_truth": [tables["ground_truth"]], "classical": [tables["classical"]]}
+        train_mask = (ds.house_split == "train")[:, None] & np.asarray(houses.vp_mask)
+        unseen_mask = (ds.house_split == "val_unseen")[:, None] & np.asarray(houses.vp_mask)
+        det_scores = {"classical": Det.detection_scores(tables["classical"], tables["ground_truth"], unseen_mask)}
+        if "learned" in cfg.detectors:
+            lc = Det.LearnedConfig(steps=cfg.learned_steps, seeds=tuple(range(cfg.seeds)))
+            tl0 = time.time()
+            params, losses = Det.train_learned(ds.features, tables, houses, train_mask, lc)
+            maps["learned"] = []
+            per_seed_scores = []
+            for s in range(cfg.seeds):
+                p_s = jax.tree_util.tree_map(lambda x: x[s], params)
+                tab = Det.learned_tables(p_s, ds.features, houses.vp_mask, lc)
+                maps["learned"].append(tab)
+                per_seed_scores.append(Det.detection_scores(tab, tables["ground_truth"], unseen_mask))
+            det_scores["learned (seed 0)"] = per_seed_scores[0]
+            dres["learned_detector"] = {"train_s": time.time() - tl0, "final_loss": losses[-1].tolist(),
+                                        "per_seed": per_seed_scores}
+            lines += [f"Learned detector: {lc.steps} steps x {lc.batch} viewpoints (36 views each), hidden "
+                      f"{lc.hidden}, {cfg.seeds} seeds trained together on the {int(train_mask.any(1).sum())} train "
+                      f"houses ({time.time() - tl0:.0f} s); final loss per seed "
+                      f"{', '.join(f'{x:.3f}' for x in losses[-1])}. Val_unseen near-key P / R over seeds: "
+                      + ", ".join(f"{100 * d['near'][0]:.1f} / {100 * d['near'][1]:.1f}" for d in per_seed_scores)
+                      + ".", ""]
+        lines += ["### Detectors against the ground truth (val_unseen houses, every view, threshold 0.5)", "",
+                  "key = (class, colour) visible in a view; class / colour = any colour / any class; near = key within "
+                  "~2 m of the viewpoint (nearness >= 0.5); room = viewpoint room category.", "",
+                  Det.scores_markdown(det_scores), ""]
+        dres["detector_scores"] = det_scores
+        for split in cfg.splits:
+            sd = split_data(ds, split, cfg.max_subgoals)
+            pst = P.parse_stats(sd.parses, cfg.max_subgoals)
+            lines += [f"### `{dname}` {split}: {len(sd.parses)} instructions", "", pst.message(split) + ".", ""]
+            lines += table_head()
+            sres = {}
+            attributions = {}
+            p_true = stop_probability(tables["ground_truth"], houses, sd)
+            for det in cfg.detectors:
+                for know in cfg.knowledge:
+                    pcfg = PL.PlannerConfig(knowledge=know, miss_cost=cfg.miss_cost,
+                                            direction_bonus=cfg.direction_bonus, move_length=cfg.move_length)
+                    policy = Pol.ModularPolicy(pcfg)
+                    per_seed, causes_all, keep = [], Counter(), None
+                    for s, tab in enumerate(tqdm(maps[det], desc=f"{dname} {split} {det} {know}", leave=False)):
+                        params = Pol.make_params(houses, tab)
+                        traj, tlen = run_split(policy, params, hdev, sd, cfg.batch)
+                        per_ep = {k: np.asarray(v) for k, v in M.batch_metrics(hdev, sd.episodes, jnp.asarray(traj),
+                                                                               jnp.asarray(tlen)).items()}
+                        per_seed.append(M.summarize(per_ep))
+                        causes = attribute(sd, houses, per_ep, traj, tlen, stop_probability(tab, houses, sd), p_true)
+                        causes_all.update(c for c in causes if c)
+                        if s == 0:
+                            keep = (traj, tlen, per_ep, causes, tab)
+                    label = f"modular, {DET_LABEL[det]}, {KNOW_LABEL[know]}"
+                    lines.append(metric_row(label, per_seed, len(per_seed)))
+                    sres[f"{det}/{know}"] = {"per_seed": per_seed, "causes": dict(causes_all)}
+                    attributions[(det, know)] = (causes_all, len(per_seed), keep)
+                    if split == "val_unseen":
+                        results_rows.append((dname, label, per_seed))
+            lines += ["", f"Failures of `{dname}` {split} by cause (instructions; mean over seeds):", "",
+                      "| navigator | failures | " + " | ".join(CAUSES) + " |", "|---|---:|" + "---:|" * len(CAUSES)]
+            for (det, know), (cs, n_seeds, _) in attributions.items():
+                tot = sum(cs.values()) / n_seeds
+                lines.append(f"| {DET_LABEL[det]}, {KNOW_LABEL[know]} | {tot:.0f} | " + " | ".join(
+                    f"{cs.get(c, 0) / n_seeds:.0f}" for c in CAUSES) + " |")
+            lines.append("")
+            dres[split] = sres
+            # maps: the ground-truth pre-explored variant on val_unseen of the last dataset
+            if split == "val_unseen" and cfg.maps and ("ground_truth", "map") in attributions:
+                traj, tlen, per_ep, causes, tab = attributions[("ground_truth", "map")][2]
+                picks = [int(np.nonzero(per_ep["SR"] > 0.5)[0][0])] if (per_ep["SR"] > 0.5).any() else []
+                for c, _ in Counter(c for c in causes if c).most_common():  # the commonest causes, then more of them
+                    picks.append(causes.index(c))
+                fails = [j for j, c in enumerate(causes) if c]
+                picks += [j for j in fails[1::7] if j not in picks]
+                lines += [f"Top-down maps (`{dname}` val_unseen, ground-truth detector, pre-explored map): reference "
+                          "path green, navigator red; squares / triangles: viewpoints where the detector puts each "
+                          "sub-goal's landmark / the stop landmark (likelihood >= 0.5).", ""]
+                for k, i in enumerate(picks[: cfg.maps]):
+                    what = "success" if causes[i] is None else f"failure ({causes[i]})"
+                    png = out_path.with_name(f"{out_path.stem}_{dname}_map{k + 1}.png")
+                    draw_map(png, houses, int(np.asarray(sd.episodes.house)[i]), sd, i, traj, tlen, tab,
+                             f"{what}: NE {per_ep['NE'][i]:.1f} m")
+                    lines += [f"**{what}** -- \"{sd.texts[i]}\"", "", f"![{what}]({png.name})", ""]
+        report["datasets"][dname] = dres
+    lines += ["## Rows for docs/results.md (val_unseen)", "",
+              "| dataset | agent | seeds | SR (%) | SPL (%) | NE (m) | nDTW (%) |", "|---|---|---:|---:|---:|---:|---:|"]
+    for dname, label, per_seed in results_rows:
+        c = {k: stats([d[k] for d in per_seed]) for k in ("SR", "SPL", "NE", "nDTW")}
+        lines.append(f"| {dname} | {label} | {len(per_seed)} | {cell(*c['SR'], True)} | {cell(*c['SPL'], True)} | "
+                     f"{cell(*c['NE'], False)} | {cell(*c['nDTW'], True)} |")
+    lines += ["", f"Wall-clock of the whole study: {time.time() - t0:.0f} s.", ""]
+    out_path.write_text("\n".join(lines))
+    with open(out_path.with_suffix(".json"), "w") as f:
+        json.dump(report, f, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    print(f"wrote {out_path} ({time.time() - t0:.0f} s)")
+    return report
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        cfg = parse_overrides(argv)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    study(cfg)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
