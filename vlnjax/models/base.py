@@ -2,20 +2,11 @@
 
 Pytrees
 -------
-``Obs`` — what the environment gives a model at one step (B = batch, K = neighbour slots, F = feature
-size, h x w images). Fields a model does not use may be None; ``cfg.required_obs()`` lists the ones it
-needs and ``observe(houses, features, state, cfg)`` builds them (features mode) from the graph env.
-
-    cand_feat   [B, K, F]        float  feature of the view containing each neighbour (panoramic)
-    cand_angle  [B, K, 128]      float  EnvDrop angle feature of each neighbour, relative to the agent
-    cand_mask   [B, K]           bool   real neighbour slots (STOP is appended by the model as index K)
-    pano_feat   [B, 36, F]       float  the 36 panorama views (DESIGN 3.3 order)
-    pano_angle  [B, 36, 128]     float  their relative angle features
-    pano_depth  [B, 36, Fd]      float  optional per-view depth descriptor (CMA's D in features mode)
-    view_feat   [B, F]           float  the current view only (low-level agents)
-    cand_pixels [B, K, h, w, 4]  float  RGB in [0, 1] + depth in metres, one image per neighbour
-    pano_pixels [B, 36, h, w, 4] float  the 36 panorama images
-    view_pixels [B, h, w, 4]     float  the current view image
+``Obs`` — ``vlnjax.env.api.Observation``, what the environment gives a model at one step (B = batch, K =
+neighbour slots, F = feature size). Fields a model does not use may be None; ``cfg.required_obs()`` lists the ones
+it needs (the environment's ``observe`` tuple), e.g. ``cand_feat [B, K, F]``, ``cand_angle [B, K, 128]``,
+``cand_mask [B, K]`` (STOP is appended by the model as index K), ``pano_feat [B, 36, F]``, ``view_feat [B, F]``,
+and in pixels mode ``cand_pixels [B, K, h, w, 4]`` etc. (RGB in [0, 1] + depth in metres).
 
 ``Ctx`` — per-episode instruction context from ``encode``, constant over the rollout:
 ``words [B, L, H]`` (zero at padding), ``mask [B, L]`` bool, ``keys`` (word keys precomputed for the
@@ -59,31 +50,14 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
-from vlnjax.env import constants as C
+from vlnjax.env.api import Observation
 from vlnjax.models import layers
+from vlnjax.models.configs import NUM_LOWLEVEL_ACTIONS, AgentConfig
 
 START = -1  # the "previous action" at t = 0
-NUM_LOWLEVEL_ACTIONS = 6
-ACTION_SPACES = ("panoramic", "lowlevel")
-OBS_MODES = ("features", "pixels")
-ROOM_HEAD_INPUTS = (None, "ht", "img", "img+ht")
-PIXEL_FIELD = {"cand_feat": "cand_pixels", "pano_feat": "pano_pixels", "view_feat": "view_pixels"}
+Obs = Observation  # what the environment gives a model at one step (vlnjax.env.api)
 
 Array = Any
-
-
-@struct.dataclass
-class Obs:
-    cand_feat: Optional[Array] = None
-    cand_angle: Optional[Array] = None
-    cand_mask: Optional[Array] = None
-    pano_feat: Optional[Array] = None
-    pano_angle: Optional[Array] = None
-    pano_depth: Optional[Array] = None
-    view_feat: Optional[Array] = None
-    cand_pixels: Optional[Array] = None
-    pano_pixels: Optional[Array] = None
-    view_pixels: Optional[Array] = None
 
 
 @struct.dataclass
@@ -103,75 +77,6 @@ class StepOut:
 
 
 # ----------------------------------------------------------------------------- configuration
-
-
-@dataclasses.dataclass(frozen=True)
-class AgentConfig:
-    """Fields shared by every agent. Reference sizes (SMNA paper): words 256, hidden 512, image 1024."""
-
-    vocab_size: int = 1000  # set from the tokenizer (R2R train vocabulary ~ 1k words)
-    max_len: int = 80  # longest instruction (tokens); the progress monitor's alpha is padded to it
-    word_embed: int = 256
-    hidden: int = 512
-    img_proj: int = 1024  # size of g(v) / projected visual features
-    action_embed: int = 64  # embedding of the previous action feature
-    bidirectional: bool = True
-    dropout: float = 0.5
-    attention: str = "additive"  # word attention kind: additive | general | dot
-    action_space: str = "panoramic"
-    obs_mode: str = "features"
-    room_head: Optional[str] = None  # None | "ht" | "img" | "img+ht"
-    room_hidden: int = 256
-    num_rooms: int = C.NUM_ROOM_TYPES
-    cnn_channels: tuple = (32, 64, 64)  # pixels mode
-    cnn_strides: tuple = (2, 2, 2)
-    cnn_out: int = 256
-    depth_scale: float = 10.0  # metres -> network input
-
-    def __post_init__(self):
-        name = type(self).__name__
-        for f in ("vocab_size", "max_len", "word_embed", "hidden", "img_proj", "action_embed", "room_hidden",
-                  "num_rooms", "cnn_out"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}.{f} must be a positive int, got {v!r}")
-        if self.vocab_size < 2:
-            raise ValueError(f"{name}.vocab_size must be >= 2 (token 0 is padding), got {self.vocab_size}")
-        if self.action_space not in ACTION_SPACES:
-            raise ValueError(f"{name}.action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
-        if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"{name}.obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
-        if self.room_head not in ROOM_HEAD_INPUTS:
-            raise ValueError(f"{name}.room_head must be one of {ROOM_HEAD_INPUTS}, got {self.room_head!r}")
-        if self.attention not in layers.ATTENTION_KINDS:
-            raise ValueError(f"{name}.attention must be one of {layers.ATTENTION_KINDS}, got {self.attention!r}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"{name}.dropout must be in [0, 1), got {self.dropout!r}")
-        if self.bidirectional and self.hidden % 2:
-            raise ValueError(f"{name}.hidden must be even for a BiLSTM encoder, got {self.hidden}")
-        if len(self.cnn_channels) != len(self.cnn_strides) or not self.cnn_channels:
-            raise ValueError(
-                f"{name}.cnn_channels {self.cnn_channels!r} and cnn_strides {self.cnn_strides!r} must be "
-                f"non-empty and of equal length"
-            )
-        if self.depth_scale <= 0:
-            raise ValueError(f"{name}.depth_scale must be > 0, got {self.depth_scale!r}")
-
-    def num_actions(self, max_neighbours: int) -> int:
-        return max_neighbours + 1 if self.action_space == "panoramic" else NUM_LOWLEVEL_ACTIONS
-
-    def required_obs(self) -> tuple:
-        """Obs fields this configuration reads (each model's config overrides this)."""
-        raise TypeError(f"{type(self).__name__} must define required_obs(); use a model's own config class")
-
-    def _pixels(self, fields) -> tuple:
-        if self.obs_mode == "features":
-            return tuple(fields)
-        return tuple(PIXEL_FIELD.get(f, f) for f in fields)
-
-
-_CAND = ("cand_feat", "cand_angle", "cand_mask")
-_PANO = ("pano_feat", "pano_angle")
 
 
 # ----------------------------------------------------------------------------- base module
@@ -314,30 +219,6 @@ class Agent(nn.Module):
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def observe(houses, features, state, cfg: AgentConfig, pano_depth=None) -> Obs:
-    """Build the features-mode Obs a config needs from the graph env (vlnjax.env.nav). Jittable.
-
-    ``features`` is the per-viewpoint table [H, V, 36, F]. ``pano_depth`` optional [H, V, 36, Fd].
-    Pixels mode needs a renderer: build ``Obs(cand_pixels=..., ...)`` yourself.
-    """
-    from vlnjax.env.graph_nav import nav
-
-    if cfg.obs_mode != "features":
-        raise ValueError(f"observe() builds features-mode observations; cfg.obs_mode is {cfg.obs_mode!r}")
-    need = set(cfg.required_obs())
-    out = {}
-    if need & set(_CAND):
-        out["cand_feat"], out["cand_angle"], out["cand_mask"] = nav.candidates(houses, features, state)
-    if need & set(_PANO) or "pano_depth" in need:
-        out["pano_feat"], out["pano_angle"] = nav.panorama(houses, features, state)
-        if pano_depth is not None:
-            out["pano_depth"] = pano_depth[state.house, state.node]
-    if "view_feat" in need:
-        view = nav.view_index(state.heading, state.elevation)
-        out["view_feat"] = features[state.house, state.node, view]
-    return Obs(**out)
 
 
 @dataclasses.dataclass(frozen=True)
