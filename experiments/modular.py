@@ -32,19 +32,17 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
 
 from experiments.report import cell, stats
 from vlnjax.agents.modular import detectors as Det
 from vlnjax.agents.modular import planner as PL
 from vlnjax.agents.modular import policy as Pol
 from vlnjax.env import constants as C
-from vlnjax.env import metrics as M
-from vlnjax.env.graph_nav import nav
 from vlnjax.env.language import parser as P
 from vlnjax.env.world import dataset as D
-from vlnjax.env.world.types import to_device
 from vlnjax.report import maps as maps_lib
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as EV
 
 GOLD = Path(__file__).resolve().parent.parent / "tests" / "data" / "parser_r2r_style.txt"
 DET_LABEL = {"ground_truth": "ground truth (upper bound)", "classical": "classical (colour + depth)",
@@ -118,49 +116,28 @@ def parse_overrides(argv) -> StudyConfig:
 @dataclasses.dataclass
 class SplitData:
     name: str
-    episodes: object  # Episodes [M] (device), one row per instruction
+    arrays: object  # data.SplitArrays with the parsed instructions as slots
     texts: list
     parses: list
-    instruction: dict
+
+    @property
+    def episodes(self):
+        return self.arrays.episodes
 
 
-def split_data(ds: D.Dataset, split: str, max_subgoals: int) -> SplitData:
-    ep = ds.splits[split]
-    n = ep.house.shape[0]
-    k = len(ds.instructions[split][0])
-    idx = np.repeat(np.arange(n), k)
-    texts = [t for row in ds.instructions[split] for t in row]
-    parses = [P.parse(t) for t in texts]
-    slots = P.to_slots(parses, max_subgoals)
-    instr = {"slots": jax.tree_util.tree_map(jnp.asarray, slots), "house": jnp.asarray(np.asarray(ep.house)[idx])}
-    return SplitData(split, to_device(jax.tree_util.tree_map(lambda x: x[idx], ep)), texts, parses, instr)
+def split_data(nd, split: str, max_subgoals: int) -> SplitData:
+    """A split's instruction-level rows (the evaluator's order) with their parses."""
+    s = nd.split(split)
+    _, _, texts, _ = s.tasks.per_instruction()
+    parsed, parses = Pol.parse_instructions(texts, s.episodes.house, max_subgoals)
+    return SplitData(split, nd.arrays(split).replace(slots=parsed), list(texts), parses)
 
 
-_RUNNERS: dict = {}
-
-
-def _runner(policy, env_cfg):
-    """One jitted rollout per (policy, env config); houses, params and batches are arguments (no recompiles)."""
-    key = (policy, env_cfg)
-    if key not in _RUNNERS:
-        _RUNNERS[key] = jax.jit(lambda p, h, e, i: Pol.run_episodes(policy, p, h, e, i, jax.random.PRNGKey(0), env_cfg))
-    return _RUNNERS[key]
-
-
-def run_split(policy, params, houses_dev, sd: SplitData, batch: int, env_cfg=nav.EnvConfig()):
-    """Trajectories of every instruction of a split (batches padded to one shape: one compile)."""
-    fn = _runner(policy, env_cfg)
-    m = sd.episodes.house.shape[0]
-    b = min(batch, m)
-    trajs, lens = [], []
-    for s in range(0, m, b):
-        idx = np.arange(s, s + b)
-        idx = jnp.asarray(np.where(idx < m, idx, m - 1))
-        take = lambda t: jax.tree_util.tree_map(lambda x: x[idx], t)  # noqa: E731
-        tr, tl = fn(params, houses_dev, take(sd.episodes), take(sd.instruction))
-        trajs.append(np.asarray(tr))
-        lens.append(np.asarray(tl))
-    return np.concatenate(trajs)[:m], np.concatenate(lens)[:m]
+def run_variant(policy, params, world, nd, sd: SplitData, batch: int) -> EV.EvalResult:
+    """The one evaluator (greedy, per instruction); ``params`` has a leading seed axis (one per detector seed)."""
+    eval_fn = EV.make_eval_fn(policy, Pol.ENV, "greedy", learned=True)
+    s = jax.tree_util.tree_leaves(params)[0].shape[0]
+    return EV.evaluate_split(eval_fn, params, world, nd, sd.arrays, sd.name, batch, seeds=tuple(range(s)))
 
 
 def stop_probability(maps: Det.DetectionMaps, houses, sd: SplitData):
@@ -291,7 +268,8 @@ def study(cfg: StudyConfig) -> dict:
         dres = {}
         ds = D.build(dname, progress=True)
         houses = ds.houses
-        hdev = to_device(houses)
+        nd = data_lib.from_synthetic(ds, features="none")
+        world = Pol.world_of(houses)
         lines += [f"## Dataset `{dname}`", ""]
         tables = Det.build_tables(houses, name=dname, progress=True)
         maps = {"ground_truth": [tables["ground_truth"]], "classical": [tables["classical"]]}
@@ -324,7 +302,7 @@ def study(cfg: StudyConfig) -> dict:
                   Det.scores_markdown(det_scores), ""]
         dres["detector_scores"] = det_scores
         for split in cfg.splits:
-            sd = split_data(ds, split, cfg.max_subgoals)
+            sd = split_data(nd, split, cfg.max_subgoals)
             pst = P.parse_stats(sd.parses, cfg.max_subgoals)
             lines += [f"### `{dname}` {split}: {len(sd.parses)} instructions", "", pst.message(split) + ".", ""]
             lines += table_head()
@@ -336,13 +314,13 @@ def study(cfg: StudyConfig) -> dict:
                     pcfg = PL.PlannerConfig(knowledge=know, miss_cost=cfg.miss_cost,
                                             direction_bonus=cfg.direction_bonus, move_length=cfg.move_length)
                     policy = Pol.ModularPolicy(pcfg)
-                    per_seed, causes_all, keep = [], Counter(), None
-                    for s, tab in enumerate(tqdm(maps[det], desc=f"{dname} {split} {det} {know}", leave=False)):
-                        params = Pol.make_params(houses, tab)
-                        traj, tlen = run_split(policy, params, hdev, sd, cfg.batch)
-                        per_ep = {k: np.asarray(v) for k, v in M.batch_metrics(hdev, sd.episodes, jnp.asarray(traj),
-                                                                               jnp.asarray(tlen)).items()}
-                        per_seed.append(M.summarize(per_ep))
+                    params = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[Pol.make_params(houses, t)
+                                                                                for t in maps[det]])
+                    res = run_variant(policy, params, world, nd, sd, cfg.batch)
+                    per_seed, causes_all, keep = res.per_seed, Counter(), None
+                    for s, tab in enumerate(maps[det]):
+                        traj, tlen = res.traj[s], res.traj_len[s]
+                        per_ep = {k: v[s] for k, v in res.per_episode.items()}
                         causes = attribute(sd, houses, per_ep, traj, tlen, stop_probability(tab, houses, sd), p_true)
                         causes_all.update(c for c in causes if c)
                         if s == 0:

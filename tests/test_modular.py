@@ -163,11 +163,12 @@ def test_policy_jits_once_over_a_batch():
                                  near=jnp.asarray(near), room=jnp.full((1, 12, C.NUM_ROOM_TYPES), 1 / 11.0),
                                  present=jnp.zeros((1, 12, 36, Det.KEYS), jnp.uint8))
     pol = Pol.ModularPolicy()
+    world = Pol.world_of(houses)
 
     @jax.jit
     @chex.assert_max_traces(n=1)
     def run(params, ep, instr):
-        return Pol.run_episodes(pol, params, to_device(houses), ep, instr, jax.random.PRNGKey(0))
+        return Pol.run_episodes(pol, params, world, ep, instr, jax.random.PRNGKey(0))
 
     def episodes(starts):
         b = len(starts)
@@ -216,7 +217,7 @@ def test_ground_truth_variant_succeeds_on_a_hand_checked_tiny_episode():
                           goal=np.array([goal], np.int32), path=np.array([ref + [goal] * (8 - len(ref))], np.int32),
                           path_len=np.array([len(ref)], np.int32), heading=np.zeros(1, np.float32),
                           distance=np.array([houses.dist[h, start, goal]], np.float32), path_id=np.zeros(1, np.int32))
-    traj, tlen = jax.jit(lambda p, e, i: Pol.run_episodes(Pol.ModularPolicy(), p, to_device(one), e, i,
+    traj, tlen = jax.jit(lambda p, e, i: Pol.run_episodes(Pol.ModularPolicy(), p, Pol.world_of(one), e, i,
                                                           jax.random.PRNGKey(0)))(params, to_device(ep), instr)
     m = metrics.batch_metrics(to_device(one), to_device(ep), traj, tlen)
     assert float(m["SR"][0]) == 1.0, (np.asarray(traj)[0, : int(tlen[0])], ref)

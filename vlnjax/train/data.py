@@ -27,7 +27,7 @@ model's input layers have an input (it carries no information); ``data.features`
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import flax.struct as struct
 import jax
@@ -58,6 +58,7 @@ class SplitArrays:
     episodes: Episodes  # [M] (unknown goals replaced by the start)
     tokens: jax.Array  # [M, L] int32
     goal_known: jax.Array  # [M] bool
+    slots: Optional[Any] = None  # [M, ...] parsed instructions (api.Instruction.slots) for parse-based navigators
 
     @property
     def size(self) -> int:

@@ -1,11 +1,14 @@
 """The modular navigator as a policy: parse (host) -> detect (tables) -> plan (jitted scoring), batched.
 
-``ModularPolicy`` follows the Policy interface (``init`` / ``act`` / ``commit``; BRIEF): a frozen dataclass holding
-its static config, with the navigator's *knowledge* as the params pytree (``NavigatorParams``: the viewpoint graph
-of every house used as a map -- geodesics and next hops -- and one detector's ``DetectionMaps``). Nothing is learned
-at navigation time. The instruction pytree carries the parsed slots (``parser.Slots`` [B, G]) and the episode's house
-index (R2R agents know their scan). ``act`` reads from the observation only the current viewpoint, the agent's
-heading and the panoramic candidates (``node``, ``pose``, ``cand_node``, ``cand_mask``).
+``ModularPolicy`` implements ``vlnjax.agents.policy.Policy`` (``init`` / ``act`` / ``commit``), so the one rollout
+(``vlnjax.env.rollout``) and the one evaluator (``vlnjax.train.evaluate``) run and score it exactly like the learned
+agents, per instruction, on the same episodes. Its params pytree is the navigator's *knowledge*
+(``NavigatorParams``: the viewpoint graph of every house used as a map -- geodesics and next hops -- and one
+detector's ``DetectionMaps``); nothing is learned at navigation time (give the params a leading seed axis to
+evaluate, e.g., the learned detector's seeds in one vmapped program). The instruction's ``slots`` carry the parsed
+sub-goals (``ParsedInstruction``: ``parser.Slots`` [B, G] and the episode's house index -- R2R agents know their
+scan); ``act`` reads from the observation only the current viewpoint, the heading and the panoramic candidates
+(``node``, ``pose``, ``cand_node`` and the panoramic ``action_mask``: a ``GraphNavEnv(observe=())`` fills them).
 
 What the navigator knows, stated for a fair comparison with the learned agents (which see only their current
 panorama and learn everything else):
@@ -27,9 +30,14 @@ import numpy as np
 
 from vlnjax.agents.modular import planner as PL
 from vlnjax.agents.modular.detectors import DetectionMaps
-from vlnjax.env.graph_nav import nav
+from vlnjax.env import api
+from vlnjax.env import rollout as rollout_lib
+from vlnjax.env.graph_nav import GraphNavEnv
+from vlnjax.env.graph_nav import geometry as geo
 from vlnjax.env.language import parser as P
 from vlnjax.env.world.types import Houses
+
+ENV = GraphNavEnv(action_space="panoramic", max_steps=15, observe=())  # candidates only: no visual features read
 
 
 @struct.dataclass
@@ -54,37 +62,50 @@ def make_params(houses: Houses, maps: DetectionMaps) -> NavigatorParams:
 
 
 @struct.dataclass
-class Carry:
-    house: jax.Array  # [B] int32
+class ParsedInstruction:
+    """``api.Instruction.slots`` of the modular navigator."""
+
     slots: P.Slots  # [B, G]
-    memory: PL.Memory  # [B, ...]
+    house: jax.Array  # [B] int32
 
 
-def instruction_of(texts, house, max_subgoals: int = P.MAX_SUBGOALS):
-    """Host side: texts [B] -> (instruction pytree {"slots", "house"}, parses). The only place text is touched."""
+def parse_instructions(texts, house, max_subgoals: int = P.MAX_SUBGOALS):
+    """Host side: texts [B] -> (``ParsedInstruction`` on the device, parses). The only place text is touched."""
     parses = [P.parse(t) for t in texts]
     slots = P.to_slots(parses, max_subgoals)
-    return {"slots": jax.tree_util.tree_map(jnp.asarray, slots), "house": jnp.asarray(house, jnp.int32)}, parses
+    return ParsedInstruction(slots=jax.tree_util.tree_map(jnp.asarray, slots),
+                             house=jnp.asarray(np.asarray(house), jnp.int32)), parses
+
+
+def instruction_of(texts, house, max_subgoals: int = P.MAX_SUBGOALS, tokens=None):
+    """``api.Instruction`` for B texts (``tokens`` default: a [B, 1] placeholder; the navigator reads only slots)."""
+    parsed, parses = parse_instructions(texts, house, max_subgoals)
+    tok = jnp.zeros((len(texts), 1), jnp.int32) if tokens is None else jnp.asarray(tokens)
+    return api.Instruction(tokens=tok, slots=parsed), parses
 
 
 @dataclasses.dataclass(frozen=True)
 class ModularPolicy:
     planner: PL.PlannerConfig = PL.PlannerConfig()
+    privileged = False
 
-    def init(self, params: NavigatorParams, key, instruction) -> Carry:
-        house = instruction["house"]
+    def init(self, params: NavigatorParams, key, instruction: api.Instruction, obs):
+        """context = the ParsedInstruction; carry = the planner's Memory [B]."""
+        parsed = instruction.slots
+        if not isinstance(parsed, ParsedInstruction):
+            raise TypeError("ModularPolicy needs api.Instruction(slots=ParsedInstruction(...)) (see "
+                            "parse_instructions); got slots of type " + type(parsed).__name__)
         v = params.vp_mask.shape[1]
-        mem = jax.vmap(lambda _: PL.init_memory(v))(house)
-        return Carry(house=house, slots=instruction["slots"], memory=mem)
+        return parsed, jax.vmap(lambda _: PL.init_memory(v))(parsed.house)
 
     def _candidates(self, params: NavigatorParams, house, node, heading, cand_node, cand_mask):
         pos = params.vp_pos[house, node]  # [3]
         npos = params.vp_pos[house, cand_node]  # [K, 3]
         d = npos - pos
         abs_h = jnp.arctan2(d[:, 0], d[:, 1])
-        rel = nav.rel_angle(abs_h - heading)
+        rel = geo.rel_angle(abs_h - heading)
         elev = jnp.arctan2(d[:, 2], jnp.maximum(jnp.hypot(d[:, 0], d[:, 1]), 1e-6))
-        view = nav.view_index(nav.wrap(abs_h), elev)
+        view = geo.view_index(geo.wrap(abs_h), elev)
         seen = params.present[house, node][view]
         seen = seen.astype(jnp.float32) / 255.0 if seen.dtype == jnp.uint8 else seen
         length = params.dist[house, node, cand_node]
@@ -95,8 +116,9 @@ class ModularPolicy:
         return PL.HouseMap(dist=params.dist[house], next_hop=params.next_hop[house], vp_mask=params.vp_mask[house],
                            near=params.near[house], room=params.room[house])
 
-    def act(self, params: NavigatorParams, carry: Carry, obs, key):
-        """obs needs ``node [B]``, ``pose [B, 4]`` (heading at index 2), ``cand_node [B, K]``, ``cand_mask [B, K]``.
+    def act(self, params: NavigatorParams, context: ParsedInstruction, carry: PL.Memory, obs, key):
+        """obs needs ``node [B]``, ``pose [B, 4]`` (heading at index 2), ``cand_node [B, K]`` and ``cand_mask [B, K]``
+        (or the panoramic ``action_mask [B, K + 1]``).
         Returns (action [B] int32: neighbour slot or K = STOP, carry, extras {"scores" [B, K + 1], "subgoal" [B]})."""
         cfg = self.planner
 
@@ -108,41 +130,26 @@ class ModularPolicy:
             a = jnp.argmax(s).astype(jnp.int32)
             return a, mem.replace(last_node=node), s, mem.subgoal
 
-        a, mem, s, g = jax.vmap(one)(carry.house, carry.slots, carry.memory, obs.node, obs.pose[:, 2], obs.cand_node,
-                                     obs.cand_mask)
-        return a, carry.replace(memory=mem), {"scores": s, "subgoal": g}
+        cand_mask = obs.cand_mask if obs.cand_mask is not None else obs.action_mask[:, :-1]  # panoramic: K + STOP
+        a, mem, s, g = jax.vmap(one)(context.house, context.slots, carry, obs.node, obs.pose[:, 2], obs.cand_node,
+                                     cand_mask)
+        return a, mem, {"scores": s, "subgoal": g}
 
-    def commit(self, params, carry, obs, action):
+    def commit(self, params, context, carry, obs, action):
         return carry  # ``advance`` reads the executed move from the next observation's node
 
 
-# ----------------------------------------------------------------------------- until the shared rollout lands
+def world_of(houses: Houses) -> api.World:
+    """The World the navigator's environment needs (no visual features: it reads its own detection tables)."""
+    hs = jax.tree_util.tree_map(jnp.asarray, houses)
+    vm = np.asarray(houses.vp_mask)
+    return api.World(houses=hs, features=jnp.zeros(vm.shape + (36, 1), jnp.float16),
+                     room_label=jnp.full(vm.shape, -1, jnp.int32))
 
 
-@struct.dataclass
-class _Obs:
-    node: jax.Array
-    pose: jax.Array
-    cand_node: jax.Array
-    cand_mask: jax.Array
-
-
-def observe(houses: Houses, state: nav.EnvState) -> _Obs:
-    """The fields ``act`` reads, from the graph env's state (panoramic candidates = neighbour slots)."""
-    pose = jnp.stack([state.x, state.y, state.heading, state.elevation], -1)
-    return _Obs(node=state.node, pose=pose, cand_node=houses.nbr[state.house, state.node],
-                cand_mask=houses.nbr_mask[state.house, state.node])
-
-
-def run_episodes(policy: ModularPolicy, params: NavigatorParams, houses: Houses, episodes, instruction, key,
-                 env_cfg: nav.EnvConfig = nav.EnvConfig()):
-    """Roll the navigator on the panoramic graph env with ``nav.rollout``: (traj [B, T + 1], traj_len [B]).
-    Jittable (``policy`` and ``env_cfg`` static)."""
-    carry0 = policy.init(params, key, instruction)
-
-    def fn(carry, st, k):
-        a, carry, _ = policy.act(params, carry, observe(houses, st), k)
-        return a, carry
-
-    _, traj, tlen = nav.rollout(houses, nav.reset(houses, episodes), fn, carry0, key, env_cfg)
-    return traj, tlen
+def run_episodes(policy: ModularPolicy, params: NavigatorParams, world: api.World, episodes, instruction, key,
+                 env: GraphNavEnv = ENV):
+    """The one rollout (``vlnjax.env.rollout.rollout``, mode "policy"): (traj [B, T + 1], traj_len [B])."""
+    r = rollout_lib.rollout(env, world, policy, params, episodes, instruction, key,
+                            rollout_lib.RolloutConfig(mode="policy", labels=False))
+    return r.traj, r.traj_len
