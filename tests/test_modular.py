@@ -22,6 +22,8 @@ from vlnjax.env.perception import render as R
 from vlnjax.env.world import dataset
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import to_device
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as EV
 
 CFG = Det.DetectorConfig()
 RED_CHAIR = C.OBJECT_INDEX["chair"] * C.NUM_COLOURS + C.COLOUR_INDEX["red"]
@@ -217,7 +219,11 @@ def test_ground_truth_variant_succeeds_on_a_hand_checked_tiny_episode():
                           goal=np.array([goal], np.int32), path=np.array([ref + [goal] * (8 - len(ref))], np.int32),
                           path_len=np.array([len(ref)], np.int32), heading=np.zeros(1, np.float32),
                           distance=np.array([houses.dist[h, start, goal]], np.float32), path_id=np.zeros(1, np.int32))
-    traj, tlen = jax.jit(lambda p, e, i: Pol.run_episodes(Pol.ModularPolicy(), p, Pol.world_of(one), e, i,
-                                                          jax.random.PRNGKey(0)))(params, to_device(ep), instr)
-    m = metrics.batch_metrics(to_device(one), to_device(ep), traj, tlen)
-    assert float(m["SR"][0]) == 1.0, (np.asarray(traj)[0, : int(tlen[0])], ref)
+    # through the one evaluator's decoder (greedy, seed-vmapped params), as every learned agent is scored
+    arrays = data_lib.SplitArrays(episodes=to_device(ep), tokens=instr.tokens, goal_known=jnp.ones(1, bool),
+                                  slots=instr.slots)
+    eval_fn = EV.make_eval_fn(Pol.ModularPolicy(), Pol.ENV, "greedy", learned=True)
+    stacked = jax.tree_util.tree_map(lambda x: x[None], params)
+    traj, tlen = EV.decode_split(eval_fn, stacked, Pol.world_of(one), arrays, batch_size=1)
+    m = metrics.batch_metrics(to_device(one), to_device(ep), jnp.asarray(traj[0]), jnp.asarray(tlen[0]))
+    assert float(m["SR"][0]) == 1.0, (np.asarray(traj)[0, 0, : int(tlen[0, 0])], ref)
