@@ -233,6 +233,28 @@ def draw_map(path, houses, h, sd: SplitData, i, traj, tlen, maps: Det.DetectionM
     fig.savefig(path, dpi=90)
 
 
+SEQ2SEQ_SR, RANDOM_SR = 0.469, 0.098  # docs/results.md, small val_unseen (CPU scale)
+
+
+def quality_lines(report: dict) -> list[str]:
+    """The issue's quality bar against the measured val_unseen SR of every variant (from the study's JSON)."""
+    out = ["## Quality bar (val_unseen SR)", "",
+           f"Bar: the ground-truth-detector variant above the CPU-scale Seq2Seq ({100 * SEQ2SEQ_SR:.1f}%, "
+           f"docs/results.md, `small`), the classical variant well above random ({100 * RANDOM_SR:.1f}%).", ""]
+    for dname, dres in report["datasets"].items():
+        for key, v in dres.get("val_unseen", {}).items():
+            det, know = key.split("/")
+            m, sd = stats([d["SR"] for d in v["per_seed"]])
+            bar = {"ground_truth": (SEQ2SEQ_SR, "Seq2Seq"), "classical": (RANDOM_SR, "random")}.get(det)
+            verdict = "" if bar is None else (f" -- {'above' if m > bar[0] else 'BELOW'} {bar[1]} "
+                                              f"({100 * (m - bar[0]):+.1f} points)")
+            top = sorted(v["causes"].items(), key=lambda kv: -kv[1])[:2]
+            why = "; commonest failures: " + ", ".join(f"{c} ({n / len(v['per_seed']):.0f})" for c, n in top) if top \
+                else ""
+            out.append(f"- `{dname}`, {DET_LABEL[det]}, {KNOW_LABEL[know]}: SR {cell(m, sd, True)}%{verdict}{why}.")
+    return out + [""]
+
+
 # ----------------------------------------------------------------------------- main
 
 
@@ -357,6 +379,7 @@ def study(cfg: StudyConfig) -> dict:
                              f"{what}: NE {per_ep['NE'][i]:.1f} m")
                     lines += [f"**{what}** -- \"{sd.texts[i]}\"", "", f"![{what}]({png.name})", ""]
         report["datasets"][dname] = dres
+    lines += quality_lines(report)
     lines += ["## Rows for docs/results.md (val_unseen)", "",
               "| dataset | agent | seeds | SR (%) | SPL (%) | NE (m) | nDTW (%) |", "|---|---|---:|---:|---:|---:|---:|"]
     for dname, label, per_seed in results_rows:
