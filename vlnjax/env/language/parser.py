@@ -228,6 +228,9 @@ _VERB_CTX_RESET = {"walk", "walking", "go", "going", "head", "heading", "proceed
                    "continue", "continuing", "step", "stepping", "travel", "come", "get", "run", "make", "stay",
                    "keep", "navigate"}
 _EXIT_VERBS = {"exit", "exiting", "leave", "leaving"}
+# verbs that are a movement on their own ("walk forward"; not "once you get there")
+_BARE_GO = {"walk", "walking", "go", "going", "head", "heading", "proceed", "proceeding", "move", "moving", "continue",
+            "continuing", "step", "stepping", "travel"}
 
 # Words the parser knows without giving them a slot (so only words outside every list are reported as unknown).
 _FUNCTION_WORDS = set("""
@@ -658,7 +661,8 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             i += 1
             continue
         if w in _VERB_CTX_RESET:
-            verb_action = verb_action or "go"
+            if w in _BARE_GO:
+                verb_action = verb_action or "go"
             ctx = None
             i += 1
             continue
@@ -738,7 +742,7 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             subs.append(_SG("go", direction="straight"))
         elif tgt.direction == "none":
             tgt.direction = "straight"
-    elif not subs and (verb_action == "go" or any(u.word in _GO_VERBS for u in c)):
+    elif not subs and verb_action == "go":
         subs.append(_SG("go"))
     return subs
 
