@@ -190,15 +190,24 @@ def _waypoint(hm: HouseMap, j_g, here):
 
 def advance(hm: HouseMap, slots, memory: Memory, cands: Candidates, cfg: PlannerConfig) -> Memory:
     """Move the pointer past every sub-goal that is done at the current viewpoint (see module doc)."""
+    return advance_and_plan(hm, slots, memory, cands, cfg)[0]
+
+
+def advance_and_plan(hm: HouseMap, slots, memory: Memory, cands: Candidates, cfg: PlannerConfig):
+    """``advance`` and the plan tables it used (p, located, J), which ``score`` can reuse: one dynamic programme
+    per decision."""
     here = cands.here
     moved = memory.last_node != here
     memory = memory.replace(visited=memory.visited.at[here].set(True),
                             direction=jnp.where(moved & (memory.last_node >= 0), 0, memory.direction),
                             anchor_room=jnp.where(memory.last_node < 0, hm.room[here], memory.anchor_room))
     g_max = slots.action.shape[0]
+    # one plan per decision (the tables depend on the memory only through the anchor room and the visited set,
+    # which advancing at this viewpoint does not change for the sub-goals it can complete here)
+    tables = plan_tables(hm, slots, memory, cands, cfg)
+    _, located, j = tables
 
     def body(_, m):
-        p, located, j = plan_tables(hm, slots, m, cands, cfg)
         g = m.subgoal
         live = g < slots.num
         gi = jnp.minimum(g, g_max - 1)
@@ -209,7 +218,7 @@ def advance(hm: HouseMap, slots, memory: Memory, cands: Candidates, cfg: Planner
         return m.replace(subgoal=jnp.where(done, g + 1, g), direction=jnp.where(done & (d > 0), d, m.direction),
                          anchor_room=jnp.where(done, hm.room[here], m.anchor_room))
 
-    return jax.lax.fori_loop(0, g_max, body, memory)
+    return jax.lax.fori_loop(0, g_max, body, memory), tables
 
 
 def direction_match(direction, rel_heading):
@@ -230,12 +239,13 @@ def direction_match(direction, rel_heading):
 
 
 def score(candidates: Candidates, parsed, detections: HouseMap, memory: Memory,
-          cfg: PlannerConfig = PlannerConfig()) -> jax.Array:
+          cfg: PlannerConfig = PlannerConfig(), tables=None) -> jax.Array:
     """Scores [K + 1] of the K neighbours and STOP (last) for one episode; higher is better, masked slots -inf.
 
-    ``parsed``: the episode's ``parser.Slots`` row; ``detections``: its ``HouseMap``; ``memory``: after ``advance``.
+    ``parsed``: the episode's ``parser.Slots`` row; ``detections``: its ``HouseMap``; ``memory``: after ``advance``;
+    ``tables``: the plan ``advance_and_plan`` returned (else planned again from ``memory``).
     """
-    p, located, j = plan_tables(detections, parsed, memory, candidates, cfg)
+    p, located, j = plan_tables(detections, parsed, memory, candidates, cfg) if tables is None else tables
     g = memory.subgoal
     done = g >= parsed.num
     gi = jnp.minimum(g, parsed.action.shape[0] - 1)

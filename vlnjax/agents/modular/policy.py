@@ -125,8 +125,8 @@ class ModularPolicy:
         def one(house, slots, mem, node, heading, cand_node, cand_mask):
             hm = self._house_map(params, house)
             cands = self._candidates(params, house, node, heading, cand_node, cand_mask)
-            mem = PL.advance(hm, slots, mem, cands, cfg)
-            s = PL.score(cands, slots, hm, mem, cfg)
+            mem, tables = PL.advance_and_plan(hm, slots, mem, cands, cfg)
+            s = PL.score(cands, slots, hm, mem, cfg, tables)
             a = jnp.argmax(s).astype(jnp.int32)
             return a, mem.replace(last_node=node), s, mem.subgoal
 
