@@ -34,8 +34,9 @@ def _scene(occluder: bool):
     box = np.array([[0.0, 0.0, 8.0, 4.0]], np.float32)
     e = house_lib.WALL_HALF
     walls = [[e, e, 8 - e, e], [8 - e, e, 8 - e, 4 - e], [8 - e, 4 - e, e, 4 - e], [e, 4 - e, e, e]]
-    if occluder:
-        walls.append([3.0, 0.1, 3.0, 3.9])
+    # the occluder: a wall across at x = 3; without it the same segment stands outside the room (same shapes: one
+    # compile for both cases)
+    walls.append([3.0, 0.1, 3.0, 3.9] if occluder else [20.0, 0.1, 20.0, 3.9])
     raw = house_lib.RawHouse(
         room_box=box, room_type=np.array([C.ROOM_INDEX["bedroom"]], np.int32),
         wall_seg=np.array(walls, np.float32), wall_room=np.zeros(len(walls), np.int32),
@@ -146,14 +147,16 @@ def test_direction_cue_and_stop_scores():
     params = Pol.NavigatorParams(dist=hm.dist[None], next_hop=hm.next_hop[None], vp_mask=hm.vp_mask[None],
                                  vp_pos=jnp.asarray(houses.vp_pos), near=hm.near[None], room=hm.room[None],
                                  present=jnp.zeros((1, 12, 36, Det.KEYS), jnp.uint8))
-    cands = pol._candidates(params, 0, 5, jnp.float32(math.pi / 2), nbr, mask)
-    mem = PL.advance(hm, slots, PL.init_memory(12), cands, PL.PlannerConfig())
+    cands = jax.jit(pol._candidates)(params, 0, 5, jnp.float32(math.pi / 2), nbr, mask)
+    advance = jax.jit(lambda m, c: PL.advance(hm, slots, m, c, PL.PlannerConfig()))
+    score = jax.jit(lambda m: PL.score(cands, slots, hm, m))
+    mem = advance(PL.init_memory(12), cands)
     assert int(mem.direction) == P.DIRECTION_INDEX["left"] and int(mem.subgoal) == 1
-    s = np.asarray(PL.score(cands, slots, hm, mem))
+    s = np.asarray(score(mem))
     assert int(nbr[s[:-1].argmax()]) == 9
     assert s[-1] == -np.inf  # the bare stop is not yet done: it needs the next move first
-    mem2 = PL.advance(hm, slots, mem.replace(last_node=5), cands.replace(here=jnp.int32(9)), PL.PlannerConfig())
-    assert int(mem2.subgoal) == 2 and np.asarray(PL.score(cands, slots, hm, mem2))[-1] > 0
+    mem2 = advance(mem.replace(last_node=jnp.int32(5)), cands.replace(here=jnp.int32(9)))
+    assert int(mem2.subgoal) == 2 and np.asarray(score(mem2))[-1] > 0
 
 
 def test_policy_jits_once_over_a_batch():
