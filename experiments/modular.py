@@ -255,6 +255,23 @@ def quality_lines(report: dict) -> list[str]:
     return out + [""]
 
 
+def result_rows(report: dict) -> list[str]:
+    """Rows in docs/results.md's format (agent | seeds | iterations | metrics), one table per dataset and split."""
+    out = ["## Rows for docs/results.md", ""]
+    for dname, dres in report["datasets"].items():
+        for split in ("val_seen", "val_unseen"):
+            if split not in dres:
+                continue
+            out += [f"`{dname}` {split}:", "", "| agent | seeds | iterations | " + " | ".join(c[1] for c in COLS) + " |",
+                    "|---|---:|---:|" + "---:|" * len(COLS)]
+            for key, v in dres[split].items():
+                det, know = key.split("/")
+                cells = " | ".join(cell(*stats([d[k] for d in v["per_seed"]]), rate) for k, _, rate in COLS)
+                out.append(f"| Modular: {DET_LABEL[det]}, {KNOW_LABEL[know]} | {len(v['per_seed'])} | - | {cells} |")
+            out.append("")
+    return out
+
+
 # ----------------------------------------------------------------------------- main
 
 
@@ -285,7 +302,6 @@ def study(cfg: StudyConfig) -> dict:
         "of the phrasings and conventions, not agreement with independent annotators. Exact = the whole sub-goal "
         "sequence; per-slot precision / recall over each instruction's multiset of slot values (%).", "",
         P.gold_markdown(gold_scores), ""]
-    results_rows = []
     for dname in cfg.datasets:
         dres = {}
         ds = D.build(dname, progress=True)
@@ -351,8 +367,6 @@ def study(cfg: StudyConfig) -> dict:
                     lines.append(metric_row(label, per_seed, len(per_seed)))
                     sres[f"{det}/{know}"] = {"per_seed": per_seed, "causes": dict(causes_all)}
                     attributions[(det, know)] = (causes_all, len(per_seed), keep)
-                    if split == "val_unseen":
-                        results_rows.append((dname, label, per_seed))
             lines += ["", f"Failures of `{dname}` {split} by cause (instructions; mean over seeds):", "",
                       "| navigator | failures | " + " | ".join(CAUSES) + " |", "|---|---:|" + "---:|" * len(CAUSES)]
             for (det, know), (cs, n_seeds, _) in attributions.items():
@@ -380,12 +394,7 @@ def study(cfg: StudyConfig) -> dict:
                     lines += [f"**{what}** -- \"{sd.texts[i]}\"", "", f"![{what}]({png.name})", ""]
         report["datasets"][dname] = dres
     lines += quality_lines(report)
-    lines += ["## Rows for docs/results.md (val_unseen)", "",
-              "| dataset | agent | seeds | SR (%) | SPL (%) | NE (m) | nDTW (%) |", "|---|---|---:|---:|---:|---:|---:|"]
-    for dname, label, per_seed in results_rows:
-        c = {k: stats([d[k] for d in per_seed]) for k in ("SR", "SPL", "NE", "nDTW")}
-        lines.append(f"| {dname} | {label} | {len(per_seed)} | {cell(*c['SR'], True)} | {cell(*c['SPL'], True)} | "
-                     f"{cell(*c['NE'], False)} | {cell(*c['nDTW'], True)} |")
+    lines += result_rows(report)
     lines += ["", f"Wall-clock of the whole study: {time.time() - t0:.0f} s.", ""]
     out_path.write_text("\n".join(lines))
     with open(out_path.with_suffix(".json"), "w") as f:
