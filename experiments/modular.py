@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 import time
 from collections import Counter
@@ -321,7 +320,7 @@ def study(cfg: StudyConfig) -> dict:
             maps["learned"] = []
             per_seed_scores = []
             for s in range(cfg.seeds):
-                p_s = jax.tree_util.tree_map(lambda x: x[s], params)
+                p_s = jax.tree_util.tree_map(lambda x, s=s: x[s], params)
                 tab = Det.learned_tables(p_s, ds.features, houses.vp_mask, lc)
                 maps["learned"].append(tab)
                 per_seed_scores.append(Det.detection_scores(tab, tables["ground_truth"], unseen_mask))

@@ -61,11 +61,6 @@ _SHAPES = np.array([house_lib.OBJECT_SHAPE[c] for c in C.OBJECT_CLASSES], np.flo
 RADIUS_JITTER = 0.15  # the generator's radius spread (+-15%)
 
 
-def key_of(obj_class, colour):
-    """Landmark key of (class, colour): ``class * NUM_COLOURS + colour`` (-1 where either is -1)."""
-    return jnp.where((obj_class >= 0) & (colour >= 0), obj_class * C.NUM_COLOURS + colour, -1)
-
-
 def key_mask(obj_class, colour):
     """[..., KEYS] bool: the keys a landmark slot (class or -1 = any, colour or -1 = any) matches; all False when
     both are absent (no landmark)."""

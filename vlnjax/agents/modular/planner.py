@@ -40,9 +40,9 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
+from vlnjax.agents.modular.detectors import key_mask
 from vlnjax.env import constants as C
 from vlnjax.env.language import parser as P
-from vlnjax.agents.modular.detectors import key_mask
 
 _A = P.ACTION_INDEX
 _D = P.DIRECTION_INDEX
@@ -105,10 +105,6 @@ def init_memory(num_viewpoints: int) -> Memory:
     return Memory(subgoal=jnp.zeros((), jnp.int32), visited=jnp.zeros((num_viewpoints,), bool),
                   direction=jnp.zeros((), jnp.int32), anchor_room=jnp.zeros((C.NUM_ROOM_TYPES,)),
                   last_node=jnp.full((), -1, jnp.int32))
-
-
-def _slot(slots, g):
-    return jax.tree_util.tree_map(lambda x: x[g], (slots.action, slots.direction, slots.colour, slots.obj, slots.room))
 
 
 def _node_probs(hm: HouseMap, slots, anchor_room):
