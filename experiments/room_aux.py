@@ -33,7 +33,6 @@ compilation dominates a smoke run and this cuts it ~3x. Exit status 2 on a bad c
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -43,7 +42,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from experiments.report import cell, cli_status, seed_numbers, stats
+from experiments.report import cell, seed_numbers, stats
+from vlnjax import cli, fileio
 from vlnjax.env.language import speaker
 from vlnjax.report import maps as maps_lib
 from vlnjax.report import plots
@@ -219,10 +219,10 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
                                          f"{os.cpu_count()} CPU cores)",
                 date=time.strftime("%Y-%m-%d %H:%M"), timing=timing, workdir=str(workdir), quick=quick, note=note,
                 xla_flags=os.environ.get("XLA_FLAGS", ""))
-    out.write_text(markdown(meta, numbers, curves_png, map_info, out))
-    Path(f"{stem}.json").write_text(json.dumps({"meta": meta, "numbers": numbers, "maps": map_info}, indent=1,
-                                               default=lambda x: float(x) if isinstance(x, (np.floating, float)) else
-                                               str(x)))
+    fileio.write_text(out, markdown(meta, numbers, curves_png, map_info, out), "report")
+    fileio.write_json(f"{stem}.json", {"meta": meta, "numbers": numbers, "maps": map_info}, "report JSON",
+                      newline=False, indent=1,
+                      default=lambda x: float(x) if isinstance(x, (np.floating, float)) else str(x))
     print(f"room_aux: wrote {out} ({timing['total_s']:.0f} s)")
     return {"meta": meta, "numbers": numbers, "maps": map_info, "out": out, "results": results, "runs": runs}
 
@@ -315,7 +315,7 @@ def draw_maps(data, results, numbers, stem: Path, k: int) -> list[dict]:
             (ref, "tab:green", "reference"), (bt, COLOURS["baseline"], LABELS["baseline"]),
             (rt, COLOURS[best], LABELS[best])], title=f"{s.instr_ids[i]} ({data.scans.scans[h]})")
         path = Path(f"{stem}_map{j + 1}.png")
-        fig.savefig(path, dpi=90)
+        fileio.save_figure(fig, path, "map", dpi=90)
         k_ = int(str(s.instr_ids[i]).rsplit("_", 1)[-1])
         texts = s.tasks.instructions[int(s.episode_index[i])]
         out.append(dict(png=str(path), instr_id=s.instr_ids[i], instruction=texts[min(k_, len(texts) - 1)],
@@ -434,22 +434,27 @@ def markdown(meta, numbers, curves_png, map_info, out: Path) -> str:
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.room_aux", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p = cli.ArgumentParser(prog="python -m experiments.room_aux", description=__doc__.split("\n\n")[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", default="smna", help="SMNA config (default smna; --quick uses its _tiny variant)")
-    p.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 per variant (default 5; --quick 2)")
-    p.add_argument("--iterations", type=int, default=None, help="training iterations (default: the config's)")
-    p.add_argument("--workdir", default=None, help="runs folder (default runs/room_aux)")
-    p.add_argument("--out", default=None, help="markdown report (default docs/results_room_aux.md; --quick: in the "
-                                               "workdir); PNGs and JSON beside it")
+    p.add_argument("--seeds", type=cli.positive_int, default=None,
+                   help="seeds 0..N-1 per variant (default 5; --quick 2)")
+    p.add_argument("--iterations", type=cli.positive_int, default=None,
+                   help="training iterations (default: the config's)")
+    p.add_argument("--workdir", default=None, type=cli.output_dir, help="runs folder (default runs/room_aux)")
+    p.add_argument("--out", default=None, type=cli.output_file,
+                   help="markdown report (default docs/results_room_aux.md; --quick: in the "
+                        "workdir); PNGs and JSON beside it")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides for every variant")
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
-    p.add_argument("--beam-width", type=int, default=None, help="beam search width (default 4; --quick 2)")
-    p.add_argument("--progress-weight", type=float, default=0.0, help="beam search: weight of the progress monitor")
-    p.add_argument("--length-penalty", type=float, default=0.0,
+    p.add_argument("--beam-width", type=cli.positive_int, default=None, help="beam search width (default 4; --quick 2)")
+    p.add_argument("--progress-weight", type=cli.nonneg_float, default=0.0,
+                   help="beam search: weight of the progress monitor")
+    p.add_argument("--length-penalty", type=cli.nonneg_float, default=0.0,
                    help="beam search: rank finished paths by logprob / n_actions ** this (0 = summed logprob)")
-    p.add_argument("--threshold", type=float, default=0.1, help="progress inference: step back on a larger drop")
-    p.add_argument("--maps", type=int, default=3, help="trajectory maps to draw (default 3)")
+    p.add_argument("--threshold", type=cli.nonneg_float, default=0.1,
+                   help="progress inference: step back on a larger drop")
+    p.add_argument("--maps", type=cli.nonneg_int, default=3, help="trajectory maps to draw (default 3)")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: _tiny config, 2 seeds, 4 iterations")
     p.add_argument("--note", default="", help="a paragraph for the top of the report (e.g. the scale of the run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -457,6 +462,10 @@ def parse_args(argv=None):
 
 
 def main(argv=None) -> int:
+    return cli.run_main(_main, argv)
+
+
+def _main(argv) -> int:
     args = parse_args(argv)
     if args.quick and "jax" not in sys.modules and "xla_backend_optimization_level" not in os.environ.get(
             "XLA_FLAGS", ""):
@@ -466,10 +475,10 @@ def main(argv=None) -> int:
     overrides = configs.cli_overrides(args.overrides, args.set)
     if args.quick and not any(o.startswith(("log_every=", "eval_every=")) for o in overrides):
         overrides += ["log_every=1", f"eval_every={max(iterations // 2, 1)}"]
-    return cli_status(lambda: run_study(
-        args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
-        progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold,
-        maps=args.maps, progress=not args.no_progress, note=args.note))
+    run_study(args.config, seeds, iterations, args.workdir, args.out, overrides, args.quick, beam_width=args.beam_width,
+              progress_weight=args.progress_weight, length_penalty=args.length_penalty, threshold=args.threshold,
+              maps=args.maps, progress=not args.no_progress, note=args.note)
+    return 0
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from vlnjax import fileio
 from vlnjax.train import logger as logger_lib
 
 LOSS_KEYS = ("loss", "action", "progress", "room", "rl_policy", "rl_value", "rl_entropy")  # the logged train keys
@@ -85,10 +86,7 @@ def curve_panels(runs: dict, panels, path, colours: dict | None = None, title: s
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return fileio.save_figure(fig, path, "plot", dpi=110)
 
 
 def training_curves(workdirs, out_png, labels=None, title: str = "training curves") -> Path:

@@ -46,11 +46,10 @@ import optax
 from tqdm.auto import tqdm
 
 from vlnjax.agents.policy import FlaxPolicy
-from vlnjax.env import api
+from vlnjax.env import api, r2r
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
 from vlnjax.env.perception.render import RenderConfig
-from vlnjax.env.language import tokenizer
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
@@ -80,6 +79,7 @@ class TrainState:
     key: jax.Array  # PRNGKey (uint32[2]) of the seed; every draw is fold_in(key, ...) of the iteration
     bad_step: jax.Array  # int32: first iteration with a non-finite loss/update, -1 if none
     bad_term: jax.Array  # int32 index into TERMS, -1 if none
+    rl_baseline: jax.Array  # [max_steps] float32: REINFORCE's moving-average baseline of the returns G_t
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -87,7 +87,8 @@ class TrainState:
 
 def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
     """What ``configs`` (a leaf module) cannot check without the code it configures: the synthetic dataset's and
-    the decoder's names. Returns ``cfg``; raises ConfigError naming the field and the value."""
+    the decoder's names, the real-R2R task files' splits. Returns ``cfg``; raises ConfigError naming the field and
+    the value."""
     if not cfg.real_r2r and cfg.dataset not in dataset_lib.CONFIGS:
         raise configs_lib.ConfigError(
             f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
@@ -96,6 +97,14 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
         raise configs_lib.ConfigError(
             f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
             f"{configs_lib._suggest(cfg.decode, decode_lib.DECODERS)}")
+    if cfg.real_r2r:  # the splits the run needs must be among the task files (before any file is read)
+        have = [r2r.split_name(f) for f in cfg.r2r_tasks]
+        for need in (cfg.train_split, *cfg.eval_splits):
+            if need not in have:
+                raise configs_lib.ConfigError(
+                    f"TrainConfig.r2r_tasks {list(cfg.r2r_tasks)} has no R2R_{need}.json (splits {have}); the run "
+                    f"trains on train_split={cfg.train_split!r} and evaluates on eval_splits={list(cfg.eval_splits)}: "
+                    f"add the file, or set train_split / eval_splits to splits it has")
     return cfg
 
 
@@ -180,7 +189,8 @@ def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
         obs, _ = env.reset(world, ep, key)
         params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
         return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
-                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32))
+                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
+                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32))
 
     return init
 
@@ -222,7 +232,7 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
-    def loss_fn(params, world, ep, tok, k_il, k_rl):
+    def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
         instruction = api.Instruction(tokens=tok)
         ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
         ex, lab = ro.extras, ro.labels
@@ -238,10 +248,15 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if cfg.rl:
             rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
                 env, world, policy, params, ep, instruction, k_rl, rl_cfg)
-            a2c = losses.a2c_loss(rr.extras["logits"], rr.action, rr.extras["value"], rr.reward, rr.live, cfg.gamma)
-            terms.update(a2c)
-            total = total + cfg.rl_weight * (a2c["rl_policy"] + cfg.value_coef * a2c["rl_value"]
-                                             - cfg.entropy_coef * a2c["rl_entropy"])
+            if cfg.rl_algo == "reinforce":
+                rl, aux["returns_mean"] = losses.reinforce_loss(rr.extras["logits"], rr.action, rr.reward, rr.live,
+                                                                cfg.gamma, baseline)
+                rl_total = rl["rl_policy"] - cfg.entropy_coef * rl["rl_entropy"]
+            else:
+                rl = losses.a2c_loss(rr.extras["logits"], rr.action, rr.extras["value"], rr.reward, rr.live, cfg.gamma)
+                rl_total = rl["rl_policy"] + cfg.value_coef * rl["rl_value"] - cfg.entropy_coef * rl["rl_entropy"]
+            terms.update(rl)
+            total = total + rl_on * cfg.rl_weight * rl_total  # rl_on: 0 during the imitation warm-up (rl_start)
             aux["rl_SR"] = rr.success(world.houses).mean()
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
@@ -258,7 +273,13 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
-        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl)
+        rl_on = (it >= cfg.rl_start).astype(jnp.float32)
+        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline)
+        baseline = state.rl_baseline
+        if "returns_mean" in aux:
+            d = cfg.baseline_decay
+            moved = d * baseline + (1.0 - d) * aux.pop("returns_mean")
+            baseline = jnp.where(rl_on > 0, moved, baseline)
         gnorm = optax.tree.norm(grads)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -269,11 +290,12 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         ok = jnp.all(flags) & (state.bad_step < 0)
         first = jnp.asarray([TERMS.index(t) for t in names], jnp.int32)[jnp.argmin(flags)]
         new_bad = (state.bad_step < 0) & ~jnp.all(flags)
-        good = state.replace(params=params, opt_state=opt_state, step=it + 1)
+        good = state.replace(params=params, opt_state=opt_state, step=it + 1, rl_baseline=baseline)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), good, state)
         new = new.replace(bad_step=jnp.where(new_bad, it, state.bad_step),
                           bad_term=jnp.where(new_bad, first, state.bad_term))
-        metrics = dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it)
+        metrics = dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it, rl_on=rl_on) if cfg.rl else \
+            dict(terms, **aux, loss=loss, grad_norm=gnorm, iteration=it)
         return new, metrics
 
     return update
@@ -328,7 +350,7 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     check_config(cfg)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
-                                 features=cfg.features)
+                                 features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
     ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
@@ -387,8 +409,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         if cfg_file.exists():
             configs_lib.check_resume(configs_lib.load_config_json(cfg_file), cfg, f"checkpoint in {workdir}")
         if (workdir / "vocab.json").exists():
-
-            saved_vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+            saved_vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=saved_vocab, progress=progress)
     if saved_vocab is not None and saved_vocab != data.vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the data's "
@@ -403,7 +424,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
-        state, meta = ck.restore("latest", state)
+        state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
         best_spl = meta.get("best_spl", -math.inf)
         best_spl = -math.inf if best_spl is None else best_spl
         start = int(np.asarray(state.step).reshape(-1)[0])
@@ -495,10 +516,9 @@ def load_run(path, data: data_lib.NavData | None = None):
     Returns ``(cfg, data, fns, agent_cfg, state, meta)``; the data are rebuilt from the saved config with the
     saved vocabulary (so token ids match the model).
     """
-
     workdir, kind, step = ckpt_lib.locate(path)
     cfg = configs_lib.load_config_json(workdir / "config.json")
-    vocab = tokenizer.Vocab.load(workdir / "vocab.json")
+    vocab = ckpt_lib.load_vocab(workdir)
     data = data or build_data(cfg, vocab=vocab)
     if data.vocab != vocab:
         raise configs_lib.ConfigError(f"{workdir / 'vocab.json'}: the checkpoint's vocabulary differs from the "
