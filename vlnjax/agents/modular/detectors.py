@@ -46,10 +46,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from tqdm import tqdm
 
 from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import house as house_lib
+from vlnjax.env.world.dataset import default_cache_dir
 from vlnjax.env.world.types import Houses
 
 KEYS = C.NUM_OBJECT_CLASSES * C.NUM_COLOURS
@@ -334,8 +336,6 @@ def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk
     dev = jax.tree_util.tree_map(jnp.asarray, houses)
     starts = range(0, len(hv), chunk)
     if progress:
-        from tqdm import tqdm
-
         starts = tqdm(starts, desc="render + detect", unit="chunk", leave=False)
     for st in starts:
         part = hv[st: st + chunk]
@@ -369,8 +369,6 @@ def build_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), cache_d
                  name: str = "houses", progress: bool = True) -> dict:
     """``compute_tables`` with an on-disk cache keyed by the houses' content and the config: {"ground_truth",
     "classical": DetectionMaps, "labels_near_view": [H, V, 36, KEYS] uint8 (ground-truth nearness per view)}."""
-    from vlnjax.env.world.dataset import default_cache_dir
-
     path = (cache_dir or default_cache_dir()) / f"detections-{name}-{_cache_key(houses, cfg)}.npz"
     if path.exists():
         try:
@@ -520,8 +518,6 @@ def train_learned(features, tables: dict, houses: Houses, train_mask, cfg: Learn
     losses = []
     it = range(0, cfg.steps, chunk)
     if progress:
-        from tqdm import tqdm
-
         it = tqdm(it, desc="learned detector", unit=f"x{chunk} steps", leave=False)
     for _ in it:
         idx = hv[rng.integers(0, len(hv), size=(chunk, len(cfg.seeds), cfg.batch))]
