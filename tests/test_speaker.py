@@ -10,7 +10,7 @@ import pytest
 from conftest import make_graph_houses
 
 from vlnjax.env import constants as C
-from vlnjax.env.language import speaker
+from vlnjax.env.language import parser, speaker
 from vlnjax.env.world import dataset
 from vlnjax.env.world.types import Episodes
 
@@ -94,6 +94,14 @@ def test_three_distinct_instructions_within_length_bounds(spoken):
     assert 24.0 <= np.mean(words) <= 34.0, np.mean(words)
 
 
+def _landmarks(text):
+    return [(g.obj, g.colour) for g in parser.parse(text).subgoals if g.obj >= 0]
+
+
+def _rooms(text):
+    return [g.room for g in parser.parse(text).subgoals if g.room >= 0]
+
+
 def test_every_landmark_exists_near_the_path(spoken, tiny):
     houses = tiny.houses
     checked = 0
@@ -104,7 +112,9 @@ def test_every_landmark_exists_near_the_path(spoken, tiny):
             gap = _polyline_distance(houses.obj_pos[h][om], xy) - houses.obj_radius[h][om]
             cls, col = houses.obj_class[h][om], houses.obj_colour[h][om]
             for t, info in zip(row, inf):
-                for c, colour, _ in speaker.parse(t).objects:
+                # judged by the tier-1 parser (vlnjax.env.language.parser), an implementation independent of the
+                # speaker's templates
+                for c, colour in _landmarks(t):
                     ok = (cls == c) & ((col == colour) if colour >= 0 else True) & (gap <= 2.5)
                     assert ok.any(), f"{C.OBJECT_CLASSES[c]} ({colour}) not near the path: {t}"
                     checked += 1
@@ -123,7 +133,7 @@ def test_every_room_named_is_on_the_path(spoken, tiny):
             h, nodes, _ = _path_xy(houses, ep, i)
             types = {int(houses.room_type[h, r]) for r in _rooms_on_path(houses, h, nodes)}
             for t in row:
-                for r, _ in speaker.parse(t).rooms:
+                for r in _rooms(t):
                     assert r in types, f"{C.ROOM_TYPES[r]} is not on the path: {t}"
                     named += 1
     assert named > 100
@@ -139,6 +149,7 @@ def test_final_clause_goal_room_flag_matches_text(spoken, tiny):
             for k, (t, info) in enumerate(zip(row, inf)):
                 p = speaker.parse(t)
                 assert p.tokens[p.final_start] in speaker.STOP_WORDS
+                assert parser.parse(t).stop.action == "stop"  # the independent parser finds the stop clause too
                 assert ann["final_names_goal_room"][i, k] == info.final_names_goal_room, t
                 assert ann["names_room"][i, k] == info.names_room, t
                 assert ann["names_landmark"][i, k] == info.names_landmark, t
