@@ -22,7 +22,6 @@ or the planner (passed within 3 m of the goal but stopped elsewhere; other). The
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from collections import Counter
@@ -33,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.report import cell, stats
+from vlnjax import fileio
 from vlnjax.agents.modular import detectors as Det
 from vlnjax.agents.modular import planner as PL
 from vlnjax.agents.modular import policy as Pol
@@ -229,7 +229,7 @@ def draw_map(path, houses, h, sd: SplitData, i, traj, tlen, maps: Det.DetectionM
     agent = traj[i, : int(tlen[i])]
     fig = maps_lib.top_down_map(one, path=[(ref, "tab:green", "reference"), (agent, "tab:red", "navigator")],
                                 markers=markers, title=title)
-    fig.savefig(path, dpi=90)
+    fileio.save_figure(fig, path, dpi=90)
 
 
 SEQ2SEQ_SR, RANDOM_SR = 0.469, 0.098  # docs/results.md, small val_unseen (CPU scale)
@@ -395,9 +395,9 @@ def study(cfg: StudyConfig) -> dict:
     lines += quality_lines(report)
     lines += result_rows(report)
     lines += ["", f"Wall-clock of the whole study: {time.time() - t0:.0f} s.", ""]
-    out_path.write_text("\n".join(lines))
-    with open(out_path.with_suffix(".json"), "w") as f:
-        json.dump(report, f, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    fileio.write_text(out_path, "\n".join(lines), "results page")
+    fileio.write_json(out_path.with_suffix(".json"), report, "results JSON", indent=1,
+                      default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     print(f"wrote {out_path} ({time.time() - t0:.0f} s)")
     return report
 

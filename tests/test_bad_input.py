@@ -192,7 +192,6 @@ def test_every_writer_goes_through_fileio():
     direct = re.compile(r"(?<!fileio)\.write_text\(|(?<!fileio)\.write_bytes\(|\bopen\([^)]*[\"'][wx]b?[\"']|"
                         r"json\.dump\(|\.savefig\(|np\.save\(|np\.savez")
     allowed = {"vlnjax/fileio.py",  # the helper itself
-               "vlnjax/env/world/dataset.py",  # the dataset cache: np.savez to a temp file + os.replace
                "vlnjax/report/maps.py"}  # a usage example in its docstring
     bad = []
     for f in sorted(glob.glob(str(REPO / "vlnjax" / "**" / "*.py"), recursive=True)

@@ -22,6 +22,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
+import numpy as np
+
 
 class PathError(ValueError):
     """A path that cannot be used as asked; the message names it and says what to do."""
@@ -216,6 +218,13 @@ def write_json(path: str | os.PathLike, obj: Any, what: str = "JSON file", newli
     """``json.dumps(obj, **dumps_kw)`` written atomically (serialised first: a non-JSON value leaves no file)."""
     text = json.dumps(obj, **dumps_kw) + ("\n" if newline else "")
     return write_text(path, text, what)
+
+
+def save_npz(path: str | os.PathLike, arrays: dict[str, Any], what: str = "array file") -> Path:
+    """``np.savez(**arrays)`` written atomically: an interrupted write never leaves a half file."""
+    with atomic_open(path, "wb", what) as f:
+        np.savez(f, **arrays)
+    return Path(path)
 
 
 def save_figure(fig, path: str | os.PathLike, what: str = "figure", **savefig_kw) -> Path:

@@ -37,7 +37,6 @@ import functools
 import hashlib
 import json
 import math
-import os
 from pathlib import Path
 
 import flax.linen as nn
@@ -48,6 +47,7 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
+from vlnjax import fileio
 from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import house as house_lib
@@ -380,11 +380,9 @@ def build_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), cache_d
         except (OSError, KeyError, ValueError, EOFError) as e:
             print(f"vlnjax: ignoring unreadable detection cache {path}: {e}")
     tables = compute_tables(houses, cfg, progress=progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, labels_near_view=tables["labels_near_view"],
-             **{f"{d}.{f}": getattr(tables[d], f) for d in ("ground_truth", "classical") for f in ("near", "present", "room")})
-    os.replace(tmp, path)
+    fileio.save_npz(path, {"labels_near_view": tables["labels_near_view"],
+                           **{f"{d}.{f}": getattr(tables[d], f) for d in ("ground_truth", "classical")
+                              for f in ("near", "present", "room")}}, "detection cache")
     return tables
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from vlnjax import fileio
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.language import tokenizer as tok_lib
@@ -225,10 +226,7 @@ def _save(ds: Dataset, path: Path) -> None:
         arrays["vocab"] = np.array(json.dumps(ds.vocab.to_json()))
     if ds.features is not None:
         arrays["features"] = ds.features
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)  # atomic: an interrupted write never leaves a half cache
+    fileio.save_npz(path, arrays, "dataset cache")  # atomic: an interrupted write never leaves a half cache
 
 
 def _load(cfg: DatasetConfig, path: Path) -> Dataset:
