@@ -35,6 +35,31 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def entry_id(path, i: int, item: Any, fields: Sequence[str], id_field: str, seen: dict, id_ok, expected: str,
+             show=repr, dup_note: str = "") -> tuple[str, Any]:
+    """Check entry ``i`` of a JSON list file: an object holding ``fields``, whose ``id_field`` passes ``id_ok`` and
+    is not a duplicate (``seen``: id -> first entry index, updated). Returns (``where``, the id): ``where`` names
+    the file, the entry and its id for the caller's further messages (``show`` formats the id there)."""
+    where = f"{path}: entry {i}"
+    if not isinstance(item, dict):
+        raise R2RFormatError(f"{where}: expected an object, got {_short(item)}")
+    for field in fields:
+        if field not in item:
+            raise R2RFormatError(f"{where}: missing field {field!r}")
+    key = item[id_field]
+    if not id_ok(key):
+        raise R2RFormatError(f"{where}: field {id_field!r}: expected {expected}, got {_short(key)}")
+    where = f"{path}: entry {i} ({id_field} {show(key)})"
+    if key in seen:
+        raise R2RFormatError(f"{where}: field {id_field!r}: duplicate of entry {seen[key]}{dup_note}")
+    seen[key] = i
+    return where, key
+
+
+def nonempty_str(x: Any) -> bool:
+    return isinstance(x, str) and bool(x)
+
+
 def _load_json(path: str | os.PathLike, what: str) -> Any:
     """Parse a JSON input file; every failure is an ``R2RFormatError`` naming the file (see ``fileio.read_json``:
     missing, a folder, a FIFO or other non-regular file, not UTF-8, malformed, nested too deeply)."""

@@ -18,6 +18,8 @@ from vlnjax.env.r2r.common import (
     _listing,
     _load_json,
     _short,
+    entry_id,
+    nonempty_str,
 )
 from vlnjax.env.world import graph
 from vlnjax.env.world.types import Houses, to_numpy
@@ -153,19 +155,8 @@ def read_connectivity_file(path: str | os.PathLike, scan: str | None = None, *,
     unob = np.zeros((n, n), bool)
     seen: dict[str, int] = {}
     for i, item in enumerate(data):
-        where = f"{path}: entry {i}"
-        if not isinstance(item, dict):
-            raise R2RFormatError(f"{where}: expected an object, got {_short(item)}")
-        for field in ("image_id", "pose", "included", "unobstructed"):
-            if field not in item:
-                raise R2RFormatError(f"{where}: missing field {field!r}")
-        vid = item["image_id"]
-        if not isinstance(vid, str) or not vid:
-            raise R2RFormatError(f"{where}: field 'image_id': expected a non-empty string, got {_short(vid)}")
-        where = f"{path}: entry {i} (image_id {vid!r})"
-        if vid in seen:
-            raise R2RFormatError(f"{where}: field 'image_id': duplicate of entry {seen[vid]}")
-        seen[vid] = i
+        where, vid = entry_id(path, i, item, ("image_id", "pose", "included", "unobstructed"), "image_id", seen,
+                              nonempty_str, "a non-empty string")
         pose = item["pose"]
         if not isinstance(pose, list) or len(pose) != 16:
             got = f"{len(pose)} values" if isinstance(pose, list) else _short(pose)

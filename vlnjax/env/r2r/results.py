@@ -16,6 +16,8 @@ from vlnjax.env.r2r.common import (
     _is_number,
     _load_json,
     _short,
+    entry_id,
+    nonempty_str,
 )
 from vlnjax.env.r2r.connectivity import R2RScans
 from vlnjax.env.r2r.tasks import R2RTasks
@@ -57,19 +59,8 @@ def read_results(path: str | os.PathLike) -> dict[str, Trajectory]:
     out: dict[str, Trajectory] = {}
     first: dict[str, int] = {}
     for i, item in enumerate(data):
-        where = f"{path}: entry {i}"
-        if not isinstance(item, dict):
-            raise R2RFormatError(f"{where}: expected an object, got {_short(item)}")
-        for field in ("instr_id", "trajectory"):
-            if field not in item:
-                raise R2RFormatError(f"{where}: missing field {field!r}")
-        iid = item["instr_id"]
-        if not isinstance(iid, str) or not iid:
-            raise R2RFormatError(f"{where}: field 'instr_id': expected a non-empty string, got {_short(iid)}")
-        where = f"{path}: entry {i} (instr_id {iid!r})"
-        if iid in out:
-            raise R2RFormatError(f"{where}: field 'instr_id': duplicate of entry {first[iid]}")
-        first[iid] = i
+        where, iid = entry_id(path, i, item, ("instr_id", "trajectory"), "instr_id", first, nonempty_str,
+                              "a non-empty string")
         out[iid] = _parse_trajectory(item["trajectory"], where)
     return out
 

@@ -18,6 +18,8 @@ from vlnjax.env.r2r.common import (
     _listing,
     _load_json,
     _short,
+    entry_id,
+    nonempty_str,
     split_name,
 )
 from vlnjax.env.r2r.connectivity import R2RScans, connectivity_files, load_connectivity
@@ -72,6 +74,10 @@ class _TaskRecord:
     instructions: list[str]
 
 
+def _path_id_ok(pid) -> bool:
+    return not isinstance(pid, bool) and (isinstance(pid, int) or nonempty_str(pid))
+
+
 def _parse_tasks(path: str | os.PathLike) -> list[_TaskRecord]:
     """Structure-only validation of an R2R task file (no graph needed)."""
     path = Path(path)
@@ -83,19 +89,9 @@ def _parse_tasks(path: str | os.PathLike) -> list[_TaskRecord]:
     out: list[_TaskRecord] = []
     seen: dict[Any, int] = {}
     for i, item in enumerate(data):
-        where = f"{path}: entry {i}"
-        if not isinstance(item, dict):
-            raise R2RFormatError(f"{where}: expected an object, got {_short(item)}")
-        for field in ("scan", "path_id", "path", "heading", "instructions"):
-            if field not in item:
-                raise R2RFormatError(f"{where}: missing field {field!r}")
-        pid = item["path_id"]
-        if isinstance(pid, bool) or not isinstance(pid, (int, str)) or (isinstance(pid, str) and not pid):
-            raise R2RFormatError(f"{where}: field 'path_id': expected an integer or a non-empty string, got {_short(pid)}")
-        where = f"{path}: entry {i} (path_id {pid})"
-        if pid in seen:
-            raise R2RFormatError(f"{where}: field 'path_id': duplicate of entry {seen[pid]} (instr_ids would collide)")
-        seen[pid] = i
+        where, pid = entry_id(path, i, item, ("scan", "path_id", "path", "heading", "instructions"), "path_id", seen,
+                              _path_id_ok, "an integer or a non-empty string", show=str,
+                              dup_note=" (instr_ids would collide)")
         scan = item["scan"]
         if not isinstance(scan, str) or not scan:
             raise R2RFormatError(f"{where}: field 'scan': expected a non-empty string, got {_short(scan)}")
