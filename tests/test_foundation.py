@@ -1,30 +1,10 @@
 """Houses, geodesics, datasets: determinism, R2R-like statistics, shortest paths vs a NumPy Dijkstra."""
 
-import heapq
-
 import numpy as np
 import pytest
 
+from tests.reference.graph_ref import dijkstra, padded_neighbours
 from vlnjax.env.world import dataset, graph, house
-
-
-def dijkstra(nbr, mask, elen, src):
-    v = nbr.shape[0]
-    dist = np.full(v, np.inf)
-    dist[src] = 0.0
-    heap = [(0.0, src)]
-    while heap:
-        d, u = heapq.heappop(heap)
-        if d > dist[u]:
-            continue
-        for k in range(nbr.shape[1]):
-            if mask[u, k]:
-                w = nbr[u, k]
-                nd = d + float(elen[u, k])
-                if nd < dist[w]:
-                    dist[w] = nd
-                    heapq.heappush(heap, (nd, w))
-    return dist
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +17,7 @@ def test_geodesics_equal_dijkstra_on_every_pair(tiny):
     for h in range(hs.num_houses):
         nv = int(hs.vp_mask[h].sum())
         for s in range(nv):
-            ref = dijkstra(hs.nbr[h], hs.nbr_mask[h], hs.edge_len[h], s)
+            ref = dijkstra(padded_neighbours(hs.nbr[h], hs.nbr_mask[h], hs.edge_len[h]), s)
             np.testing.assert_allclose(hs.dist[h, s, :nv], ref[:nv], rtol=1e-5, atol=1e-4)
         assert np.isinf(hs.dist[h, :nv, nv:]).all()  # padded viewpoints unreachable
 

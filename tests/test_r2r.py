@@ -7,7 +7,6 @@ shortest-path references as R2R task files, features TSV and leaderboard results
 from __future__ import annotations
 
 import base64
-import heapq
 import json
 import math
 import shutil
@@ -19,6 +18,7 @@ import pytest
 from conftest import make_graph_houses
 
 from experiments import r2r_check, r2r_eval
+from tests.reference.graph_ref import dijkstra, edge_neighbours
 from vlnjax.env import metrics, r2r
 from vlnjax.env.r2r import R2RFormatError
 from vlnjax.env.world import graph
@@ -61,28 +61,6 @@ def random_geometric_graph(rng, n, radius=3.5, extent=9.0):
         adj[inside[a], outside[b]] = adj[outside[b], inside[a]] = True
     i, j = np.nonzero(np.triu(adj, 1))
     return pos, np.stack([i, j], 1)
-
-
-def dijkstra(pos, edges, src):
-    """Plain-Python reference geodesics (float64)."""
-    n = len(pos)
-    nb = [[] for _ in range(n)]
-    for a, b in edges:
-        w = float(np.linalg.norm(pos[a].astype(np.float64) - pos[b].astype(np.float64)))
-        nb[a].append((b, w))
-        nb[b].append((a, w))
-    dist = [math.inf] * n
-    dist[src] = 0.0
-    heap = [(0.0, src)]
-    while heap:
-        d, a = heapq.heappop(heap)
-        if d > dist[a]:
-            continue
-        for b, w in nb[a]:
-            if d + w < dist[b]:
-                dist[b] = d + w
-                heapq.heappush(heap, (d + w, b))
-    return np.array(dist)
 
 
 def make_episodes(houses, rng, per_house=4, first_id=100):
@@ -165,7 +143,7 @@ def test_connectivity_round_trip(data):
         n = len(pos)
         assert meta.num_edges[k] == len(edges)
         np.testing.assert_array_equal(h.vp_pos[k, :n], pos)  # bit-exact through JSON
-        ref = np.stack([dijkstra(pos, edges, s) for s in range(n)])
+        ref = np.stack([dijkstra(edge_neighbours(pos, edges), s) for s in range(n)])
         np.testing.assert_allclose(h.dist[k, :n, :n], ref, rtol=1e-5, atol=1e-4)
         assert np.isinf(h.dist[k, :n, n:]).all()
         # identical to the geodesics of the exported house
@@ -210,7 +188,7 @@ def test_connectivity_excluded_and_asymmetric(data, tmp_path):
     np.testing.assert_allclose(g.lengths[sorted(got).index((a, b))], np.linalg.norm(pos[a].astype(float) - pos[b]), rtol=1e-6)
     h, meta = r2r.load_connectivity(conn, ["scanC"], allow_asymmetric=True)
     assert meta.asymmetric == [1]
-    ref = np.stack([dijkstra(pos, np.array(sorted(want)), s) for s in range(len(pos))])
+    ref = np.stack([dijkstra(edge_neighbours(pos, np.array(sorted(want))), s) for s in range(len(pos))])
     np.testing.assert_allclose(h.dist[0, : len(pos), : len(pos)], ref, rtol=1e-5, atol=1e-4)
     with pytest.raises(R2RFormatError, match=r"'ghost'.*included=false"):
         meta.node_of("scanC", "ghost")
