@@ -168,17 +168,24 @@ def sample_episodes(houses: Houses, house_ids: np.ndarray, n: int, rng: np.rando
 # ----------------------------------------------------------------------------- build / cache
 
 
+HOUSE_SPLIT_CODE = {"train": 0, "val_unseen": 1, "test": 2}  # second element of a house's generator seed
+
+
+def house_seeds(cfg: DatasetConfig) -> list[tuple[str, tuple[int, int, int]]]:
+    """(owning split, generator seed) of every house of ``cfg``, in stacking order: seed ``(cfg.seed, code, i)``
+    with ``code = HOUSE_SPLIT_CODE[split]`` (the pretraining split checks its seeds against these)."""
+    counts = {"train": cfg.train_houses, "val_unseen": cfg.unseen_houses, "test": cfg.test_houses}
+    return [(s, (cfg.seed, HOUSE_SPLIT_CODE[s], i)) for s, c in counts.items() for i in range(c)]
+
+
 def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
-    split_houses = {"train": cfg.train_houses, "val_unseen": cfg.unseen_houses, "test": cfg.test_houses}
     raws, owner = [], []
-    items = [(s, i) for s, c in split_houses.items() for i in range(c)]
-    it = items
+    it = house_seeds(cfg)
     if progress:
 
-        it = tqdm(items, desc=f"houses ({cfg.name})", unit="house", leave=False)
-    split_code = {"train": 0, "val_unseen": 1, "test": 2}
-    for s, i in it:
-        raws.append(house_lib.generate_house((cfg.seed, split_code[s], i), cfg.house))
+        it = tqdm(it, desc=f"houses ({cfg.name})", unit="house", leave=False)
+    for s, seed in it:
+        raws.append(house_lib.generate_house(seed, cfg.house))
         owner.append(s)
     houses = house_lib.pad_houses(raws)
     owner = np.array(owner)

@@ -1,0 +1,480 @@
+"""Contrastive pretraining of the tier-3 dual encoder, its zero-shot evaluation, checkpoints and embedding tables.
+
+Data (``render_pairs``): views of the pretraining houses (``env.world.pretraining``, disjoint from every VLN
+split) rendered at ``resolution`` px from viewpoints at the 36 panorama directions (``views_per_viewpoint`` of them
+drawn per viewpoint), with ``CaptionConfig.variants`` captions each (``env.language.captions``), their canonical
+caption and a content id (equal ids = equal facts).
+
+Training (``train``): S seeds at once, ``vmap``ped; each step draws a batch of (view, one of its captions) pairs
+on the device, the symmetric InfoNCE loss with same-content pairs as positives, AdamW with warm-up + cosine decay;
+``log_every`` steps per jitted ``lax.scan`` call under a tqdm bar. The whole state (params, optimizer, keys, with
+the seed axis) is checkpointed through ``train.checkpoint.Checkpoints`` (Orbax); the model and run config and the
+caption vocabulary go beside it as JSON.
+
+Evaluation (``evaluate``): on held-out pretraining houses, text->view and view->text top-1 / top-5 retrieval (a hit
+is a retrieved item with the query's content), zero-shot room and object classification from prompts, each with
+its chance level.
+
+Use (``ClipEncoder``, ``load_encoder``): ``view_table`` embeds every view of a VLN World's houses into
+``[H, V, 36, D]`` (unit norm; padded viewpoints zero), ``embed_text`` / ``embed_tokens`` embed strings / caption
+token arrays, ``translate`` maps a dataset vocabulary's token ids to the encoder's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any, Sequence
+
+import flax.struct as struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from tqdm import tqdm
+
+from vlnjax import fileio
+from vlnjax.env import constants as C
+from vlnjax.env.language import captions as cap_lib
+from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import features as feat_lib
+from vlnjax.env.perception import render as R
+from vlnjax.env.world import pretraining as pre_lib
+from vlnjax.env.world.types import Houses
+from vlnjax.models import clip as clip_lib
+from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train import configs as configs_lib
+
+RUN_FILE = "clip_run.json"
+VOCAB_FILE = "vocab.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class ClipRunConfig:
+    """Everything a pretraining run depends on (``key=value`` overridable; see ``apply_overrides``)."""
+
+    name: str = "clip"
+    seeds: int = 3  # encoders trained at once (vmapped); seed s uses PRNGKey(seed + s)
+    seed: int = 0
+    house_seed: int = 0  # PretrainConfig.seed
+    train_houses: int = 24
+    heldout_houses: int = 6
+    resolution: int = 32
+    views_per_viewpoint: int = 12
+    steps: int = 2000
+    batch: int = 128
+    lr: float = 1e-3
+    warmup: int = 100
+    weight_decay: float = 1e-4
+    log_every: int = 50
+    checkpoint_every: int = 500
+    eval_views: int = 1000
+    # model (ClipConfig fields)
+    embed_dim: int = 128
+    cnn_channels: tuple[int, ...] = (32, 64, 96)
+    image_hidden: int = 256
+    text_dim: int = 128
+    text_layers: int = 2
+    text_heads: int = 4
+
+    def __post_init__(self):
+        for k in ("seeds", "train_houses", "heldout_houses", "resolution", "views_per_viewpoint", "steps", "batch",
+                  "log_every", "checkpoint_every", "eval_views"):
+            if getattr(self, k) < 1:
+                raise configs_lib.ConfigError(f"ClipRunConfig.{k} must be >= 1, got {getattr(self, k)}")
+        if self.views_per_viewpoint > C.NUM_VIEWS:
+            raise configs_lib.ConfigError(f"ClipRunConfig.views_per_viewpoint must be <= {C.NUM_VIEWS}, got "
+                                          f"{self.views_per_viewpoint}")
+        if not self.lr > 0 or self.warmup < 0 or self.weight_decay < 0:
+            raise configs_lib.ConfigError(f"ClipRunConfig: lr > 0, warmup >= 0, weight_decay >= 0 (got {self.lr}, "
+                                          f"{self.warmup}, {self.weight_decay})")
+
+    def model(self, vocab_size: int, max_len: int) -> clip_lib.ClipConfig:
+        return clip_lib.ClipConfig(vocab_size=vocab_size, max_len=max_len, embed_dim=self.embed_dim,
+                                   cnn_channels=tuple(self.cnn_channels),
+                                   cnn_strides=(2,) * len(self.cnn_channels), image_hidden=self.image_hidden,
+                                   text_dim=self.text_dim, text_layers=self.text_layers, text_heads=self.text_heads)
+
+    @property
+    def pretrain(self) -> pre_lib.PretrainConfig:
+        return pre_lib.PretrainConfig(seed=self.house_seed, train_houses=self.train_houses,
+                                      heldout_houses=self.heldout_houses)
+
+    @property
+    def render(self) -> R.RenderConfig:
+        return R.RenderConfig(height=self.resolution, width=self.resolution)
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "clip run config") -> "ClipRunConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = sorted(set(d) - names)
+        if bad:
+            raise configs_lib.ConfigError(f"{source}: unknown fields {bad}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+TINY = dict(seeds=2, train_houses=2, heldout_houses=1, resolution=16, views_per_viewpoint=4, steps=40, batch=32,
+            log_every=10, checkpoint_every=40, eval_views=64, embed_dim=32, cnn_channels=(8, 16), image_hidden=32,
+            text_dim=32, text_layers=1, text_heads=2, warmup=5, lr=3e-3)
+
+
+def apply_overrides(cfg: ClipRunConfig, overrides: Sequence[str]) -> ClipRunConfig:
+    """``key=value`` strings -> a new config (``tiny=1`` first applies the tiny test scale). Errors name the key."""
+    hints = typing.get_type_hints(ClipRunConfig)
+    kw = {}
+    for ov in overrides:
+        if "=" not in ov:
+            raise configs_lib.ConfigError(f"override {ov!r}: expected key=value (e.g. steps=500)")
+        k, v = (s.strip() for s in ov.split("=", 1))
+        if k == "tiny":
+            if configs_lib.parse_value(v, bool, f"override {ov}"):
+                cfg = dataclasses.replace(cfg, **TINY)
+            continue
+        if k not in hints:
+            raise configs_lib.ConfigError(f"override {ov!r}: ClipRunConfig has no field {k!r} (fields: "
+                                          f"{', '.join(sorted(hints))}, tiny)")
+        kw[k] = configs_lib.parse_value(v, hints[k], f"override {ov}")
+    return dataclasses.replace(cfg, **kw)
+
+
+# ----------------------------------------------------------------------------- data
+
+
+@struct.dataclass
+class Pairs:
+    """Rendered views and their captions. N views, K caption variants, L tokens."""
+
+    pixels: jax.Array  # [N, h, w, 4] float16 RGB-D
+    tokens: jax.Array  # [N, K, L] int32 caption variants (caption vocabulary)
+    canonical: jax.Array  # [N, L] int32 the canonical caption
+    content: jax.Array  # [N] int32 content id (equal facts <=> equal id)
+    house: jax.Array  # [N] int32
+    node: jax.Array  # [N] int32
+    view: jax.Array  # [N] int32
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def _render_chunk(scene, vp_pos, house, node, view, cfg):
+    poses = feat_lib.view_pose(types.SimpleNamespace(vp_pos=vp_pos), house, node, view)  # the one field it reads
+    return R.render_batch(scene, house, poses, cfg)
+
+
+def render_views(houses: Houses, house, node, view, cfg: R.RenderConfig, chunk: int = 1024,
+                 progress: bool = False) -> R.View:
+    """Views (house, node, view index) ``[N]`` -> View with NumPy leaves ``[N, h, w]`` (one compile: the last
+    chunk is padded)."""
+    scene = R.scene_of(houses)
+    vp = jnp.asarray(houses.vp_pos)
+    n = len(house)
+    m = min(chunk, n)
+    starts = range(0, n, m)
+    out = []
+    for st in tqdm(starts, desc="render views", unit="chunk", leave=False, disable=not progress):
+        sl = np.arange(st, st + m).clip(max=n - 1)
+        v = _render_chunk(scene, vp, jnp.asarray(house[sl]), jnp.asarray(node[sl]), jnp.asarray(view[sl]), cfg)
+        out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: min(m, n - st)], v))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
+
+
+def sample_views(houses: Houses, ids, per_viewpoint: int, seed: int):
+    """(house, node, view) of ``per_viewpoint`` distinct random panorama views at every real viewpoint of houses
+    ``ids``. Deterministic for ``seed``."""
+    rng = np.random.default_rng(np.random.SeedSequence((seed, 0xC11B)))
+    vp_mask = np.asarray(houses.vp_mask)
+    rows = []
+    for h in ids:
+        for v in np.nonzero(vp_mask[h])[0]:
+            for k in np.sort(rng.choice(C.NUM_VIEWS, per_viewpoint, replace=False)):
+                rows.append((h, v, k))
+    a = np.array(rows, np.int32).reshape(-1, 3)
+    return a[:, 0], a[:, 1], a[:, 2]
+
+
+def render_pairs(houses: Houses, ids, run: ClipRunConfig, vocab: tok_lib.Vocab, seed: int,
+                 cap_cfg: cap_lib.CaptionConfig = cap_lib.CaptionConfig(), progress: bool = False):
+    """(Pairs with NumPy leaves, facts list) for houses ``ids``; captions deterministic for ``seed``."""
+    house, node, view = sample_views(houses, ids, run.views_per_viewpoint, seed)
+    v = render_views(houses, house, node, view, run.render, progress=progress)
+    facts = cap_lib.view_facts(v, np.asarray(houses.obj_class)[house], np.asarray(houses.obj_colour)[house], cap_cfg)
+    texts = cap_lib.captions(facts, seed, cap_cfg)
+    toks, _ = vocab.encode([t for row in texts for t in row], name="captions")
+    canon, _ = vocab.encode([cap_lib.canonical_caption(f, cap_cfg) for f in facts], name="canonical captions")
+    ids_of: dict = {}
+    content = np.array([ids_of.setdefault(f.key(), len(ids_of)) for f in facts], np.int32)
+    pix = np.concatenate([v.rgb, v.depth[..., None]], -1).astype(np.float16)
+    pairs = Pairs(pixels=pix, tokens=toks.reshape(len(facts), cap_cfg.variants, -1), canonical=canon,
+                  content=content, house=house, node=node, view=view)
+    return pairs, facts
+
+
+# ----------------------------------------------------------------------------- training
+
+
+@struct.dataclass
+class TrainState:
+    params: Any
+    opt_state: Any
+    key: jax.Array
+    step: jax.Array
+
+
+def make_optimizer(run: ClipRunConfig) -> optax.GradientTransformation:
+    sched = optax.warmup_cosine_decay_schedule(0.0, run.lr, max(run.warmup, 1), max(run.steps, run.warmup + 1),
+                                               end_value=run.lr * 0.05)
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(sched, weight_decay=run.weight_decay))
+
+
+def make_fns(mcfg: clip_lib.ClipConfig, run: ClipRunConfig, example: Pairs):
+    """(init(key) -> TrainState, chunk(states [S], pairs) -> (states, losses [S, log_every])), jitted, vmapped."""
+    model = clip_lib.DualEncoder(mcfg)
+    tx = make_optimizer(run)
+
+    def init(key):
+        k_init, k_run = jax.random.split(key)
+        params = model.init(k_init, jnp.asarray(example.pixels[:2]), jnp.asarray(example.tokens[:2, 0]))["params"]
+        return TrainState(params, tx.init(params), k_run, jnp.zeros((), jnp.int32))
+
+    def loss_fn(params, pixels, tokens, same):
+        zi, zt, scale = model.apply({"params": params}, pixels, tokens)
+        return clip_lib.info_nce(zi, zt, scale, same)
+
+    def step(state: TrainState, pairs: Pairs):
+        key, kb, kv = jax.random.split(state.key, 3)
+        n, k = pairs.tokens.shape[:2]
+        idx = jax.random.randint(kb, (run.batch,), 0, n)
+        var = jax.random.randint(kv, (run.batch,), 0, k)
+        c = pairs.content[idx]
+        loss, grads = jax.value_and_grad(loss_fn)(state.params, pairs.pixels[idx], pairs.tokens[idx, var],
+                                                  c[:, None] == c[None, :])
+        updates, opt_state = tx.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        return TrainState(params, opt_state, key, state.step + 1), loss
+
+    def chunk_one(state, pairs):
+        return jax.lax.scan(lambda s, _: step(s, pairs), state, None, length=run.log_every)
+
+    chunk = jax.jit(jax.vmap(chunk_one, in_axes=(0, None)))
+    return jax.jit(jax.vmap(init)), chunk
+
+
+def seed_keys(run: ClipRunConfig) -> jax.Array:
+    return jnp.stack([jax.random.PRNGKey(run.seed + s) for s in range(run.seeds)])
+
+
+def train(run: ClipRunConfig, pairs: Pairs, workdir=None, progress: bool = True, vocab=None, log=print):
+    """Train ``run.seeds`` encoders on ``pairs``. Returns (ClipConfig, TrainState stacked over seeds, loss curve
+    [S, steps] NumPy). With ``workdir``: checkpoints every ``checkpoint_every`` steps and at the end, and writes the
+    run config and vocabulary beside them."""
+    n_vocab = len(vocab) if vocab is not None else int(np.max(pairs.tokens)) + 1
+    mcfg = run.model(n_vocab, int(pairs.tokens.shape[-1]))
+    init, chunk = make_fns(mcfg, run, pairs)
+    dev = jax.tree_util.tree_map(jnp.asarray, pairs)
+    state = init(seed_keys(run))
+    ck = None
+    if workdir is not None:
+        workdir = fileio.make_dirs(workdir, "clip run folder")
+        fileio.write_json(Path(workdir) / RUN_FILE, {"run": run.to_dict(), "model": mcfg.to_dict()},
+                          "clip run config", indent=1)
+        if vocab is not None:
+            vocab.save(Path(workdir) / VOCAB_FILE)
+        ck = ckpt_lib.Checkpoints(workdir)
+    losses = []
+    n_chunks = math.ceil(run.steps / run.log_every)
+    bar = tqdm(range(n_chunks), desc=f"pretrain {run.name} ({run.seeds} seeds)", unit="chunk", disable=not progress)
+    for c in bar:
+        state, loss = chunk(state, dev)
+        loss = np.asarray(loss)
+        if not np.all(np.isfinite(loss)):
+            raise FloatingPointError(f"pretrain_clip: non-finite InfoNCE loss at chunk {c} (steps "
+                                     f"{c * run.log_every}..{(c + 1) * run.log_every})")
+        losses.append(loss)
+        bar.set_postfix(loss=f"{loss[:, -1].mean():.3f}")
+        done = (c + 1) * run.log_every
+        if ck is not None and (done % run.checkpoint_every < run.log_every or c == n_chunks - 1):
+            ck.save("latest", state, {"iteration": done, "loss": float(loss[:, -1].mean())})
+    if ck is not None:
+        ck.close()
+    return mcfg, state, np.concatenate(losses, 1)
+
+
+def seed_params(state: TrainState, s: int):
+    return jax.tree_util.tree_map(lambda x: x[s], state.params)
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+def _apply(mcfg):
+    model = clip_lib.DualEncoder(mcfg)
+    img = jax.jit(lambda p, x: model.apply({"params": p}, x, method="encode_image"))
+    txt = jax.jit(lambda p, t: model.apply({"params": p}, t, method="encode_text"))
+    return img, txt
+
+
+def _chunked(fn, params, x, chunk: int = 512):
+    n = x.shape[0]
+    m = min(chunk, n)
+    out = []
+    for st in range(0, n, m):
+        sl = np.arange(st, st + m).clip(max=n - 1)
+        out.append(np.asarray(fn(params, jnp.asarray(x[sl])))[: min(m, n - st)])
+    return np.concatenate(out)
+
+
+def topk_hits(sim, match, ks=(1, 5)):
+    """sim [Q, N] scores, match [Q, N] bool (correct items): {k: mean over queries of 'a correct item is among the
+    top k'} and the same for uniform random ranking (chance: 1 - C(N - m, k) / C(N, k), m = correct items)."""
+    order = np.argsort(-sim, 1, kind="stable")
+    ranked = np.take_along_axis(match, order, 1)
+    n = sim.shape[1]
+    m = match.sum(1)
+    out, chance = {}, {}
+    for k in ks:
+        out[k] = float(ranked[:, :k].any(1).mean())
+        p_miss = np.ones(len(m))
+        for j in range(k):
+            p_miss *= np.clip((n - m - j) / (n - j), 0.0, 1.0)
+        chance[k] = float((1.0 - p_miss).mean())
+    return out, chance
+
+
+def evaluate(mcfg, params, pairs: Pairs, facts, vocab, limit: int | None = None, seed: int = 0) -> dict:
+    """Zero-shot metrics of one encoder on ``pairs`` (held-out houses): retrieval and classification, with
+    chance levels. ``limit``: evaluate on that many views drawn at random (deterministic for ``seed``)."""
+    n = len(facts)
+    sel = np.arange(n)
+    if limit is not None and limit < n:
+        sel = np.sort(np.random.default_rng(seed).choice(n, limit, replace=False))
+    img, txt = _apply(mcfg)
+    zi = _chunked(img, params, np.asarray(pairs.pixels)[sel])
+    zt = _chunked(txt, params, np.asarray(pairs.canonical)[sel])
+    content = np.asarray(pairs.content)[sel]
+    match = content[:, None] == content[None, :]
+    sim = zt @ zi.T  # [text, view]
+    t2v, t2v_c = topk_hits(sim, match)
+    v2t, v2t_c = topk_hits(sim.T, match.T)
+    out = {"views": int(len(sel)), "distinct_contents": int(len(np.unique(content))),
+           "text_to_view": {"top1": t2v[1], "top5": t2v[5], "chance_top1": t2v_c[1], "chance_top5": t2v_c[5]},
+           "view_to_text": {"top1": v2t[1], "top5": v2t[5], "chance_top1": v2t_c[1], "chance_top5": v2t_c[5]}}
+    prompts = cap_lib.all_prompts()
+    fs = [facts[i] for i in sel]
+    # rooms: views whose facts name a room
+    pt, _ = vocab.encode(prompts["room"], report=False)
+    pr = np.asarray(txt(params, jnp.asarray(pt)))
+    has = np.array([f.room >= 0 for f in fs])
+    truth = np.array([f.room for f in fs])[has]
+    pred = np.argmax(zi[has] @ pr.T, 1)
+    freq = np.bincount(truth, minlength=C.NUM_ROOM_TYPES) / max(len(truth), 1)
+    out["room"] = {"views": int(has.sum()), "accuracy": float((pred == truth).mean()) if has.any() else float("nan"),
+                   "chance_uniform": 1.0 / C.NUM_ROOM_TYPES, "chance_majority": float(freq.max())}
+    # objects: views showing at least one object; correct if the predicted class is visible
+    po, _ = vocab.encode(prompts["object"], report=False)
+    pe = np.asarray(txt(params, jnp.asarray(po)))
+    has = np.array([len(f.objects) > 0 for f in fs])
+    vis = [{o.cls for o in f.objects} for f, h in zip(fs, has) if h]
+    pred = np.argmax(zi[has] @ pe.T, 1)
+    counts = np.zeros(C.NUM_OBJECT_CLASSES)
+    for s_ in vis:
+        for c_ in s_:
+            counts[c_] += 1
+    best_const = counts.max() / max(len(vis), 1)  # always guessing the most often visible class
+    out["object"] = {"views": int(has.sum()),
+                     "accuracy": float(np.mean([p in s_ for p, s_ in zip(pred, vis)])) if vis else float("nan"),
+                     "chance_uniform": float(np.mean([len(s_) / C.NUM_OBJECT_CLASSES for s_ in vis])) if vis else 0.0,
+                     "chance_majority": float(best_const)}
+    return out
+
+
+# ----------------------------------------------------------------------------- the trained encoder in use
+
+
+@dataclasses.dataclass(frozen=True)
+class ClipEncoder:
+    """One trained encoder: config, parameters (one seed) and the caption vocabulary its text side reads."""
+
+    cfg: clip_lib.ClipConfig
+    params: Any
+    vocab: tok_lib.Vocab
+    render: R.RenderConfig
+
+    @property
+    def dim(self) -> int:
+        return self.cfg.embed_dim
+
+    def image_fn(self):
+        """Jittable ``f(params, pixels [..., h, w, 4]) -> [..., D]`` (unit norm)."""
+        model = clip_lib.DualEncoder(self.cfg)
+        return lambda p, x: model.apply({"params": p}, x, method="encode_image")
+
+    def text_fn(self):
+        """Jittable ``f(params, tokens [..., L]) -> [..., D]`` (caption-vocabulary tokens, 0 = padding)."""
+        model = clip_lib.DualEncoder(self.cfg)
+        return lambda p, t: model.apply({"params": p}, t, method="encode_text")
+
+    def tokens(self, texts: Sequence[str]) -> np.ndarray:
+        """Strings -> caption-vocabulary tokens ``[N, L]`` (unknown words -> <unk>, reported once)."""
+        return self.vocab.encode(list(texts), name="clip text", report=False)[0]
+
+    def embed_text(self, texts: Sequence[str]) -> jax.Array:
+        """Strings -> ``[N, D]`` unit-norm embeddings."""
+        return jax.jit(self.text_fn())(self.params, jnp.asarray(self.tokens(texts)))
+
+    def embed_tokens(self, tokens) -> jax.Array:
+        """Caption-vocabulary tokens ``[..., L]`` -> ``[..., D]``. Jittable (call it inside your jit)."""
+        return self.text_fn()(self.params, tokens)
+
+    def translate(self, src: tok_lib.Vocab) -> np.ndarray:
+        """``[len(src)]`` int32: the encoder's id of each word of vocabulary ``src`` (<unk> where it has none;
+        <pad>, <eos> kept). Gather a dataset's instruction tokens through it, then cut to ``cfg.max_len``."""
+        return np.array([self.vocab.index.get(w, tok_lib.UNK_ID) for w in src.words], np.int32)
+
+    def view_table(self, houses: Houses, pixels=None, chunk: int = 1024, progress: bool = False) -> np.ndarray:
+        """``[H, V, 36, D]`` float32 unit-norm embeddings of every panorama view of every viewpoint (padded
+        viewpoints zero). ``pixels``: a ``World.pixels`` table ``[H, V, 36, h, w, 4]`` to reuse (rendered at
+        ``self.render`` otherwise)."""
+        vm = np.asarray(houses.vp_mask)
+        hv = np.argwhere(vm)
+        hh = np.repeat(hv[:, 0], C.NUM_VIEWS).astype(np.int32)
+        nn = np.repeat(hv[:, 1], C.NUM_VIEWS).astype(np.int32)
+        kk = np.tile(np.arange(C.NUM_VIEWS, dtype=np.int32), len(hv))
+        img = jax.jit(self.image_fn())
+        scene, vp = R.scene_of(houses), jnp.asarray(houses.vp_pos)
+        out = np.zeros(vm.shape + (C.NUM_VIEWS, self.dim), np.float32)
+        n = len(hh)
+        m = min(chunk, max(n, 1))
+        for st in tqdm(range(0, n, m), desc="clip view table", unit="chunk", leave=False, disable=not progress):
+            sl = np.arange(st, st + m).clip(max=n - 1)
+            if pixels is not None:
+                pix = jnp.asarray(pixels)[hh[sl], nn[sl], kk[sl]]
+            else:
+                v = _render_chunk(scene, vp, jnp.asarray(hh[sl]), jnp.asarray(nn[sl]), jnp.asarray(kk[sl]), self.render)
+                pix = jnp.concatenate([v.rgb, v.depth[..., None]], -1)
+            z = np.asarray(img(self.params, pix))[: min(m, n - st)]
+            k = slice(st, st + len(z))
+            out[hh[k], nn[k], kk[k]] = z
+        return out
+
+
+def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
+    """The encoder of seed ``seed_index`` from a pretraining run folder (its newest verified checkpoint)."""
+    workdir = Path(workdir)
+    meta = fileio.read_json(workdir / RUN_FILE, "clip run config", error=ckpt_lib.CheckpointError)
+    run = ClipRunConfig.from_dict(meta["run"], str(workdir / RUN_FILE))
+    mcfg = clip_lib.ClipConfig.from_dict(meta["model"], str(workdir / RUN_FILE))
+    if not 0 <= seed_index < run.seeds:
+        raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
+    vocab = ckpt_lib.load_vocab(workdir)
+    example = Pairs(pixels=np.zeros((2, run.resolution, run.resolution, 4), np.float16),
+                    tokens=np.zeros((2, 1, mcfg.max_len), np.int32), canonical=None, content=None, house=None,
+                    node=None, view=None)
+    init, _ = make_fns(mcfg, run, example)
+    template = jax.eval_shape(init, seed_keys(run))
+    state, _ = ckpt_lib.Checkpoints(workdir).restore("latest", template)
+    return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render)
