@@ -95,6 +95,25 @@ def check_disjoint(cfg: PretrainConfig, vln_configs: Iterable[D.DatasetConfig] |
                                             f"house {h} ({ds.house_split[h]})")
 
 
+def check_disjoint_generated(pretrain_houses: Houses, vln_configs: Iterable[D.DatasetConfig],
+                             progress: bool = False) -> int:
+    """Content check without building datasets: generate the raw houses of ``vln_configs`` (floor plans only, no
+    episodes / features) and raise ``SplitOverlapError`` if any has a pretraining house's fingerprint. Returns the
+    number of VLN houses compared."""
+    mine = {f: i for i, f in enumerate(house_fingerprints(pretrain_houses))}
+    n = 0
+    for vc in vln_configs:
+        seeds = D.house_seeds(vc)
+        for split, s in tqdm(seeds, desc=f"check vs {vc.name}", unit="house", leave=False, disable=not progress):
+            raw = house_lib.generate_house(s, vc.house)
+            f = fingerprint(raw.room_box, raw.obj_pos, raw.vp_pos)
+            n += 1
+            if f in mine:
+                raise SplitOverlapError(f"pretraining house {mine[f]} has the floor plan of {vc.name!r} {split} "
+                                        f"house seed {s}")
+    return n
+
+
 @dataclasses.dataclass
 class PretrainHouses:
     config: PretrainConfig
