@@ -23,7 +23,6 @@ import jax
 import numpy as np
 
 from vlnjax import cli, fileio
-from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.env.world import pretraining as pre_lib
 from vlnjax.train import configs as configs_lib
@@ -86,7 +85,7 @@ def markdown(run, rows, info) -> str:
                      f"{pct(r['chance'])} | {maj} |")
     lines += ["", f"Final InfoNCE loss (mean over seeds, last {run.log_every} steps): {info['final_loss']:.3f} "
               f"(first {run.log_every} steps: {info['first_loss']:.3f}; log B = {np.log(run.batch):.3f} is the "
-              f"loss of an untrained encoder).", ""]
+              f"loss of uniform logits, an encoder that cannot tell a batch's pairs apart).", ""]
     return "\n".join(lines)
 
 
@@ -94,7 +93,7 @@ def run_study(run: PC.ClipRunConfig, workdir, out, progress: bool = True, conten
     t0 = time.time()
     ph = pre_lib.build(run.pretrain, progress=progress)
     n_checked = pre_lib.check_disjoint_generated(ph.houses, [D.get_config(n) for n in content_check], progress)
-    vocab = cap_lib.caption_vocab()
+    vocab = run.vocab()
     pairs, _ = PC.render_pairs(ph.houses, ph.ids("train"), run, vocab, seed=run.seed, progress=progress)
     ev, ev_facts = PC.render_pairs(ph.houses, ph.ids("heldout"), run, vocab, seed=run.seed + 1, progress=progress)
     mcfg = run.model(len(vocab), vocab.max_len)

@@ -61,29 +61,31 @@ class ClipRunConfig:
     seeds: int = 3  # encoders trained at once (vmapped); seed s uses PRNGKey(seed + s)
     seed: int = 0
     house_seed: int = 0  # PretrainConfig.seed
-    train_houses: int = 24
-    heldout_houses: int = 6
-    resolution: int = 32
-    views_per_viewpoint: int = 12
-    steps: int = 2000
-    batch: int = 128
+    train_houses: int = 16
+    heldout_houses: int = 4
+    resolution: int = 24
+    views_per_viewpoint: int = 8
+    steps: int = 1500
+    batch: int = 64
     lr: float = 1e-3
     warmup: int = 100
     weight_decay: float = 1e-4
     log_every: int = 50
     checkpoint_every: int = 500
     eval_views: int = 1000
+    max_objects: int = 2  # CaptionConfig.max_objects (captions stay within max_len tokens)
+    max_len: int = 24  # caption tokens incl. <eos>
     # model (ClipConfig fields)
-    embed_dim: int = 128
-    cnn_channels: tuple[int, ...] = (32, 64, 96)
-    image_hidden: int = 256
-    text_dim: int = 128
-    text_layers: int = 2
-    text_heads: int = 4
+    embed_dim: int = 64
+    cnn_channels: tuple[int, ...] = (16, 32, 64)
+    image_hidden: int = 128
+    text_dim: int = 64
+    text_layers: int = 1
+    text_heads: int = 2
 
     def __post_init__(self):
         for k in ("seeds", "train_houses", "heldout_houses", "resolution", "views_per_viewpoint", "steps", "batch",
-                  "log_every", "checkpoint_every", "eval_views"):
+                  "log_every", "checkpoint_every", "eval_views", "max_objects", "max_len"):
             if getattr(self, k) < 1:
                 raise configs_lib.ConfigError(f"ClipRunConfig.{k} must be >= 1, got {getattr(self, k)}")
         if self.views_per_viewpoint > C.NUM_VIEWS:
@@ -105,6 +107,13 @@ class ClipRunConfig:
                                       heldout_houses=self.heldout_houses)
 
     @property
+    def captions(self) -> cap_lib.CaptionConfig:
+        return cap_lib.CaptionConfig(max_objects=self.max_objects)
+
+    def vocab(self) -> tok_lib.Vocab:
+        return cap_lib.caption_vocab(self.max_len)
+
+    @property
     def render(self) -> R.RenderConfig:
         return R.RenderConfig(height=self.resolution, width=self.resolution)
 
@@ -122,7 +131,7 @@ class ClipRunConfig:
 
 TINY = dict(seeds=2, train_houses=2, heldout_houses=1, resolution=16, views_per_viewpoint=4, steps=40, batch=32,
             log_every=10, checkpoint_every=40, eval_views=64, embed_dim=32, cnn_channels=(8, 16), image_hidden=32,
-            text_dim=32, text_layers=1, text_heads=2, warmup=5, lr=3e-3)
+            text_dim=32, text_layers=1, text_heads=2, warmup=5, lr=3e-3, max_len=16, max_objects=1)
 
 
 def apply_overrides(cfg: ClipRunConfig, overrides: Sequence[str]) -> ClipRunConfig:
@@ -197,17 +206,18 @@ def sample_views(houses: Houses, ids, per_viewpoint: int, seed: int):
     return a[:, 0], a[:, 1], a[:, 2]
 
 
-def render_pairs(houses: Houses, ids, run: ClipRunConfig, vocab: tok_lib.Vocab, seed: int,
-                 cap_cfg: cap_lib.CaptionConfig = cap_lib.CaptionConfig(), progress: bool = False):
+def render_pairs(houses: Houses, ids, run: ClipRunConfig, vocab: tok_lib.Vocab, seed: int, progress: bool = False):
     """(Pairs with NumPy leaves, facts list) for houses ``ids``; captions deterministic for ``seed``."""
+    cap_cfg = run.captions
     house, node, view = sample_views(houses, ids, run.views_per_viewpoint, seed)
     v = render_views(houses, house, node, view, run.render, progress=progress)
     facts = cap_lib.view_facts(v, np.asarray(houses.obj_class)[house], np.asarray(houses.obj_colour)[house], cap_cfg)
     texts = cap_lib.captions(facts, seed, cap_cfg)
     toks, _ = vocab.encode([t for row in texts for t in row], name="captions")
-    canon, _ = vocab.encode([cap_lib.canonical_caption(f, cap_cfg) for f in facts], name="canonical captions")
-    ids_of: dict = {}
-    content = np.array([ids_of.setdefault(f.key(), len(ids_of)) for f in facts], np.int32)
+    canon_text = [cap_lib.canonical_caption(f, cap_cfg) for f in facts]
+    canon, _ = vocab.encode(canon_text, name="canonical captions")
+    ids_of: dict = {}  # content id: equal canonical captions <=> equal id (what retrieval counts as a hit)
+    content = np.array([ids_of.setdefault(t, len(ids_of)) for t in canon_text], np.int32)
     pix = np.concatenate([v.rgb, v.depth[..., None]], -1).astype(np.float16)
     pairs = Pairs(pixels=pix, tokens=toks.reshape(len(facts), cap_cfg.variants, -1), canonical=canon,
                   content=content, house=house, node=node, view=view)
@@ -232,13 +242,21 @@ def make_optimizer(run: ClipRunConfig) -> optax.GradientTransformation:
 
 
 def make_fns(mcfg: clip_lib.ClipConfig, run: ClipRunConfig, example: Pairs):
-    """(init(key) -> TrainState, chunk(states [S], pairs) -> (states, losses [S, log_every])), jitted, vmapped."""
+    """(init(keys [S]) -> TrainState [S], chunk(states [S], pairs) -> (states, losses [S, log_every])), jitted and
+    vmapped over seeds. Cached per (configs, image / token shapes): every caller gets the same jitted functions, so
+    they compile once per shape."""
+    return _make_fns(mcfg, run, tuple(example.pixels.shape[1:]), int(example.tokens.shape[-1]))
+
+
+@functools.lru_cache(maxsize=8)
+def _make_fns(mcfg: clip_lib.ClipConfig, run: ClipRunConfig, image_shape: tuple, max_len: int):
     model = clip_lib.DualEncoder(mcfg)
     tx = make_optimizer(run)
 
     def init(key):
         k_init, k_run = jax.random.split(key)
-        params = model.init(k_init, jnp.asarray(example.pixels[:2]), jnp.asarray(example.tokens[:2, 0]))["params"]
+        params = model.init(k_init, jnp.zeros((2,) + image_shape, jnp.float32), jnp.ones((2, max_len), jnp.int32))
+        params = params["params"]
         return TrainState(params, tx.init(params), k_run, jnp.zeros((), jnp.int32))
 
     def loss_fn(params, pixels, tokens, same):
@@ -439,42 +457,66 @@ class ClipEncoder:
         """``[H, V, 36, D]`` float32 unit-norm embeddings of every panorama view of every viewpoint (padded
         viewpoints zero). ``pixels``: a ``World.pixels`` table ``[H, V, 36, h, w, 4]`` to reuse (rendered at
         ``self.render`` otherwise)."""
-        vm = np.asarray(houses.vp_mask)
-        hv = np.argwhere(vm)
-        hh = np.repeat(hv[:, 0], C.NUM_VIEWS).astype(np.int32)
-        nn = np.repeat(hv[:, 1], C.NUM_VIEWS).astype(np.int32)
-        kk = np.tile(np.arange(C.NUM_VIEWS, dtype=np.int32), len(hv))
-        img = jax.jit(self.image_fn())
-        scene, vp = R.scene_of(houses), jnp.asarray(houses.vp_pos)
-        out = np.zeros(vm.shape + (C.NUM_VIEWS, self.dim), np.float32)
-        n = len(hh)
-        m = min(chunk, max(n, 1))
-        for st in tqdm(range(0, n, m), desc="clip view table", unit="chunk", leave=False, disable=not progress):
-            sl = np.arange(st, st + m).clip(max=n - 1)
-            if pixels is not None:
-                pix = jnp.asarray(pixels)[hh[sl], nn[sl], kk[sl]]
-            else:
-                v = _render_chunk(scene, vp, jnp.asarray(hh[sl]), jnp.asarray(nn[sl]), jnp.asarray(kk[sl]), self.render)
-                pix = jnp.concatenate([v.rgb, v.depth[..., None]], -1)
-            z = np.asarray(img(self.params, pix))[: min(m, n - st)]
-            k = slice(st, st + len(z))
-            out[hh[k], nn[k], kk[k]] = z
-        return out
+        return view_tables([self], houses, pixels, chunk, progress)[0]
 
 
-def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
-    """The encoder of seed ``seed_index`` from a pretraining run folder (its newest verified checkpoint)."""
+def view_tables(encoders: Sequence[ClipEncoder], houses: Houses, pixels=None, chunk: int = 1024,
+                progress: bool = False) -> np.ndarray:
+    """``[S, H, V, 36, D]``: ``ClipEncoder.view_table`` of several encoders (e.g. every seed of a run), rendering each
+    view once. The encoders must share one render config."""
+    if not encoders:
+        raise ValueError("view_tables: no encoders")
+    cfgs = {e.render for e in encoders}
+    if len(cfgs) != 1:
+        raise ValueError(f"view_tables: the encoders were trained at different render configs {sorted(map(str, cfgs))}")
+    render = encoders[0].render
+    vm = np.asarray(houses.vp_mask)
+    hv = np.argwhere(vm)
+    hh = np.repeat(hv[:, 0], C.NUM_VIEWS).astype(np.int32)
+    nn = np.repeat(hv[:, 1], C.NUM_VIEWS).astype(np.int32)
+    kk = np.tile(np.arange(C.NUM_VIEWS, dtype=np.int32), len(hv))
+    fns = [jax.jit(e.image_fn()) for e in encoders]
+    scene, vp = R.scene_of(houses), jnp.asarray(houses.vp_pos)
+    out = np.zeros((len(encoders),) + vm.shape + (C.NUM_VIEWS, encoders[0].dim), np.float32)
+    n = len(hh)
+    m = min(chunk, max(n, 1))
+    for st in tqdm(range(0, n, m), desc="clip view table", unit="chunk", leave=False, disable=not progress):
+        sl = np.arange(st, st + m).clip(max=n - 1)
+        if pixels is not None:
+            pix = jnp.asarray(pixels)[hh[sl], nn[sl], kk[sl]]
+        else:
+            v = _render_chunk(scene, vp, jnp.asarray(hh[sl]), jnp.asarray(nn[sl]), jnp.asarray(kk[sl]), render)
+            pix = jnp.concatenate([v.rgb, v.depth[..., None]], -1)
+        k = slice(st, min(st + m, n))
+        for i, (e, f) in enumerate(zip(encoders, fns)):
+            out[i, hh[k], nn[k], kk[k]] = np.asarray(f(e.params, pix))[: k.stop - k.start]
+    return out
+
+
+def _restore(workdir):
+    """(run config, model config, vocabulary, TrainState with the seed axis) of a run folder's newest checkpoint."""
     workdir = Path(workdir)
     meta = fileio.read_json(workdir / RUN_FILE, "clip run config", error=ckpt_lib.CheckpointError)
     run = ClipRunConfig.from_dict(meta["run"], str(workdir / RUN_FILE))
     mcfg = clip_lib.ClipConfig.from_dict(meta["model"], str(workdir / RUN_FILE))
-    if not 0 <= seed_index < run.seeds:
-        raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
     vocab = ckpt_lib.load_vocab(workdir)
     example = Pairs(pixels=np.zeros((2, run.resolution, run.resolution, 4), np.float16),
                     tokens=np.zeros((2, 1, mcfg.max_len), np.int32), canonical=None, content=None, house=None,
                     node=None, view=None)
     init, _ = make_fns(mcfg, run, example)
-    template = jax.eval_shape(init, seed_keys(run))
-    state, _ = ckpt_lib.Checkpoints(workdir).restore("latest", template)
+    state, _ = ckpt_lib.Checkpoints(workdir).restore("latest", jax.eval_shape(init, seed_keys(run)))
+    return run, mcfg, vocab, state
+
+
+def load_encoders(workdir) -> list[ClipEncoder]:
+    """Every seed's encoder of a pretraining run folder (its newest verified checkpoint), in seed order."""
+    run, mcfg, vocab, state = _restore(workdir)
+    return [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render) for s in range(run.seeds)]
+
+
+def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
+    """The encoder of seed ``seed_index`` from a pretraining run folder (its newest verified checkpoint)."""
+    run, mcfg, vocab, state = _restore(workdir)
+    if not 0 <= seed_index < run.seeds:
+        raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
     return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render)

@@ -31,7 +31,7 @@ POSITION_WORDS = {
     "right": ("on the right", "to the right", "at the right"),
 }
 _OUTDOORS = C.ROOM_INDEX["outdoors"]
-CAPTION_MAX_LEN = 32  # tokens incl. <eos> (the longest caption has ~25)
+CAPTION_MAX_LEN = 24  # tokens incl. <eos> (the longest caption naming 2 objects has 21)
 
 
 @dataclasses.dataclass(frozen=True)
