@@ -59,8 +59,9 @@ def markdown(run, rows, info) -> str:
         "# Tier 3: the contrastively pretrained view-text encoder (zero-shot, held-out pretraining houses)",
         "",
         f"Written by `python -m experiments.pretrain_clip` on {info['device']} ({info['date']}, "
-        f"{info['seconds']:.0f} s). {run.seeds} encoder seed(s) trained at once (vmapped), {run.steps} steps of "
-        f"batch {run.batch}; views rendered at {run.resolution}x{run.resolution} RGB-D.",
+        f"{info['seconds']:.0f} s). {run.seeds} encoder seed(s) trained at once (vmapped), {info['steps_trained']} "
+        f"steps of batch {run.batch} (of {run.steps} planned); views rendered at {run.resolution}x{run.resolution} "
+        f"RGB-D.",
         "",
         f"Pretraining houses: {run.train_houses} train + {run.heldout_houses} held-out, generated from seeds "
         f"`(PRETRAIN_TAG, {run.house_seed}, part, i)`; their generator states differ from every house of every named "
@@ -83,36 +84,52 @@ def markdown(run, rows, info) -> str:
         maj = pct(r["majority"]) if "majority" in r else "-"
         lines.append(f"| {r['metric']} | {pct(r['mean'])} ± {pct(r['std'])} | {pct(r['untrained'])} | "
                      f"{pct(r['chance'])} | {maj} |")
-    lines += ["", f"Final InfoNCE loss (mean over seeds, last {run.log_every} steps): {info['final_loss']:.3f} "
+    if "final_loss" in info:
+        lines += ["", f"Final InfoNCE loss (mean over seeds, last {run.log_every} steps): {info['final_loss']:.3f} "
               f"(first {run.log_every} steps: {info['first_loss']:.3f}; log B = {np.log(run.batch):.3f} is the "
-              f"loss of uniform logits, an encoder that cannot tell a batch's pairs apart).", ""]
+              f"loss of uniform logits, an encoder that cannot tell a batch's pairs apart)."]
+    lines.append("")
     return "\n".join(lines)
 
 
-def run_study(run: PC.ClipRunConfig, workdir, out, progress: bool = True, content_check=("small", "r2r")) -> dict:
+def run_study(run: PC.ClipRunConfig, workdir, out, progress: bool = True, content_check=("small", "r2r"),
+              eval_only: bool = False) -> dict:
+    """Train (or, ``eval_only``, restore the newest checkpoint of ``workdir``) and write the results page."""
     t0 = time.time()
+    trained = None
+    if eval_only:
+        run, mcfg, vocab, state, meta = PC.restore_run(workdir)
+        trained = int(meta["iteration"])
     ph = pre_lib.build(run.pretrain, progress=progress)
     n_checked = pre_lib.check_disjoint_generated(ph.houses, [D.get_config(n) for n in content_check], progress)
-    vocab = run.vocab()
-    pairs, _ = PC.render_pairs(ph.houses, ph.ids("train"), run, vocab, seed=run.seed, progress=progress)
+    if not eval_only:
+        vocab = run.vocab()
+        pairs, _ = PC.render_pairs(ph.houses, ph.ids("train"), run, vocab, seed=run.seed, progress=progress)
+        mcfg = run.model(len(vocab), vocab.max_len)
     ev, ev_facts = PC.render_pairs(ph.houses, ph.ids("heldout"), run, vocab, seed=run.seed + 1, progress=progress)
-    mcfg = run.model(len(vocab), vocab.max_len)
-    init, _ = PC.make_fns(mcfg, run, pairs)
+    init, _ = PC.make_fns(mcfg, run, ev)
     state0 = init(PC.seed_keys(run))
     before = [PC.evaluate(mcfg, PC.seed_params(state0, s), ev, ev_facts, vocab, run.eval_views, seed=s)
               for s in range(run.seeds)]
-    mcfg, state, losses = PC.train(run, pairs, workdir=workdir, progress=progress, vocab=vocab)
+    losses = None
+    if not eval_only:
+        mcfg, state, losses = PC.train(run, pairs, workdir=workdir, progress=progress, vocab=vocab)
+        trained = run.steps
     per_seed = [PC.evaluate(mcfg, PC.seed_params(state, s), ev, ev_facts, vocab, run.eval_views, seed=s)
                 for s in range(run.seeds)]
     rows = summarise(per_seed, before)
+    n_train = len(PC.sample_views(ph.houses, ph.ids("train"), run.views_per_viewpoint, run.seed)[0])
     info = {"device": f"{jax.default_backend()} ({platform.machine()}, {jax.device_count()} device(s))",
             "date": time.strftime("%Y-%m-%d"), "seconds": time.time() - t0, "vln_houses_checked": n_checked,
-            "content_checked": list(content_check), "train_views": int(pairs.pixels.shape[0]),
-            "variants": int(pairs.tokens.shape[1]), "eval_views": per_seed[0]["views"],
-            "eval_contents": float(np.mean([r["distinct_contents"] for r in per_seed])),
-            "final_loss": float(losses[:, -run.log_every:].mean()), "first_loss": float(losses[:, :run.log_every].mean())}
-    report = {"config": run.to_dict(), "info": info, "summary": rows, "per_seed": per_seed, "untrained": before,
-              "loss_curve_mean": losses.mean(0)[:: max(1, run.log_every // 5)].tolist()}
+            "content_checked": list(content_check), "train_views": n_train, "variants": run.captions.variants,
+            "eval_views": per_seed[0]["views"], "steps_trained": trained,
+            "eval_contents": float(np.mean([r["distinct_contents"] for r in per_seed]))}
+    if losses is not None:
+        info["final_loss"] = float(losses[:, -run.log_every:].mean())
+        info["first_loss"] = float(losses[:, :run.log_every].mean())
+    report = {"config": run.to_dict(), "info": info, "summary": rows, "per_seed": per_seed, "untrained": before}
+    if losses is not None:
+        report["loss_curve_mean"] = losses.mean(0)[:: max(1, run.log_every // 5)].tolist()
     out = Path(out)
     fileio.write_text(out, markdown(run, rows, info), "clip results page")
     fileio.write_json(out.with_suffix(".json"), report, "clip results", indent=1)
@@ -126,10 +143,12 @@ def _main(argv) -> int:
     p.add_argument("--workdir", default="runs/clip", type=cli.output_dir, help="run folder (default runs/clip)")
     p.add_argument("--out", default="docs/results_clip.md", type=cli.output_file, help="results page")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--eval-only", action="store_true",
+                   help="evaluate the newest checkpoint of --workdir (its own config; overrides ignored)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="ClipRunConfig overrides (tiny=1: smoke scale)")
     args = p.parse_args(argv)
     run = PC.apply_overrides(PC.ClipRunConfig(), configs_lib.cli_overrides(args.overrides))
-    run_study(run, args.workdir, args.out, progress=not args.no_progress)
+    run_study(run, args.workdir, args.out, progress=not args.no_progress, eval_only=args.eval_only)
     return 0
 
 

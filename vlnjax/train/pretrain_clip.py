@@ -493,8 +493,9 @@ def view_tables(encoders: Sequence[ClipEncoder], houses: Houses, pixels=None, ch
     return out
 
 
-def _restore(workdir):
-    """(run config, model config, vocabulary, TrainState with the seed axis) of a run folder's newest checkpoint."""
+def restore_run(workdir):
+    """(run config, model config, vocabulary, TrainState with the seed axis, checkpoint meta) of a run folder's
+    newest verified checkpoint."""
     workdir = Path(workdir)
     meta = fileio.read_json(workdir / RUN_FILE, "clip run config", error=ckpt_lib.CheckpointError)
     run = ClipRunConfig.from_dict(meta["run"], str(workdir / RUN_FILE))
@@ -504,19 +505,19 @@ def _restore(workdir):
                     tokens=np.zeros((2, 1, mcfg.max_len), np.int32), canonical=None, content=None, house=None,
                     node=None, view=None)
     init, _ = make_fns(mcfg, run, example)
-    state, _ = ckpt_lib.Checkpoints(workdir).restore("latest", jax.eval_shape(init, seed_keys(run)))
-    return run, mcfg, vocab, state
+    state, meta = ckpt_lib.Checkpoints(workdir).restore("latest", jax.eval_shape(init, seed_keys(run)))
+    return run, mcfg, vocab, state, meta
 
 
 def load_encoders(workdir) -> list[ClipEncoder]:
     """Every seed's encoder of a pretraining run folder (its newest verified checkpoint), in seed order."""
-    run, mcfg, vocab, state = _restore(workdir)
+    run, mcfg, vocab, state, _ = restore_run(workdir)
     return [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render) for s in range(run.seeds)]
 
 
 def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
     """The encoder of seed ``seed_index`` from a pretraining run folder (its newest verified checkpoint)."""
-    run, mcfg, vocab, state = _restore(workdir)
+    run, mcfg, vocab, state, _ = restore_run(workdir)
     if not 0 <= seed_index < run.seeds:
         raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
     return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render)
