@@ -70,8 +70,8 @@ def markdown(run, rows, info) -> str:
         f"{info['variants']} captions; evaluation: {info['eval_views']} views of the held-out houses "
         f"({info['eval_contents']} distinct contents on average), canonical captions.",
         "",
-        "A retrieval hit is a retrieved item with the query's content (same room and the same objects with colour "
-        "and position: views with equal facts have equal canonical captions); chance is the same hit rate under a "
+        "A retrieval hit is a retrieved item with the query's content: the same canonical caption (the dominant "
+        f"room and the {run.max_objects} largest visible objects with colour and position); chance is the same hit rate under a "
         "uniformly random ranking. Room classification: argmax over the 11 prompts \"the <room>\" on views whose "
         "walls / floor show a room; object classification: argmax over the 21 prompts \"a <object>\" on views "
         "showing an object, correct if that class is visible. \"untrained\": the same encoders at initialisation "

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from experiments import pretrain_clip as exp
 from vlnjax.env import constants as C
 from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.language import speaker as S
@@ -250,3 +251,12 @@ def test_view_table_matches_the_environment_pixels_and_text_embedding(trained, p
     m = enc.translate(trained.vocab)
     assert m[trained.vocab.index["hallway"]] == enc.vocab.index["hallway"] and m[0] == 0
 
+
+
+def test_cli_rejects_bad_overrides_naming_the_key(capsys):
+    assert exp.main(["stepz=5", "--workdir", "/tmp/never_clip", "--no-progress"]) == 2
+    assert "stepz" in capsys.readouterr().err
+    assert exp.main(["steps=0"]) == 2
+    assert "steps must be >= 1" in capsys.readouterr().err
+    run = PC.apply_overrides(PC.ClipRunConfig(), ["tiny=1", "steps=7", "cnn_channels=4,8"])
+    assert run.steps == 7 and run.cnn_channels == (4, 8) and run.resolution == PC.TINY["resolution"]
