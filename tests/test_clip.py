@@ -246,6 +246,11 @@ def test_view_table_matches_the_environment_pixels_and_text_embedding(trained, p
     pix = feat_lib.pixels(hs, jnp.zeros(3, jnp.int32), jnp.array([0, 1, 1]), jnp.array([0, 13, 35]), enc.render)
     direct = np.asarray(enc.image_fn()(enc.params, pix))
     np.testing.assert_allclose(table[0, [0, 1, 1], [0, 13, 35]], direct, atol=1e-5)
+    cached = PC.cached_view_tables(trained.workdir, hs, "one-house", progress=False)  # both seeds, stored
+    chex.assert_shape(cached, (run.seeds,) + table.shape)
+    np.testing.assert_allclose(cached[1], table, atol=2e-3)  # float16 storage
+    assert len(list((trained.workdir / "tables").glob("one-house-*.npz"))) == 1
+    np.testing.assert_array_equal(PC.cached_view_tables(trained.workdir, hs, "one-house"), cached)  # read back
     z = np.asarray(enc.embed_text(["a red chair on the left in the kitchen", "the hallway"]))
     chex.assert_shape(z, (2, run.embed_dim))
     m = enc.translate(trained.vocab)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import math
 import types
 import typing
@@ -521,3 +522,20 @@ def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
     if not 0 <= seed_index < run.seeds:
         raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
     return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render)
+
+
+def cached_view_tables(workdir, houses: Houses, tag: str, progress: bool = True) -> np.ndarray:
+    """``view_tables(load_encoders(workdir), houses)`` stored under ``workdir/tables/<tag>-<hash>-step<it>.npz``
+    (float16; the hash covers the houses' viewpoints and floor plans, the step the checkpoint), so a run's tables
+    for a dataset are rendered and embedded once. Returns float32 ``[S, H, V, 36, D]``."""
+    run, mcfg, vocab, state, meta = restore_run(workdir)
+    fp = pre_lib.house_fingerprints(houses)
+    key = hashlib.sha256(("|".join(fp) + str(np.asarray(houses.vp_mask).shape)).encode()).hexdigest()[:12]
+    path = Path(workdir) / "tables" / f"{tag}-{key}-step{int(meta['iteration'])}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            return z["tables"].astype(np.float32)
+    encs = [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render) for s in range(run.seeds)]
+    tables = view_tables(encs, houses, progress=progress).astype(np.float16)
+    fileio.save_npz(path, {"tables": tables}, "clip view tables")
+    return tables.astype(np.float32)  # the stored values: a cache hit returns the same array
