@@ -31,8 +31,10 @@ from vlnjax.train import pretrain_clip as PC
 METRICS = (("text_to_view", "top1", "text -> view top-1"), ("text_to_view", "top5", "text -> view top-5"),
            ("view_to_text", "top1", "view -> text top-1"), ("view_to_text", "top5", "view -> text top-5"),
            ("room", "accuracy", "zero-shot room classification"),
-           ("object", "accuracy", "zero-shot object classification (a visible class)"))
-CHANCE = {"top1": "chance_top1", "top5": "chance_top5", "accuracy": "chance_uniform"}
+           ("object", "accuracy", "zero-shot object classification (a visible class)"),
+           ("object", "accuracy_ensemble", "zero-shot object classification, prompts averaged over the 8 colours"))
+CHANCE = {"top1": "chance_top1", "top5": "chance_top5", "accuracy": "chance_uniform",
+          "accuracy_ensemble": "chance_uniform"}
 
 
 def _stat(xs):
@@ -84,10 +86,18 @@ def markdown(run, rows, info) -> str:
         maj = pct(r["majority"]) if "majority" in r else "-"
         lines.append(f"| {r['metric']} | {pct(r['mean'])} ± {pct(r['std'])} | {pct(r['untrained'])} | "
                      f"{pct(r['chance'])} | {maj} |")
+    beats = [r["metric"] for r in rows if r["mean"] - 2 * r["std"] > max(r["chance"], r.get("majority", 0.0))]
+    fails = [r["metric"] for r in rows if r["metric"] not in beats]
+    lines += ["", "Reading (computed): above both chance and the most-frequent-class baseline by more than two "
+              f"standard deviations over seeds: {', '.join(beats) or 'none'}."
+              + (f" Not clearly above them: {', '.join(fails)}." if fails else "")]
     if "final_loss" in info:
         lines += ["", f"Final InfoNCE loss (mean over seeds, last {run.log_every} steps): {info['final_loss']:.3f} "
               f"(first {run.log_every} steps: {info['first_loss']:.3f}; log B = {np.log(run.batch):.3f} is the "
               f"loss of uniform logits, an encoder that cannot tell a batch's pairs apart)."]
+        if "loss_from" in info:
+            lines[-1] += (f" Loss and training time ({info['train_seconds']:.0f} s in all) from the training run's "
+                          f"report; this page's metrics re-evaluated from its checkpoint (--eval-only).")
     lines.append("")
     return "\n".join(lines)
 
@@ -128,9 +138,16 @@ def run_study(run: PC.ClipRunConfig, workdir, out, progress: bool = True, conten
         info["final_loss"] = float(losses[:, -run.log_every:].mean())
         info["first_loss"] = float(losses[:, :run.log_every].mean())
     report = {"config": run.to_dict(), "info": info, "summary": rows, "per_seed": per_seed, "untrained": before}
+    out = Path(out)
     if losses is not None:
         report["loss_curve_mean"] = losses.mean(0)[:: max(1, run.log_every // 5)].tolist()
-    out = Path(out)
+    elif out.with_suffix(".json").exists():  # eval-only: keep the training numbers of this run's earlier report
+        old = fileio.read_json(out.with_suffix(".json"), "earlier clip results")
+        if old.get("config") == run.to_dict() and "final_loss" in old.get("info", {}):
+            info["final_loss"], info["first_loss"] = old["info"]["final_loss"], old["info"]["first_loss"]
+            info["train_seconds"] = old["info"].get("train_seconds", old["info"]["seconds"])
+            info["loss_from"] = "the training run's report"
+            report["loss_curve_mean"] = old.get("loss_curve_mean")
     fileio.write_text(out, markdown(run, rows, info), "clip results page")
     fileio.write_json(out.with_suffix(".json"), report, "clip results", indent=1)
     print(f"wrote {out} and {out.with_suffix('.json')} ({info['seconds']:.0f} s); encoders in {workdir}")

@@ -404,8 +404,16 @@ def evaluate(mcfg, params, pairs: Pairs, facts, vocab, limit: int | None = None,
         for c_ in s_:
             counts[c_] += 1
     best_const = counts.max() / max(len(vis), 1)  # always guessing the most often visible class
+    # prompt ensemble (CLIP's recipe): a class's prompt embedding is the normalised mean over "a <colour> <class>"
+    ens_text = [cap_lib.phrase(obj=o, colour=c) for o in range(C.NUM_OBJECT_CLASSES) for c in range(C.NUM_COLOURS)]
+    pt_e, _ = vocab.encode(ens_text, report=False)
+    pe_e = np.asarray(txt(params, jnp.asarray(pt_e))).reshape(C.NUM_OBJECT_CLASSES, C.NUM_COLOURS, -1).mean(1)
+    pe_e = pe_e / np.linalg.norm(pe_e, axis=-1, keepdims=True)
+    pred_e = np.argmax(zi[has] @ pe_e.T, 1)
     out["object"] = {"views": int(has.sum()),
                      "accuracy": float(np.mean([p in s_ for p, s_ in zip(pred, vis)])) if vis else float("nan"),
+                     "accuracy_ensemble": float(np.mean([p in s_ for p, s_ in zip(pred_e, vis)])) if vis else
+                     float("nan"),
                      "chance_uniform": float(np.mean([len(s_) / C.NUM_OBJECT_CLASSES for s_ in vis])) if vis else 0.0,
                      "chance_majority": float(best_const)}
     return out
