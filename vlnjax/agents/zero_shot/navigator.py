@@ -53,6 +53,7 @@ class NavigatorConfig:
     advance_threshold: float = 0.5  # cosine similarity at which a located sub-goal counts as reached
     direction_bonus: float = 0.1  # score added to candidates in the cued half-plane
     travel_cost: float = 0.02  # score per metre of walking (known graph) to a frontier
+    future_weight: float = 0.0  # later sub-goals' similarity counts in a candidate's score, weighted w ** (g' - g)
     step_budget: int = 15  # STOP at this many actions (<= the environment's max_steps to matter)
     here_rows: tuple[int, ...] = (0, 1, 2)  # panorama rows (elevation -30, 0, +30 deg) read for "is it here"
 
@@ -63,9 +64,9 @@ class NavigatorConfig:
         if not self.here_rows or bad:
             raise ValueError(f"NavigatorConfig.here_rows must be a non-empty subset of 0..{C.NUM_ELEVATIONS - 1}, "
                              f"got {self.here_rows}")
-        if self.lookahead < 0 or self.travel_cost < 0:
-            raise ValueError(f"NavigatorConfig.lookahead / travel_cost must be >= 0, got {self.lookahead} / "
-                             f"{self.travel_cost}")
+        if self.lookahead < 0 or self.travel_cost < 0 or not 0 <= self.future_weight <= 1:
+            raise ValueError(f"NavigatorConfig: lookahead / travel_cost must be >= 0 and future_weight in [0, 1], got "
+                             f"{self.lookahead} / {self.travel_cost} / {self.future_weight}")
 
 
 @struct.dataclass
@@ -167,15 +168,22 @@ def advance(goals: Goals, mem: Memory, here, sims, cfg: NavigatorConfig) -> Memo
 
 def candidate_scores(scene: Scene, goals: Goals, mem: Memory, here, heading, cand_node, cand_mask, cand_view,
                      cfg: NavigatorConfig):
-    """[K] score of each candidate for the current sub-goal (module doc, step 3; masked slots NEG) and the relative
-    heading [K] of each (radians, > 0 is right)."""
-    gi = jnp.minimum(mem.subgoal, goals.located.shape[0] - 1)
-    q = goals.query[gi][None]  # [1, D]
-    toward = view_sims(scene.emb[here][cand_view][:, None], q)[:, 0, 0]  # [K] the view containing each candidate
+    """[K] score of each candidate (module doc, step 3; masked slots NEG). ``heading`` [K]: the relative heading of
+    each (radians, > 0 is right). With ``cfg.future_weight`` w > 0 the later located sub-goals count too, sub-goal
+    g + j weighted w ** j (max over them): a later landmark seen in a direction is on the way."""
+    g_max = goals.located.shape[0]
+    gi = jnp.minimum(mem.subgoal, g_max - 1)
+    j = jnp.arange(g_max)
+    weight = jnp.where(j == gi, 1.0, jnp.where((j > gi) & (j < goals.num) & goals.located,
+                                               cfg.future_weight ** jnp.maximum(j - gi, 0).astype(jnp.float32), 0.0))
+    if cfg.future_weight == 0:
+        weight = (j == gi).astype(jnp.float32)
+    toward = view_sims(scene.emb[here][cand_view][:, None], goals.query)[:, :, 0]  # [K, G] the candidate's view
     s = toward
     if cfg.lookahead > 0:
-        ahead = jnp.max(view_sims(scene.emb[cand_node], q)[:, 0], -1)  # [K] best view seen from the candidate
+        ahead = jnp.max(view_sims(scene.emb[cand_node], goals.query), -1)  # [K, G] best view seen from the candidate
         s = s + cfg.lookahead * ahead
+    s = jnp.max(jnp.where(weight[None] > 0, weight[None] * s, NEG), -1)
     cue = jnp.where(mem.direction > 0, mem.direction, goals.direction[gi])
     return jnp.where(cand_mask, s + cfg.direction_bonus * direction_match(cue, heading), NEG)
 

@@ -1,0 +1,424 @@
+"""The three-tier comparison (DESIGN 2): modular (tier 1), learned (tier 2) and zero-shot (tier 3) on the same episodes.
+
+    python -m experiments.tiers [dataset=small] [splits=val_seen,val_unseen] [clip=RUN_DIR] [clip_seeds=5] \\
+        [tier2_run=WORKDIR] [results_json=docs/results.json] [out=docs/results_tiers.md] [batch=512] \\
+        [stop_grid=...] [advance_grid=...] [clip_stop_grid=...] [clip_advance_grid=...]
+    python -m experiments.tiers quick=1     # tiny smoke run (tiny dataset, symbolic encoder, small grids)
+
+Every tier runs through the one evaluator (``vlnjax.train.evaluate``: greedy, per instruction, official metrics,
+``GraphNavEnv`` panoramic with 15 steps) on the same val_seen / val_unseen rows of ``dataset``:
+
+- tier 1: the modular navigator (``vlnjax.agents.modular``) with the ground-truth and classical detectors, knowledge
+  "map" (pre-explored) and "visited" (what it has seen), run here; the learned-detector rows (5 trained detector
+  seeds) are cited from ``docs/results_modular.json`` (same episodes, same evaluator) rather than retrained;
+- tier 2: the learned agents' rows are cited from ``results_json`` (``experiments.results``, same episodes and
+  evaluator, CPU scale, 5 seeds each); ``tier2_run`` (an ``experiments.train`` workdir) is also evaluated here, for
+  its trajectories (the maps) and its wall-clock;
+- tier 3: the zero-shot navigator (``vlnjax.agents.zero_shot``) with the parser as planner, (a) on the symbolic
+  upper-bound encoder (ground-truth detector tables instead of pixels) and (b) with ``clip`` given, on the CLIP-style
+  encoder of ``experiments.pretrain_clip`` (``clip_seeds`` pretraining seeds, one vmapped program). Its stop and
+  advance thresholds are tuned on **val_seen only** (grid, best SR; for the CLIP encoder on seed 0 and applied to
+  every seed), then val_seen and val_unseen are run with the chosen thresholds and with each ablation (no memory, no
+  lookahead, no goal verification).
+
+The report (``out`` and ``<out>.json``, a PNG map beside it) holds the metrics with spread over seeds, steps and
+wall-clock per episode, the ablations, the ordering of the tiers against the seed tutorial's expectation, and the
+top-down map of one val_unseen episode solved by every tier shown.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments import modular as Mod
+from experiments.report import cell, stats
+from vlnjax import cli, fileio
+from vlnjax.agents.modular import detectors as Det
+from vlnjax.agents.modular import planner as PL
+from vlnjax.agents.modular import policy as ModPol
+from vlnjax.agents.zero_shot import navigator as N
+from vlnjax.agents.zero_shot import planner as PLN
+from vlnjax.agents.zero_shot import policy as Z
+from vlnjax.env.world import dataset as D
+from vlnjax.report import maps as maps_lib
+from vlnjax.train import data as data_lib
+from vlnjax.train import evaluate as EV
+from vlnjax.train import train as train_lib
+
+COLS = Mod.COLS
+EXPECTED = {"modular": (0.20, 0.30), "learned": (0.50, 0.70), "zero-shot": (0.40, 0.60)}  # seed tutorial, R2R SR
+TIER2_ROWS = ("seq2seq", "follower", "smna", "smna_room_ht", "cma_panoramic")
+ABLATIONS = {"full": {}, "no memory": {"memory": False}, "no lookahead": {"lookahead": 0.0},
+             "no goal verification": {"verify": False}}
+
+
+@dataclasses.dataclass(frozen=True)
+class TiersConfig:
+    dataset: str = "small"
+    splits: tuple[str, ...] = ("val_seen", "val_unseen")
+    clip: str = ""  # an experiments.pretrain_clip run folder; empty: tier 3 on the symbolic encoder only
+    clip_seeds: int = 5
+    tier2_run: str = ""  # an experiments.train workdir evaluated here (maps, wall-clock)
+    results_json: str = "docs/results.json"
+    modular_json: str = "docs/results_modular.json"
+    out: str = "docs/results_tiers.md"
+    batch: int = 512
+    max_subgoals: int = 8
+    stop_grid: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7)
+    advance_grid: tuple[float, ...] = (0.4, 0.5, 0.6)
+    clip_stop_grid: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
+    clip_advance_grid: tuple[float, ...] = (0.2, 0.3, 0.4)
+    quick: bool = False
+
+    def __post_init__(self):
+        if self.dataset not in D.CONFIGS:
+            raise ValueError(f"tiers: dataset={self.dataset!r} not in {tuple(D.CONFIGS)}")
+        bad = [s for s in self.splits if s not in D.SPLITS]
+        if bad:
+            raise ValueError(f"tiers: splits={','.join(bad)} not in {D.SPLITS}")
+        if "val_seen" not in self.splits:
+            raise ValueError("tiers: splits must include val_seen (tier 3's thresholds are tuned on it)")
+        if self.clip_seeds < 1:
+            raise ValueError(f"tiers: clip_seeds must be >= 1, got {self.clip_seeds}")
+
+
+def parse_overrides(argv) -> TiersConfig:
+    fields = {f.name: f for f in dataclasses.fields(TiersConfig)}
+    kw = {}
+    for a in argv:
+        if "=" not in a:
+            raise ValueError(f"tiers: expected key=value, got {a!r} (keys: {', '.join(fields)})")
+        k, v = a.split("=", 1)
+        if k not in fields:
+            raise ValueError(f"tiers: unknown key {k!r} (keys: {', '.join(fields)})")
+        default = fields[k].default
+        try:
+            if isinstance(default, tuple):
+                kw[k] = tuple(type(default[0])(x) if default else x for x in v.split(",") if x)
+            elif isinstance(default, bool):
+                kw[k] = v.lower() in ("1", "true", "yes")
+            elif isinstance(default, int):
+                kw[k] = int(v)
+            else:
+                kw[k] = v
+        except ValueError:
+            raise ValueError(f"tiers: {k}={v!r} is not a valid {type(default).__name__}") from None
+    if kw.get("quick"):
+        kw = {"dataset": "tiny", "out": "runs/tiers_quick/results_tiers.md", "stop_grid": (0.5, 0.6),
+              "advance_grid": (0.5,), "results_json": "", "modular_json": "",
+              **{k: v for k, v in kw.items() if k != "quick"}, "quick": True}
+    return TiersConfig(**kw)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def row(label: str, per_seed: list[dict], extra: str = "") -> str:
+    cells = [cell(*stats([d.get(k) for d in per_seed]), rate) for k, _, rate in COLS]
+    return f"| {label} | {len(per_seed)} | " + " | ".join(cells) + f" | {extra} |"
+
+
+def head(extra: str = "wall-clock / episode") -> list[str]:
+    return ["| navigator | seeds | " + " | ".join(c[1] for c in COLS) + f" | {extra} |",
+            "|---|---:|" + "---:|" * (len(COLS) + 1)]
+
+
+def sr(per_seed) -> tuple[float, float]:
+    return stats([d["SR"] for d in per_seed])
+
+
+def timed_eval(eval_fn, params, world, nd, arrays, split, batch, seeds):
+    t = time.time()
+    res = EV.evaluate_split(eval_fn, params, world, nd, arrays, split, batch, seeds)
+    return res, (time.time() - t) / max(arrays.size, 1)
+
+
+def stack(trees):
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *trees)
+
+
+@dataclasses.dataclass
+class Encoder:
+    name: str
+    label: str
+    views: np.ndarray  # [S, H, V, 36, D]
+    encode: object  # list[SubGoal] -> [N, D] (one per seed: a list)
+    stop_grid: tuple
+    advance_grid: tuple
+
+
+def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
+    """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording)."""
+    if not cfg.clip:
+        return None
+    from vlnjax.env.language import captions as cap_lib  # noqa: PLC0415 (only with a clip run: branch clip)
+    from vlnjax.train import pretrain_clip as pc  # noqa: PLC0415
+
+    encs = [pc.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
+    views = np.stack([e.view_table(houses, progress=True) for e in encs]).astype(np.float16)
+
+    def phrase(sg):
+        if not Z.is_located(sg):
+            return None
+        room = sg.room if sg.action != "exit" else -1
+        return cap_lib.phrase(obj=sg.obj, colour=sg.colour, room=room)
+
+    return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
+                   [Z.text_encoder(lambda t, e=e: np.asarray(e.embed_text(t)), phrase) for e in encs],
+                   cfg.clip_stop_grid, cfg.clip_advance_grid)
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def study(cfg: TiersConfig) -> dict:
+    t0 = time.time()
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ds = D.build(cfg.dataset, progress=True)
+    houses = ds.houses
+    nd = data_lib.from_synthetic(ds, features="none")
+    world = ModPol.world_of(houses)
+    tables = Det.build_tables(houses, name=cfg.dataset, progress=True)
+    report = {"config": dataclasses.asdict(cfg), "tier1": {}, "tier2": {}, "tier3": {}, "tuning": {}}
+    sds = {s: Mod.split_data(nd, s, cfg.max_subgoals) for s in cfg.splits}
+    planner = PLN.ParserPlanner()
+    plans = {s: PLN.plan_all(planner, sds[s].texts) for s in cfg.splits}
+    keep = {}  # (tier label, split) -> (traj [M, T + 1], traj_len [M], SR [M]) of seed 0
+
+    # tier 1 (run here: ground truth and classical detectors)
+    for det in ("ground_truth", "classical"):
+        for know in ("map", "visited"):
+            pcfg = PL.PlannerConfig(knowledge=know)
+            params = stack([ModPol.make_params(houses, tables[det])])
+            fn = EV.make_eval_fn(ModPol.ModularPolicy(pcfg), ModPol.ENV, "greedy", learned=True)
+            for s in cfg.splits:
+                res, wall = timed_eval(fn, params, world, nd, sds[s].arrays, s, cfg.batch, (0,))
+                key = f"modular, {Mod.DET_LABEL[det]}, {Mod.KNOW_LABEL[know]}"
+                report["tier1"].setdefault(key, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall}
+                keep[(key, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
+                print(f"tier 1 {key} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
+    if cfg.modular_json and Path(cfg.modular_json).exists():
+        mj = fileio.read_json(cfg.modular_json, "modular results")["datasets"].get(cfg.dataset, {})
+        for know in ("map", "visited"):
+            key = f"modular, {Mod.DET_LABEL['learned']}, {Mod.KNOW_LABEL[know]} (cited)"
+            for s in cfg.splits:
+                v = mj.get(s, {}).get(f"learned/{know}")
+                if v:
+                    report["tier1"].setdefault(key, {})[s] = {"per_seed": v["per_seed"], "wall_per_episode_s": None}
+
+    # tier 2 (cited from the learned agents' study; one run evaluated here when given)
+    if cfg.results_json and Path(cfg.results_json).exists():
+        rj = fileio.read_json(cfg.results_json, "learned-agent results")
+        for name in TIER2_ROWS:
+            r = rj["rows"].get(name)
+            if not r:
+                continue
+            for s in cfg.splits:
+                sp = r["splits"].get(s)
+                if not sp:
+                    continue
+                n = len(sp["SR"]["per_seed"])
+                per_seed = [{k: sp[k]["per_seed"][i] for k in sp if isinstance(sp[k], dict)} for i in range(n)]
+                report["tier2"].setdefault(f"{r['label']} (cited, {r['iterations']} it.)", {})[s] = {
+                    "per_seed": per_seed, "wall_per_episode_s": None}
+    if cfg.tier2_run:
+        tcfg, tdata, fns, agent_cfg, state, _ = train_lib.load_run(cfg.tier2_run)
+        policy, env = train_lib.policy_and_env(tcfg, fns, agent_cfg)
+        fn = EV.make_eval_fn(policy, env, "greedy", learned=True)
+        tworld = tdata.world(tcfg.blank_vision)
+        label = f"{tcfg.model} trained here ({state.step if hasattr(state, 'step') else '?'} it., seeds " \
+                f"{','.join(map(str, tcfg.seeds))})"
+        for s in cfg.splits:
+            res, wall = timed_eval(fn, state.params, tworld, tdata, tdata.arrays(s), s, cfg.batch, tcfg.seeds)
+            report["tier2"].setdefault(label, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall}
+            keep[(label, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
+            print(f"tier 2 {label} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
+
+    # tier 3
+    encoders = [Encoder("symbolic", "symbolic encoder (ground-truth detector tables: upper bound)",
+                        Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None], [Z.symbolic_encoder],
+                        cfg.stop_grid, cfg.advance_grid)]
+    ce = clip_encoders(cfg, houses)
+    if ce is not None:
+        encoders.append(ce)
+    for enc in encoders:
+        n_seeds = enc.views.shape[0]
+        params = stack([Z.make_params(houses, enc.views[i]) for i in range(n_seeds)])
+        params0 = stack([Z.make_params(houses, enc.views[0])])
+        arrays = {s: [sds[s].arrays.replace(slots=Z.encode_plans(plans[s], e, sds[s].episodes.house,
+                                                                 cfg.max_subgoals)) for e in enc.encode]
+                  for s in cfg.splits}
+        # tuning on val_seen (seed 0)
+        grid = []
+        for st in enc.stop_grid:
+            for adv in enc.advance_grid:
+                ncfg = N.NavigatorConfig(stop_threshold=st, advance_threshold=adv)
+                fn = EV.make_eval_fn(Z.ZeroShotPolicy(ncfg), Z.ENV, "greedy", learned=True)
+                res = EV.evaluate_split(fn, params0, world, nd, arrays["val_seen"][0], "val_seen", cfg.batch, (0,))
+                grid.append({"stop_threshold": st, "advance_threshold": adv, "SR": res.mean["SR"],
+                             "SPL": res.mean["SPL"]})
+                print(f"tier 3 {enc.name} tune stop {st} advance {adv}: val_seen SR {100 * res.mean['SR']:.1f}%",
+                      flush=True)
+        best = max(grid, key=lambda g: (g["SR"], g["SPL"]))
+        report["tuning"][enc.name] = {"grid": grid, "chosen": best}
+        for abl, kw in ABLATIONS.items():
+            ncfg = N.NavigatorConfig(stop_threshold=best["stop_threshold"],
+                                     advance_threshold=best["advance_threshold"], **kw)
+            fn = EV.make_eval_fn(Z.ZeroShotPolicy(ncfg), Z.ENV, "greedy", learned=True)
+            label = f"zero-shot, {enc.label}" + ("" if abl == "full" else f", {abl}")
+            for s in cfg.splits:
+                # one instruction encoding per seed (the text tower differs): seeds run one by one when they differ
+                if len(arrays[s]) == 1:
+                    res, wall = timed_eval(fn, params, world, nd, arrays[s][0], s, cfg.batch, tuple(range(n_seeds)))
+                    per_seed, traj0 = res.per_seed, res
+                else:
+                    per_seed, wall = [], 0.0
+                    for i in range(n_seeds):
+                        p_i = stack([Z.make_params(houses, enc.views[i])])
+                        r_i, w_i = timed_eval(fn, p_i, world, nd, arrays[s][i], s, cfg.batch, (i,))
+                        per_seed += r_i.per_seed
+                        wall += w_i / n_seeds
+                        traj0 = r_i if i == 0 else traj0
+                report["tier3"].setdefault(label, {})[s] = {"per_seed": per_seed, "wall_per_episode_s": wall,
+                                                            "ablation": abl, "encoder": enc.name}
+                keep[(label, s)] = (traj0.traj[0], traj0.traj_len[0], traj0.per_episode["SR"][0])
+                print(f"tier 3 {label} {s}: SR {100 * stats([d['SR'] for d in per_seed])[0]:.1f}%", flush=True)
+
+    write_report(cfg, report, keep, nd, houses, sds, out, time.time() - t0)
+    return report
+
+
+def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
+    lines = ["# The three tiers on the same episodes", "",
+             f"Device: {jax.default_backend()} ({jax.devices()[0].device_kind}); {time.strftime('%Y-%m-%d %H:%M')}. "
+             f"Produced by `python -m experiments.tiers {' '.join(sys.argv[1:])}` on `{cfg.dataset}` "
+             f"({', '.join(f'{s} {sds[s].arrays.size} instructions' for s in cfg.splits)}). Every row: the one "
+             "evaluator (greedy, per instruction), panoramic actions, 15 steps, official metrics (SR: NE < 3 m); "
+             "cells mean ± sample std over seeds (rates in %). Seeds: tier 1 nothing random (1), its learned detector "
+             "5 detector seeds; tier 2 5 training seeds; tier 3 encoder pretraining seeds (the symbolic upper bound "
+             "has none: 1).", ""]
+    for s in cfg.splits:
+        lines += [f"## {s}", ""] + head()
+        for tier, name in (("tier1", "Tier 1"), ("tier2", "Tier 2"), ("tier3", "Tier 3")):
+            for label, v in report[tier].items():
+                if s in v:
+                    w = v[s].get("wall_per_episode_s")
+                    lines.append(row(f"{name}: {label}", v[s]["per_seed"], "-" if w is None else f"{1e3 * w:.1f} ms"))
+        lines.append("")
+    lines += ["Wall-clock per episode: the evaluator's time for the split divided by its instructions, on this "
+              "machine (2 shared CPU cores), including the first call's compilation; cited rows were not timed here.",
+              ""]
+    # tuning
+    lines += ["## Tier 3: thresholds tuned on val_seen only", ""]
+    for name, t in report["tuning"].items():
+        lines.append(f"`{name}` encoder, val_seen SR (%) by stop threshold x advance threshold (seed 0):")
+        lines.append("")
+        lines.append("| stop \\ advance | " + " | ".join(str(a) for a in sorted({g['advance_threshold']
+                                                                                 for g in t["grid"]})) + " |")
+        advs = sorted({g["advance_threshold"] for g in t["grid"]})
+        lines.append("|---|" + "---:|" * len(advs))
+        for st in sorted({g["stop_threshold"] for g in t["grid"]}):
+            cells = [next(f"{100 * g['SR']:.1f}" for g in t["grid"] if g["stop_threshold"] == st and
+                          g["advance_threshold"] == a) for a in advs]
+            lines.append(f"| {st} | " + " | ".join(cells) + " |")
+        c = t["chosen"]
+        lines += ["", f"Chosen: stop {c['stop_threshold']}, advance {c['advance_threshold']}.", ""]
+    # ablations
+    if "val_unseen" in cfg.splits:
+        lines += ["## Tier 3 ablations (val_unseen SR, points vs the full navigator)", ""]
+        for enc in sorted({v["val_unseen"]["encoder"] for v in report["tier3"].values() if "val_unseen" in v}):
+            full = next(v for v in report["tier3"].values() if v.get("val_unseen", {}).get("encoder") == enc and
+                        v["val_unseen"]["ablation"] == "full")
+            m0, _ = sr(full["val_unseen"]["per_seed"])
+            for label, v in report["tier3"].items():
+                u = v.get("val_unseen")
+                if not u or u["encoder"] != enc or u["ablation"] == "full":
+                    continue
+                m, sd = sr(u["per_seed"])
+                per = [100 * (a["SR"] - b["SR"]) for a, b in zip(u["per_seed"], full["val_unseen"]["per_seed"])]
+                lines.append(f"- `{enc}`, {u['ablation']}: SR {cell(m, sd, True)}% ({100 * (m - m0):+.1f} points; "
+                             f"per seed {', '.join(f'{x:+.1f}' for x in per)}).")
+        lines.append("")
+        lines += ordering_lines(report)
+        lines += map_lines(cfg, report, keep, nd, houses, sds, out)
+    lines += [f"Wall-clock of the whole study: {wall_s:.0f} s.", ""]
+    fileio.write_text(out, "\n".join(lines), "tiers page")
+    fileio.write_json(out.with_suffix(".json"), report, "tiers JSON", indent=1,
+                      default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    print(f"wrote {out}")
+
+
+def ordering_lines(report) -> list[str]:
+    """Best val_unseen SR of each tier against the seed tutorial's expectation (on R2R)."""
+    best = {}
+    for tier, name, skip in (("tier1", "modular", "pre-explored"), ("tier2", "learned", None),
+                             ("tier3", "zero-shot", "symbolic")):
+        cands = [(sr(v["val_unseen"]["per_seed"]), label) for label, v in report[tier].items()
+                 if "val_unseen" in v and (skip is None or skip not in label)
+                 and v["val_unseen"].get("ablation", "full") == "full"]
+        if cands:
+            best[name] = max(cands)
+    out = ["## Ordering of the tiers (val_unseen SR, best fair row of each)", "",
+           "Fair rows: tier 1 with *visited only* knowledge (the pre-explored map knows every viewpoint's detections "
+           "before the episode), tier 3 with a real encoder (the symbolic one reads ground-truth semantics). The seed "
+           "tutorial's expectation is for R2R: modular 20-30%, learned 50-70%, zero-shot 40-60% SR.", ""]
+    for name, ((m, sd), label) in sorted(best.items(), key=lambda kv: -kv[1][0][0]):
+        lo, hi = EXPECTED[name]
+        where = "inside" if lo <= m <= hi else ("below" if m < lo else "above")
+        out.append(f"- {name}: {cell(m, sd, True)}% ({label}) -- {where} the expected {100 * lo:.0f}-{100 * hi:.0f}%.")
+    order = " > ".join(n for n, _ in sorted(best.items(), key=lambda kv: -kv[1][0][0]))
+    out += ["", f"Measured order: {order}; expected: learned > zero-shot > modular.", ""]
+    return out
+
+
+def map_lines(cfg, report, keep, nd, houses, sds, out: Path) -> list[str]:
+    """One val_unseen episode solved by the best fair row of every tier: their paths on one top-down map."""
+    s = "val_unseen"
+    picks = []
+    for tier, skip in (("tier1", "pre-explored"), ("tier2", None), ("tier3", "symbolic")):
+        labels = [lb for lb, v in report[tier].items() if (lb, s) in keep and (skip is None or skip not in lb)
+                  and report[tier][lb][s].get("ablation", "full") == "full"]
+        if not labels:
+            labels = [lb for lb in report[tier] if (lb, s) in keep]
+        if labels:
+            picks.append(max(labels, key=lambda lb: sr(report[tier][lb][s]["per_seed"])[0]))
+    if not picks:
+        return []
+    solved = np.ones(sds[s].arrays.size, bool)
+    for lb in picks:
+        solved &= keep[(lb, s)][2] > 0.5
+    if not solved.any():
+        return ["No val_unseen episode is solved by every tier shown; no map.", ""]
+    ep = sds[s].episodes
+    lens = np.asarray(ep.path_len)
+    i = int(np.nonzero(solved)[0][np.argmax(lens[solved])])  # the longest such reference path
+    h = int(np.asarray(ep.house)[i])
+    ref = np.asarray(ep.path[i])[: int(lens[i])]
+    colours = ("tab:blue", "tab:orange", "tab:red")
+    paths = [(ref, "tab:green", "reference")]
+    for lb, col in zip(picks, colours):
+        traj, tlen, _ = keep[(lb, s)]
+        paths.append((traj[i, : int(tlen[i])], col, lb[:60]))
+    fig = maps_lib.top_down_map(houses.index(h), path=paths, title=f"val_unseen, solved by all: {sds[s].texts[i][:80]}")
+    png = out.with_name(f"{out.stem}_map.png")
+    fileio.save_figure(fig, png, dpi=90)
+    tiers = "; ".join(picks)
+    return [f"## One val_unseen episode solved by all ({tiers})", "", f"\"{sds[s].texts[i]}\"", "",
+            f"![map]({png.name})", "", "Reference path green; " + ", ".join(
+                f"{c}: {lb}" for lb, c in zip(picks, colours)) + ".", ""]
+
+
+def main(argv=None) -> int:
+    return cli.run_main(lambda a: study(parse_overrides(a)), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
