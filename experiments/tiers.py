@@ -46,10 +46,12 @@ from vlnjax.agents.modular import policy as ModPol
 from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
+from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
 from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as EV
+from vlnjax.train import pretrain_clip as PC
 from vlnjax.train import train as train_lib
 
 COLS = Mod.COLS
@@ -70,7 +72,7 @@ class TiersConfig:
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
     batch: int = 512
-    max_subgoals: int = 8
+    max_subgoals: int = 12  # as experiments.modular (its rows are the same numbers)
     stop_grid: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7)
     advance_grid: tuple[float, ...] = (0.4, 0.5, 0.6)
     clip_stop_grid: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
@@ -158,20 +160,11 @@ def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
     """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording)."""
     if not cfg.clip:
         return None
-    from vlnjax.env.language import captions as cap_lib  # noqa: PLC0415 (only with a clip run: branch clip)
-    from vlnjax.train import pretrain_clip as pc  # noqa: PLC0415
-
-    encs = [pc.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
+    encs = [PC.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
     views = np.stack([e.view_table(houses, progress=True) for e in encs]).astype(np.float16)
 
-    def phrase(sg):
-        if not Z.is_located(sg):
-            return None
-        room = sg.room if sg.action != "exit" else -1
-        return cap_lib.phrase(obj=sg.obj, colour=sg.colour, room=room)
-
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
-                   [Z.text_encoder(lambda t, e=e: np.asarray(e.embed_text(t)), phrase) for e in encs],
+                   [Z.text_encoder(lambda t, e=e: np.asarray(e.embed_text(t))) for e in encs],
                    cfg.clip_stop_grid, cfg.clip_advance_grid)
 
 

@@ -11,8 +11,8 @@ scan). From the observation it reads ``node``, ``pose`` (heading), ``t``, ``cand
 
 Sub-goal encoders (host side, ``list[SubGoal] -> [N, D]`` float32, L2-normalised rows):
 
-- ``text_encoder(embed_text)``: each located sub-goal becomes a caption-like phrase (``subgoal_query``: "a red chair
-  in the kitchen", "the kitchen", "a sofa") embedded by ``embed_text(list[str]) -> [N, D]`` (the dual encoder's text
+- ``text_encoder(embed_text)``: each located sub-goal becomes a phrase in caption wording (``subgoal_query``: "a red
+  chair in the kitchen", "the kitchen") embedded by ``embed_text(list[str]) -> [N, D]`` (the dual encoder's text
   tower);
 - ``symbolic_views`` / ``symbolic_encoder``: an **upper bound** that reads the ground-truth detector's tables
   (``DetectionMaps``: which landmark keys each view shows, the viewpoint's room) instead of pixels -- the same
@@ -38,6 +38,7 @@ from vlnjax.env import constants as C
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv
 from vlnjax.env.graph_nav import geometry as geo
+from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.language import parser as P
 from vlnjax.env.world.types import Houses
 
@@ -87,15 +88,11 @@ def is_located(sg: P.SubGoal) -> bool:
 
 
 def subgoal_query(sg: P.SubGoal) -> str | None:
-    """The caption-like phrase a located sub-goal is matched by ("a red chair in the kitchen"), None for a free one."""
+    """The caption-wording phrase a located sub-goal is matched by (``captions.phrase``, the wording the dual
+    encoder's text tower was trained on: "a red chair in the kitchen", "the kitchen"), None for a free one."""
     if not is_located(sg):
         return None
-    room = f"the {C.ROOM_TYPES[sg.room]}" if sg.room >= 0 and sg.action != "exit" else ""
-    if not sg.has_landmark:
-        return room
-    words = " ".join(w for w in ((C.COLOURS[sg.colour] if sg.colour >= 0 else ""),
-                                 (C.OBJECT_CLASSES[sg.obj] if sg.obj >= 0 else "object")) if w)
-    return f"a {words}" + (f" in {room}" if room else "")
+    return cap_lib.phrase(obj=sg.obj, colour=sg.colour, room=sg.room if sg.action != "exit" else -1)
 
 
 def _normalise(x):
