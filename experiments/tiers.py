@@ -46,7 +46,6 @@ from vlnjax.agents.modular import policy as ModPol
 from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
-from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
 from vlnjax.train import data as data_lib
@@ -151,7 +150,7 @@ class Encoder:
     name: str
     label: str
     views: np.ndarray  # [S, H, V, 36, D]
-    encode: object  # list[SubGoal] -> [N, D] (one per seed: a list)
+    text: object  # phrase keys [P] -> the phrase tables [S, P, D]
     stop_grid: tuple
     advance_grid: tuple
 
@@ -164,7 +163,7 @@ def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
     views = np.stack([e.view_table(houses, progress=True) for e in encs]).astype(np.float16)
 
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
-                   [Z.text_encoder(lambda t, e=e: np.asarray(e.embed_text(t))) for e in encs],
+                   lambda keys: np.stack([Z.text_table(lambda t, e=e: np.asarray(e.embed_text(t)), keys) for e in encs]),
                    cfg.clip_stop_grid, cfg.clip_advance_grid)
 
 
@@ -235,27 +234,27 @@ def study(cfg: TiersConfig) -> dict:
             keep[(label, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
             print(f"tier 2 {label} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
 
-    # tier 3
+    # tier 3: one phrase table over every split's plans; every encoder seed in one vmapped program
+    keys = Z.phrase_keys([p for s in cfg.splits for p in plans[s]])
+    zarrays = {s: sds[s].arrays.replace(slots=Z.encode_plans(plans[s], keys, sds[s].episodes.house, cfg.max_subgoals))
+               for s in cfg.splits}
     encoders = [Encoder("symbolic", "symbolic encoder (ground-truth detector tables: upper bound)",
-                        Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None], [Z.symbolic_encoder],
-                        cfg.stop_grid, cfg.advance_grid)]
+                        Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None],
+                        lambda k: Z.symbolic_table(k)[None], cfg.stop_grid, cfg.advance_grid)]
     ce = clip_encoders(cfg, houses)
     if ce is not None:
         encoders.append(ce)
     for enc in encoders:
+        text = enc.text(keys)
         n_seeds = enc.views.shape[0]
-        params = stack([Z.make_params(houses, enc.views[i]) for i in range(n_seeds)])
-        params0 = stack([Z.make_params(houses, enc.views[0])])
-        arrays = {s: [sds[s].arrays.replace(slots=Z.encode_plans(plans[s], e, sds[s].episodes.house,
-                                                                 cfg.max_subgoals)) for e in enc.encode]
-                  for s in cfg.splits}
-        # tuning on val_seen (seed 0)
-        grid = []
+        params = Z.make_params(houses, enc.views, text)
+        params0 = jax.tree_util.tree_map(lambda x: x[:1], params)
+        grid = []  # thresholds tuned on val_seen, seed 0
         for st in enc.stop_grid:
             for adv in enc.advance_grid:
                 ncfg = N.NavigatorConfig(stop_threshold=st, advance_threshold=adv)
                 fn = EV.make_eval_fn(Z.ZeroShotPolicy(ncfg), Z.ENV, "greedy", learned=True)
-                res = EV.evaluate_split(fn, params0, world, nd, arrays["val_seen"][0], "val_seen", cfg.batch, (0,))
+                res = EV.evaluate_split(fn, params0, world, nd, zarrays["val_seen"], "val_seen", cfg.batch, (0,))
                 grid.append({"stop_threshold": st, "advance_threshold": adv, "SR": res.mean["SR"],
                              "SPL": res.mean["SPL"]})
                 print(f"tier 3 {enc.name} tune stop {st} advance {adv}: val_seen SR {100 * res.mean['SR']:.1f}%",
@@ -268,22 +267,12 @@ def study(cfg: TiersConfig) -> dict:
             fn = EV.make_eval_fn(Z.ZeroShotPolicy(ncfg), Z.ENV, "greedy", learned=True)
             label = f"zero-shot, {enc.label}" + ("" if abl == "full" else f", {abl}")
             for s in cfg.splits:
-                # one instruction encoding per seed (the text tower differs): seeds run one by one when they differ
-                if len(arrays[s]) == 1:
-                    res, wall = timed_eval(fn, params, world, nd, arrays[s][0], s, cfg.batch, tuple(range(n_seeds)))
-                    per_seed, traj0 = res.per_seed, res
-                else:
-                    per_seed, wall = [], 0.0
-                    for i in range(n_seeds):
-                        p_i = stack([Z.make_params(houses, enc.views[i])])
-                        r_i, w_i = timed_eval(fn, p_i, world, nd, arrays[s][i], s, cfg.batch, (i,))
-                        per_seed += r_i.per_seed
-                        wall += w_i / n_seeds
-                        traj0 = r_i if i == 0 else traj0
-                report["tier3"].setdefault(label, {})[s] = {"per_seed": per_seed, "wall_per_episode_s": wall,
-                                                            "ablation": abl, "encoder": enc.name}
-                keep[(label, s)] = (traj0.traj[0], traj0.traj_len[0], traj0.per_episode["SR"][0])
-                print(f"tier 3 {label} {s}: SR {100 * stats([d['SR'] for d in per_seed])[0]:.1f}%", flush=True)
+                res, wall = timed_eval(fn, params, world, nd, zarrays[s], s, cfg.batch, tuple(range(n_seeds)))
+                report["tier3"].setdefault(label, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall,
+                                                            "ablation": abl, "encoder": enc.name,
+                                                            "config": dataclasses.asdict(ncfg)}
+                keep[(label, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
+                print(f"tier 3 {label} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
 
     write_report(cfg, report, keep, nd, houses, sds, out, time.time() - t0)
     return report

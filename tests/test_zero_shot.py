@@ -51,13 +51,10 @@ def scene():
         view = int(geo.view_index(geo.wrap(jnp.arctan2(d[0], d[1])), 0.0))
         emb[0, a, view] = _vec(s)
     emb[0, GOAL] = _vec(1.0)
-    params = Z.make_params(houses, emb)
     plan = (P.SubGoal("stop", "none", C.COLOUR_INDEX["red"], C.OBJECT_INDEX["chair"], -1, 0, ""),)
-
-    def encoder(subgoals):  # the query: axis 0 for the located stop clause
-        return np.array([[1.0, 0, 0, 0] if Z.is_located(s) else [0.0] * D for s in subgoals], np.float32)
-
-    return houses, params, plan, encoder
+    keys = Z.phrase_keys([plan])
+    params = Z.make_params(houses, emb, np.array([[1.0, 0, 0, 0]], np.float32))  # the query: axis 0
+    return houses, params, plan, keys
 
 
 def _episodes(starts):
@@ -164,10 +161,13 @@ def test_symbolic_encoder_matches_its_view_table():
     room = np.zeros((1, 2, C.NUM_ROOM_TYPES), np.float32)
     room[0, :, C.ROOM_INDEX["kitchen"]] = 1.0
     views = Z.symbolic_views(DetectionMaps(near=np.zeros((1, 2, KEYS)), present=present, room=room))
-    sg = Z.final_clause(P.parse("Walk to the red chair in the kitchen and stop.").subgoals)
+    plan = P.parse("Walk to the red chair in the kitchen and stop.").subgoals
+    sg = Z.final_clause(plan)
     assert len(sg) == 1 and sg[0].action == "stop"  # "go to X and stop" is "stop at X"
-    q = Z.symbolic_encoder(sg)
-    s = views[0] @ q[-1]
+    keys = Z.phrase_keys([plan])
+    assert keys == [(C.OBJECT_INDEX["chair"], C.COLOUR_INDEX["red"], C.ROOM_INDEX["kitchen"])]
+    q = Z.symbolic_table(keys)
+    s = views[0] @ q[0]
     assert s[0, 5] == pytest.approx(1.0) and s[0, 5] > s[0, 4] > 0 and s[1].max() < s[0, 5]
     assert Z.subgoal_query(sg[-1]) == "a red chair in the kitchen"
 

@@ -1,20 +1,20 @@
-"""The zero-shot navigator as a policy: plan (host) -> sub-goal text embeddings (host) -> jitted scoring, batched.
+"""The zero-shot navigator as a policy: plan (host) -> phrase ids (host) -> jitted scoring, batched.
 
 ``ZeroShotPolicy`` implements ``vlnjax.agents.policy.Policy``, so the one rollout and the one evaluator run and score it
-like every other agent. Its params pytree is what it reads (``ZeroShotParams``): a view-embedding table [H, V, 36, D]
-(an image encoder applied to every rendered view, e.g. the CLIP-style encoder; give it a leading seed axis to evaluate
-several encoder seeds in one vmapped program) and the neighbour rows of the graph, read only at visited viewpoints
-(see ``navigator``). The instruction's ``slots`` are a ``ZeroShotInstruction``: the planner's sub-goals as
-``navigator.Goals`` (query embeddings from a sub-goal encoder) and the episode's house index (R2R agents know their
-scan). From the observation it reads ``node``, ``pose`` (heading), ``t``, ``cand_node`` and the panoramic
-``action_mask`` (a ``GraphNavEnv(observe=())`` fills them).
+like every other agent. Its params pytree is one encoder's tables (``ZeroShotParams``): the view embeddings
+[H, V, 36, D] (the image tower applied to every rendered view), the phrase table [P, D] (the text tower applied to
+each distinct sub-goal target, in caption wording) and the neighbour rows of the graph, read only at visited
+viewpoints (see ``navigator``). Give the tables a leading seed axis to evaluate several encoder seeds in one vmapped
+program. The instruction's ``slots`` are a ``ZeroShotInstruction``: the planner's sub-goals as arrays (each located
+sub-goal's row in the phrase table, its direction cue) and the episode's house index (R2R agents know their scan).
+From the observation it reads ``node``, ``pose`` (heading), ``t``, ``cand_node`` and the panoramic ``action_mask``
+(a ``GraphNavEnv(observe=())`` fills them).
 
-Sub-goal encoders (host side, ``list[SubGoal] -> [N, D]`` float32, L2-normalised rows):
+Tables (host side; rows L2-normalised; targets are ``target_key`` = (object, colour, room) of a sub-goal):
 
-- ``text_encoder(embed_text)``: each located sub-goal becomes a phrase in caption wording (``subgoal_query``: "a red
-  chair in the kitchen", "the kitchen") embedded by ``embed_text(list[str]) -> [N, D]`` (the dual encoder's text
-  tower);
-- ``symbolic_views`` / ``symbolic_encoder``: an **upper bound** that reads the ground-truth detector's tables
+- ``text_table(embed_text, keys)``: each target's phrase (``captions.phrase``: "a red chair in the kitchen", "the
+  kitchen", the wording the dual encoder's text tower was trained on) through ``embed_text(list[str]) -> [N, D]``;
+- ``symbolic_views`` / ``symbolic_table``: an **upper bound** that reads the ground-truth detector's tables
   (``DetectionMaps``: which landmark keys each view shows, the viewpoint's room) instead of pixels -- the same
   navigator with perfect perception, to separate perception errors from navigation errors (tier 1's ground-truth
   detector plays the same role).
@@ -52,12 +52,17 @@ class ZeroShotParams:
     nbr_mask: jax.Array  # [H, V, K] bool
     edge_len: jax.Array  # [H, V, K] float32
     vp_pos: jax.Array  # [H, V, 3] (relative heading of the candidates, as the panorama shows them)
+    text: jax.Array  # [P, D] phrase table: the text embedding of each sub-goal target (``phrase_keys`` order)
 
 
-def make_params(houses: Houses, emb) -> ZeroShotParams:
-    """Device params from a (NumPy) Houses stack and a view-embedding table [H, V, 36, D] (or [S, H, V, 36, D]: then
-    the graph is repeated along the leading seed axis)."""
+def make_params(houses: Houses, emb, text) -> ZeroShotParams:
+    """Device params from a (NumPy) Houses stack, a view-embedding table [H, V, 36, D] and the phrase table [P, D]
+    of the same encoder (or [S, H, V, 36, D] and [S, P, D]: S encoder seeds, the graph repeated along S)."""
     emb = jnp.asarray(emb)
+    text = jnp.asarray(text, jnp.float32)
+    if text.ndim != emb.ndim - 2 or text.shape[-1] != emb.shape[-1]:
+        raise ValueError(f"zero-shot make_params: text {text.shape} does not match emb {emb.shape} (want [P, D] with "
+                         "[H, V, 36, D], or [S, P, D] with [S, H, V, 36, D], same D)")
     graph = [jnp.asarray(houses.nbr), jnp.asarray(houses.nbr_mask), jnp.asarray(houses.edge_len, jnp.float32),
              jnp.asarray(houses.vp_pos, jnp.float32)]
     if emb.ndim == 5:
@@ -67,15 +72,24 @@ def make_params(houses: Houses, emb) -> ZeroShotParams:
     if emb.shape[-2] != C.NUM_VIEWS or emb.shape[-3] != houses.vp_mask.shape[1]:
         raise ValueError(f"zero-shot make_params: emb {emb.shape} does not match houses [H={houses.vp_mask.shape[0]}, "
                          f"V={houses.vp_mask.shape[1]}] x {C.NUM_VIEWS} views")
-    return ZeroShotParams(emb, *graph)
+    return ZeroShotParams(emb, *graph, text)
 
 
 @struct.dataclass
 class ZeroShotInstruction:
-    """``api.Instruction.slots`` of the zero-shot navigator."""
+    """``api.Instruction.slots`` of the zero-shot navigator: the plans as arrays [B, G] (G = max sub-goals)."""
 
-    goals: N.Goals  # [B, ...]
+    phrase: jax.Array  # [B, G] int32 row of each located sub-goal's target in the params' phrase table (-1: none)
+    located: jax.Array  # [B, G] bool
+    direction: jax.Array  # [B, G] int32 index into parser.DIRECTIONS
+    mask: jax.Array  # [B, G] bool real sub-goals
+    num: jax.Array  # [B] int32
     house: jax.Array  # [B] int32
+
+    def goals(self, text) -> N.Goals:
+        """The navigator's Goals [B, ...] with the queries gathered from a phrase table ``text`` [P, D]."""
+        q = jnp.where((self.phrase >= 0)[..., None], text[jnp.maximum(self.phrase, 0)], 0.0)
+        return N.Goals(query=q, located=self.located, direction=self.direction, mask=self.mask, num=self.num)
 
 
 # ----------------------------------------------------------------------------- host: sub-goals -> queries
@@ -88,11 +102,9 @@ def is_located(sg: P.SubGoal) -> bool:
 
 
 def subgoal_query(sg: P.SubGoal) -> str | None:
-    """The caption-wording phrase a located sub-goal is matched by (``captions.phrase``, the wording the dual
-    encoder's text tower was trained on: "a red chair in the kitchen", "the kitchen"), None for a free one."""
-    if not is_located(sg):
-        return None
-    return cap_lib.phrase(obj=sg.obj, colour=sg.colour, room=sg.room if sg.action != "exit" else -1)
+    """The phrase a located sub-goal is matched by (``captions.phrase`` of its ``target_key``), None for a free one."""
+    k = target_key(sg)
+    return None if k is None else cap_lib.phrase(obj=k[0], colour=k[1], room=k[2])
 
 
 def _normalise(x):
@@ -100,25 +112,26 @@ def _normalise(x):
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-8)
 
 
-def text_encoder(embed_text: Callable[[list[str]], np.ndarray]) -> Callable[[Sequence[P.SubGoal]], np.ndarray]:
-    """A sub-goal encoder from a text embedding function (``list[str] -> [N, D]``); every phrase embedded once."""
+def target_key(sg: P.SubGoal) -> tuple[int, int, int] | None:
+    """What a located sub-goal is matched by: (object class, colour, room) indices (-1 absent); None for a free one."""
+    if not is_located(sg):
+        return None
+    return (sg.obj, sg.colour, sg.room if sg.action != "exit" else -1)
 
-    def encode(subgoals):
-        texts = [subgoal_query(s) for s in subgoals]
-        uniq = sorted({t for t in texts if t})
-        if not uniq:
-            return None
-        e = _normalise(embed_text(uniq))
-        if e.shape[0] != len(uniq):
-            raise ValueError(f"text_encoder: embed_text returned {e.shape[0]} rows for {len(uniq)} texts")
-        row = {t: i for i, t in enumerate(uniq)}
-        out = np.zeros((len(texts), e.shape[1]), np.float32)
-        for i, t in enumerate(texts):
-            if t:
-                out[i] = e[row[t]]
-        return out
 
-    return encode
+def phrase_keys(plans: Sequence[Sequence[P.SubGoal]]) -> list[tuple[int, int, int]]:
+    """The sorted distinct targets of many plans: the rows of a phrase table."""
+    return sorted({k for p in plans for k in map(target_key, final_clause(p)) if k is not None})
+
+
+def text_table(embed_text: Callable[[list[str]], np.ndarray], keys: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """[P, D] L2-normalised text embeddings of each target's phrase in caption wording (``captions.phrase``) by a
+    text embedding function ``list[str] -> [N, D]`` (the dual encoder's text tower)."""
+    texts = [cap_lib.phrase(obj=o, colour=c, room=r) for o, c, r in keys]  # as subgoal_query
+    e = _normalise(embed_text(texts)) if texts else np.zeros((0, 1), np.float32)
+    if e.shape[0] != len(texts):
+        raise ValueError(f"text_table: embed_text returned {e.shape[0]} rows for {len(texts)} texts")
+    return e
 
 
 def symbolic_views(maps: DetectionMaps) -> np.ndarray:
@@ -130,18 +143,16 @@ def symbolic_views(maps: DetectionMaps) -> np.ndarray:
     return _normalise(np.concatenate([present, room], -1))
 
 
-def symbolic_encoder(subgoals: Sequence[P.SubGoal]) -> np.ndarray:
-    """[N, KEYS + R] the query matching ``symbolic_views``: the landmark's keys (as tier 1's ``key_mask``) and the
+def symbolic_table(keys: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """[P, KEYS + R] the queries matching ``symbolic_views``: the landmark's keys (as tier 1's ``key_mask``) and the
     one-hot room, L2-normalised."""
-    out = np.zeros((len(subgoals), KEYS + C.NUM_ROOM_TYPES), np.float32)
-    for i, s in enumerate(subgoals):
-        if not is_located(s):
-            continue
-        if s.has_landmark:
-            km = np.asarray(key_mask(np.int32(s.obj), np.int32(s.colour)), np.float32)
+    out = np.zeros((len(keys), KEYS + C.NUM_ROOM_TYPES), np.float32)
+    for i, (obj, colour, room) in enumerate(keys):
+        if obj >= 0 or colour >= 0:
+            km = np.asarray(key_mask(np.int32(obj), np.int32(colour)), np.float32)
             out[i, :KEYS] = km / max(km.sum(), 1.0) ** 0.5
-        if s.room >= 0 and s.action != "exit":
-            out[i, KEYS + s.room] = 1.0
+        if room >= 0:
+            out[i, KEYS + room] = 1.0
     return _normalise(out)
 
 
@@ -155,38 +166,41 @@ def final_clause(plan: Sequence[P.SubGoal]) -> tuple[P.SubGoal, ...]:
     return plan
 
 
-def encode_plans(plans: Sequence[Sequence[P.SubGoal]], encoder, house, max_subgoals: int = P.MAX_SUBGOALS):
+def encode_plans(plans: Sequence[Sequence[P.SubGoal]], keys: Sequence[tuple[int, int, int]], house,
+                 max_subgoals: int = P.MAX_SUBGOALS) -> "ZeroShotInstruction":
     """Host side: plans [B] (sub-goal tuples, last = stop) -> ``ZeroShotInstruction`` on the device (``final_clause``
-    applied). A plan with more sub-goals keeps its first ``max_subgoals - 1`` and its stop (as ``parser.to_slots``)."""
+    applied; each located sub-goal's row in the phrase table ``keys``). A plan with more sub-goals keeps its first
+    ``max_subgoals - 1`` and its stop (as ``parser.to_slots``)."""
     if max_subgoals < 1:
         raise ValueError(f"encode_plans: max_subgoals must be >= 1, got {max_subgoals}")
     b, g = len(plans), max_subgoals
+    row = {k: i for i, k in enumerate(keys)}
     plans = [final_clause(p) or (P.SubGoal("stop", "none", -1, -1, -1, 0, ""),) for p in plans]
     plans = [p if len(p) <= g else p[: g - 1] + (p[-1],) for p in plans]
-    flat = [s for p in plans for s in p]
-    q = encoder(flat)
-    d = 1 if q is None else q.shape[1]
-    query = np.zeros((b, g, d), np.float32)
+    phrase = np.full((b, g), -1, np.int32)
     located = np.zeros((b, g), bool)
     direction = np.zeros((b, g), np.int32)
     mask = np.zeros((b, g), bool)
-    k = 0
     for i, p in enumerate(plans):
         for j, s in enumerate(p):
-            if q is not None:
-                query[i, j] = q[k]
-            located[i, j] = is_located(s)
+            k = target_key(s)
+            if k is not None:
+                if k not in row:
+                    raise ValueError(f"encode_plans: target {k} of plan {i} is not in the phrase table (build it "
+                                     "with phrase_keys over every plan)")
+                phrase[i, j] = row[k]
+            located[i, j] = k is not None
             direction[i, j] = P.DIRECTION_INDEX[s.direction]
             mask[i, j] = True
-            k += 1
-    goals = N.Goals(query=jnp.asarray(query), located=jnp.asarray(located), direction=jnp.asarray(direction),
-                    mask=jnp.asarray(mask), num=jnp.asarray([len(p) for p in plans], jnp.int32))
-    return ZeroShotInstruction(goals=goals, house=jnp.asarray(np.asarray(house), jnp.int32))
+    return ZeroShotInstruction(phrase=jnp.asarray(phrase), located=jnp.asarray(located),
+                               direction=jnp.asarray(direction), mask=jnp.asarray(mask),
+                               num=jnp.asarray([len(p) for p in plans], jnp.int32),
+                               house=jnp.asarray(np.asarray(house), jnp.int32))
 
 
-def instruction_of(plans, encoder, house, max_subgoals: int = P.MAX_SUBGOALS, tokens=None) -> api.Instruction:
+def instruction_of(plans, keys, house, max_subgoals: int = P.MAX_SUBGOALS, tokens=None) -> api.Instruction:
     """``api.Instruction`` for B plans (``tokens`` default: a [B, 1] placeholder; the navigator reads only slots)."""
-    slots = encode_plans(plans, encoder, house, max_subgoals)
+    slots = encode_plans(plans, keys, house, max_subgoals)
     tok = jnp.zeros((len(plans), 1), jnp.int32) if tokens is None else jnp.asarray(tokens)
     return api.Instruction(tokens=tok, slots=slots)
 
@@ -228,7 +242,7 @@ class ZeroShotPolicy:
             return a, mem.replace(last_node=node), s, mem.subgoal, back.astype(jnp.float32)
 
         cand_mask = obs.cand_mask if obs.cand_mask is not None else obs.action_mask[:, :-1]  # panoramic: K + STOP
-        a, mem, s, g, back = jax.vmap(one)(context.house, context.goals, carry, obs.node, obs.pose[:, 2], obs.t,
+        a, mem, s, g, back = jax.vmap(one)(context.house, context.goals(params.text), carry, obs.node, obs.pose[:, 2], obs.t,
                                            obs.cand_node, cand_mask)
         return a, mem, {"scores": s, "subgoal": g, "backtracks": back}
 
