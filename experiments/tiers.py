@@ -72,10 +72,12 @@ class TiersConfig:
     out: str = "docs/results_tiers.md"
     batch: int = 512
     max_subgoals: int = 12  # as experiments.modular (its rows are the same numbers)
-    stop_grid: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7)
-    advance_grid: tuple[float, ...] = (0.4, 0.5, 0.6)
-    clip_stop_grid: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
-    clip_advance_grid: tuple[float, ...] = (0.2, 0.3, 0.4)
+    stop_grid: tuple[float, ...] = (0.5, 0.6, 0.7)
+    advance_grid: tuple[float, ...] = (0.4, 0.5)
+    # the CLIP encoder's similarities have no fixed scale: its grids are quantiles of the best-view similarity of
+    # every phrase at every val_seen viewpoint (seed 0), turned into thresholds
+    clip_stop_quantiles: tuple[float, ...] = (0.9, 0.95, 0.98)
+    clip_advance_quantiles: tuple[float, ...] = (0.85, 0.95)
     quick: bool = False
 
     def __post_init__(self):
@@ -153,6 +155,7 @@ class Encoder:
     text: object  # phrase keys [P] -> the phrase tables [S, P, D]
     stop_grid: tuple
     advance_grid: tuple
+    quantiles: bool = False  # the grids are quantiles (sim_quantiles over val_seen houses), not thresholds
 
 
 def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
@@ -164,7 +167,15 @@ def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
 
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
                    lambda keys: np.stack([Z.text_table(lambda t, e=e: np.asarray(e.embed_text(t)), keys) for e in encs]),
-                   cfg.clip_stop_grid, cfg.clip_advance_grid)
+                   cfg.clip_stop_quantiles, cfg.clip_advance_quantiles, quantiles=True)
+
+
+def sim_quantiles(views, text, house_mask, vp_mask, qs) -> list[float]:
+    """Quantiles ``qs`` of max-over-views similarity of every phrase [P, D] at every viewpoint of the houses in
+    ``house_mask`` (one encoder seed: views [H, V, 36, D])."""
+    v = np.asarray(views, np.float32)[house_mask][np.asarray(vp_mask)[house_mask]]  # [N, 36, D]
+    best = np.einsum("nvd,pd->npv", v, np.asarray(text, np.float32)).max(-1)  # [N, P]
+    return [round(float(x), 4) for x in np.quantile(best, qs)]
 
 
 # ----------------------------------------------------------------------------- main
@@ -209,6 +220,9 @@ def study(cfg: TiersConfig) -> dict:
     # tier 2 (cited from the learned agents' study; one run evaluated here when given)
     if cfg.results_json and Path(cfg.results_json).exists():
         rj = fileio.read_json(cfg.results_json, "learned-agent results")
+        if rj["meta"].get("dataset") != cfg.dataset:
+            raise ValueError(f"tiers: {cfg.results_json} holds dataset {rj['meta'].get('dataset')!r}, not "
+                             f"{cfg.dataset!r} (give results_json= for this dataset, or results_json= empty)")
         for name in TIER2_ROWS:
             r = rj["rows"].get(name)
             if not r:
@@ -249,9 +263,16 @@ def study(cfg: TiersConfig) -> dict:
         n_seeds = enc.views.shape[0]
         params = Z.make_params(houses, enc.views, text)
         params0 = jax.tree_util.tree_map(lambda x: x[:1], params)
+        stops, advs = enc.stop_grid, enc.advance_grid
+        if enc.quantiles:
+            seen = np.isin(np.arange(houses.vp_mask.shape[0]), np.asarray(sds["val_seen"].episodes.house))
+            stops = sim_quantiles(enc.views[0], text[0], seen, houses.vp_mask, enc.stop_grid)
+            advs = sim_quantiles(enc.views[0], text[0], seen, houses.vp_mask, enc.advance_grid)
+            report["tuning"].setdefault(enc.name, {})["quantiles"] = {"stop": dict(zip(enc.stop_grid, stops)),
+                                                                     "advance": dict(zip(enc.advance_grid, advs))}
         grid = []  # thresholds tuned on val_seen, seed 0
-        for st in enc.stop_grid:
-            for adv in enc.advance_grid:
+        for st in stops:
+            for adv in advs:
                 ncfg = N.NavigatorConfig(stop_threshold=st, advance_threshold=adv)
                 fn = EV.make_eval_fn(Z.ZeroShotPolicy(ncfg), Z.ENV, "greedy", learned=True)
                 res = EV.evaluate_split(fn, params0, world, nd, zarrays["val_seen"], "val_seen", cfg.batch, (0,))
@@ -260,7 +281,7 @@ def study(cfg: TiersConfig) -> dict:
                 print(f"tier 3 {enc.name} tune stop {st} advance {adv}: val_seen SR {100 * res.mean['SR']:.1f}%",
                       flush=True)
         best = max(grid, key=lambda g: (g["SR"], g["SPL"]))
-        report["tuning"][enc.name] = {"grid": grid, "chosen": best}
+        report["tuning"].setdefault(enc.name, {}).update({"grid": grid, "chosen": best})
         for abl, kw in ABLATIONS.items():
             ncfg = N.NavigatorConfig(stop_threshold=best["stop_threshold"],
                                      advance_threshold=best["advance_threshold"], **kw)
@@ -312,7 +333,13 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
                           g["advance_threshold"] == a) for a in advs]
             lines.append(f"| {st} | " + " | ".join(cells) + " |")
         c = t["chosen"]
-        lines += ["", f"Chosen: stop {c['stop_threshold']}, advance {c['advance_threshold']}.", ""]
+        lines += ["", f"Chosen: stop {c['stop_threshold']}, advance {c['advance_threshold']}."]
+        if "quantiles" in t:
+            lines.append("The grid's thresholds are quantiles of the best-view similarity of every phrase at every "
+                         "val_seen viewpoint (seed 0): stop " + ", ".join(
+                             f"q{k} = {v}" for k, v in t["quantiles"]["stop"].items()) + "; advance " + ", ".join(
+                             f"q{k} = {v}" for k, v in t["quantiles"]["advance"].items()) + ".")
+        lines.append("")
     # ablations
     if "val_unseen" in cfg.splits:
         lines += ["## Tier 3 ablations (val_unseen SR, points vs the full navigator)", ""]
@@ -338,19 +365,27 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
     print(f"wrote {out}")
 
 
+UNFAIR = ("pre-explored", "ground truth", "symbolic")
+
+
+def fair(label: str) -> bool:
+    """A row that perceives from pixels / features without a pre-explored map (see ordering_lines)."""
+    return not any(u in label for u in UNFAIR)
+
+
 def ordering_lines(report) -> list[str]:
     """Best val_unseen SR of each tier against the seed tutorial's expectation (on R2R)."""
     best = {}
-    for tier, name, skip in (("tier1", "modular", "pre-explored"), ("tier2", "learned", None),
-                             ("tier3", "zero-shot", "symbolic")):
+    for tier, name in (("tier1", "modular"), ("tier2", "learned"), ("tier3", "zero-shot")):
         cands = [(sr(v["val_unseen"]["per_seed"]), label) for label, v in report[tier].items()
-                 if "val_unseen" in v and (skip is None or skip not in label)
-                 and v["val_unseen"].get("ablation", "full") == "full"]
+                 if "val_unseen" in v and fair(label) and v["val_unseen"].get("ablation", "full") == "full"]
         if cands:
             best[name] = max(cands)
     out = ["## Ordering of the tiers (val_unseen SR, best fair row of each)", "",
-           "Fair rows: tier 1 with *visited only* knowledge (the pre-explored map knows every viewpoint's detections "
-           "before the episode), tier 3 with a real encoder (the symbolic one reads ground-truth semantics). The seed "
+           "Fair rows: perception from pixels or features and no pre-explored map -- tier 1 with *visited only* "
+           "knowledge and a real detector (not the pre-explored map, which knows every viewpoint's detections before "
+           "the episode, nor the ground-truth detector), tier 3 with the CLIP-style encoder (not the symbolic one, "
+           "which reads ground-truth semantics). The seed "
            "tutorial's expectation is for R2R: modular 20-30%, learned 50-70%, zero-shot 40-60% SR.", ""]
     for name, ((m, sd), label) in sorted(best.items(), key=lambda kv: -kv[1][0][0]):
         lo, hi = EXPECTED[name]
@@ -365,8 +400,8 @@ def map_lines(cfg, report, keep, nd, houses, sds, out: Path) -> list[str]:
     """One val_unseen episode solved by the best fair row of every tier: their paths on one top-down map."""
     s = "val_unseen"
     picks = []
-    for tier, skip in (("tier1", "pre-explored"), ("tier2", None), ("tier3", "symbolic")):
-        labels = [lb for lb, v in report[tier].items() if (lb, s) in keep and (skip is None or skip not in lb)
+    for tier in ("tier1", "tier2", "tier3"):
+        labels = [lb for lb, v in report[tier].items() if (lb, s) in keep and fair(lb)
                   and report[tier][lb][s].get("ablation", "full") == "full"]
         if not labels:
             labels = [lb for lb in report[tier] if (lb, s) in keep]

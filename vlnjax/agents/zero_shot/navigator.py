@@ -53,7 +53,7 @@ class NavigatorConfig:
     advance_threshold: float = 0.5  # cosine similarity at which a located sub-goal counts as reached
     direction_bonus: float = 0.1  # score added to candidates in the cued half-plane
     travel_cost: float = 0.0  # score per metre of walking (known graph) to a frontier (0: best val_seen SR)
-    future_weight: float = 0.5  # later sub-goals' similarity counts in a candidate's score, weighted w ** (g' - g)
+    future_weight: float = 0.8  # later sub-goals' similarity counts in a candidate's score, weighted w ** (g' - g)
     step_budget: int = 15  # STOP at this many actions (<= the environment's max_steps to matter)
     here_rows: tuple[int, ...] = (0, 1, 2)  # panorama rows (elevation -30, 0, +30 deg) read for "is it here"
 
