@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from conftest import make_graph_houses
 
+from experiments import tiers
+
 from vlnjax.agents.modular.detectors import KEYS, DetectionMaps
 from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
@@ -241,3 +243,15 @@ def test_chat_planner_parses_valid_replies_and_falls_back_on_malformed_ones(serv
     assert dead.plan(text) == parsed and dead.stats.fallbacks == 1
     with pytest.raises(ValueError, match="http"):
         PLN.ChatPlanner("ftp://example")
+
+
+def test_bad_input_is_named(scene, capsys):
+    houses, _, plan, keys = scene
+    with pytest.raises(ValueError, match="phrase table"):
+        Z.encode_plans([plan], [], [0])
+    with pytest.raises(ValueError, match="does not match"):
+        Z.make_params(houses, np.zeros((1, 7, 36, 4), np.float32), np.zeros((1, 5), np.float32))
+    with pytest.raises(ValueError, match="here_rows"):
+        N.NavigatorConfig(here_rows=(3,))
+    assert tiers.main(["bogus=1"]) == 2 and "unknown key 'bogus'" in capsys.readouterr().err
+    assert tiers.main(["splits=val_unseen"]) == 2 and "tuned on it" in capsys.readouterr().err
