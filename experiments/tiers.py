@@ -36,6 +36,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm import tqdm
 
 from experiments import modular as Mod
 from experiments.report import cell, stats
@@ -46,6 +47,8 @@ from vlnjax.agents.modular import policy as ModPol
 from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
+from vlnjax.env import constants as C
+from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
 from vlnjax.train import data as data_lib
@@ -163,11 +166,34 @@ def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
     if not cfg.clip:
         return None
     encs = [PC.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
-    views = np.stack([e.view_table(houses, progress=True) for e in encs]).astype(np.float16)
+    views = clip_view_tables(encs, houses)
 
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
                    lambda keys: np.stack([Z.text_table(lambda t, e=e: np.asarray(e.embed_text(t)), keys) for e in encs]),
                    cfg.clip_stop_quantiles, cfg.clip_advance_quantiles, quantiles=True)
+
+
+def clip_view_tables(encs, houses, chunk: int = 1024) -> np.ndarray:
+    """[S, H, V, 36, D] float16 view tables of S encoder seeds (``ClipEncoder.view_table``'s layout and poses), each
+    view rendered once for all seeds (``features.pixels`` at the encoders' resolution) instead of once per seed."""
+    render = encs[0].render
+    if any(e.render != render for e in encs):
+        raise ValueError("tiers: the clip seeds were rendered at different resolutions")
+    hv = np.argwhere(np.asarray(houses.vp_mask))
+    hh, nn = (np.repeat(hv[:, i], C.NUM_VIEWS).astype(np.int32) for i in (0, 1))
+    kk = np.tile(np.arange(C.NUM_VIEWS, dtype=np.int32), len(hv))
+    dev = jax.tree_util.tree_map(jnp.asarray, houses)
+    pix_fn = jax.jit(lambda h, n, k: feat_lib.pixels(dev, h, n, k, render))
+    img_fn = jax.jit(jax.vmap(encs[0].image_fn(), in_axes=(0, None)))
+    params = stack([e.params for e in encs])
+    out = np.zeros((len(encs),) + np.asarray(houses.vp_mask).shape + (C.NUM_VIEWS, encs[0].dim), np.float16)
+    n = len(hh)
+    for st in tqdm(range(0, n, chunk), desc="clip view tables", unit="chunk"):
+        sl = np.arange(st, st + chunk).clip(max=n - 1)
+        z = np.asarray(img_fn(params, pix_fn(hh[sl], nn[sl], kk[sl])))[:, : min(chunk, n - st)]
+        k = slice(st, st + z.shape[1])
+        out[:, hh[k], nn[k], kk[k]] = z
+    return out
 
 
 def sim_quantiles(views, text, house_mask, vp_mask, qs) -> list[float]:
@@ -240,8 +266,9 @@ def study(cfg: TiersConfig) -> dict:
         policy, env = train_lib.policy_and_env(tcfg, fns, agent_cfg)
         fn = EV.make_eval_fn(policy, env, "greedy", learned=True)
         tworld = tdata.world(tcfg.blank_vision)
-        label = f"{tcfg.model} trained here ({state.step if hasattr(state, 'step') else '?'} it., seeds " \
-                f"{','.join(map(str, tcfg.seeds))})"
+        its = int(np.asarray(state.step).reshape(-1)[0])
+        label = f"{tcfg.name} ({tcfg.model}) checkpoint of {cfg.tier2_run} at {its} it., seeds " \
+                f"{','.join(map(str, tcfg.seeds))}, evaluated here"
         for s in cfg.splits:
             res, wall = timed_eval(fn, state.params, tworld, tdata, tdata.arrays(s), s, cfg.batch, tcfg.seeds)
             report["tier2"].setdefault(label, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall}
