@@ -419,8 +419,17 @@ def ordering_lines(report) -> list[str]:
         where = "inside" if lo <= m <= hi else ("below" if m < lo else "above")
         out.append(f"- {name}: {cell(m, sd, True)}% ({label}) -- {where} the expected {100 * lo:.0f}-{100 * hi:.0f}%.")
     order = " > ".join(n for n, _ in sorted(best.items(), key=lambda kv: -kv[1][0][0]))
-    out += ["", f"Measured order: {order}; expected: learned > zero-shot > modular.", ""]
-    return out
+    out += ["", f"Measured order: {order}; expected: learned > zero-shot > modular."]
+    if "zero-shot" not in best:
+        out.append("Tier 3 has no fair row in this run (no CLIP-style encoder given: `clip=`), so it is not ranked.")
+    ub = []
+    for tier, name in (("tier1", "modular"), ("tier3", "zero-shot")):
+        rows = [(sr(v["val_unseen"]["per_seed"]), label) for label, v in report[tier].items()
+                if "val_unseen" in v and not fair(label) and v["val_unseen"].get("ablation", "full") == "full"]
+        ub += [f"{name} {cell(m, sd, True)}% ({label})" for (m, sd), label in sorted(rows, reverse=True)]
+    if ub:
+        out.append("Upper bounds (perfect perception or a pre-explored map; not ranked): " + "; ".join(ub) + ".")
+    return out + [""]
 
 
 def map_lines(cfg, report, keep, nd, houses, sds, out: Path) -> list[str]:
