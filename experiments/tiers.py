@@ -70,6 +70,8 @@ class TiersConfig:
     clip: str = ""  # an experiments.pretrain_clip run folder; empty: tier 3 on the symbolic encoder only
     clip_seeds: int = 5
     tier2_run: str = ""  # an experiments.train workdir evaluated here (maps, wall-clock)
+    tier2_note: str = ""  # where that run comes from (printed in the report)
+    clip_note: str = ""  # which checkpoint of the clip run (printed in the report)
     results_json: str = "docs/results.json"
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
@@ -335,6 +337,10 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
              "cells mean ± sample std over seeds (rates in %). Seeds: tier 1 nothing random (1), its learned detector "
              "5 detector seeds; tier 2 5 training seeds; tier 3 encoder pretraining seeds (the symbolic upper bound "
              "has none: 1).", ""]
+    if cfg.tier2_run:
+        lines += [f"Tier-2 run evaluated here: `{cfg.tier2_run}`. {cfg.tier2_note}", ""]
+    if cfg.clip:
+        lines += [f"CLIP-style encoder: `{cfg.clip}` ({cfg.clip_seeds} pretraining seeds). {cfg.clip_note}", ""]
     for s in cfg.splits:
         lines += [f"## {s}", ""] + head()
         for tier, name in (("tier1", "Tier 1"), ("tier2", "Tier 2"), ("tier3", "Tier 3")):
