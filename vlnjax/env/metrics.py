@@ -74,8 +74,10 @@ def _dtw(cost: jax.Array, n: jax.Array, m: jax.Array) -> jax.Array:
     return last[m]
 
 
-def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius, dtype):
-    """Core for one episode; lookup(a, b) -> geodesic distances (broadcasting int arrays) of ``dtype``."""
+def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius, dtype, to_goal=None):
+    """Core for one episode; lookup(a, b) -> geodesic distances (broadcasting int arrays) of ``dtype``.
+    ``to_goal(a)``: the distance of nodes a to the goal where it differs from ``lookup(a, goal)`` (the robot's
+    metrics: grid geodesics to the goal, Euclidean distances between path points)."""
     t, l = traj.shape[-1], ref.shape[-1]
     n = jnp.clip(traj_len, 1, t).astype(jnp.int32)
     m = jnp.clip(ref_len, 1, l).astype(jnp.int32)
@@ -88,18 +90,19 @@ def _metrics(lookup, num_nodes: int, traj, traj_len, ref, ref_len, radius, dtype
     zero = jnp.zeros((), dtype)
 
     start, goal, final = ref[0], ref[m - 1], traj[n - 1]
+    to_goal = (lambda a: lookup(a, goal)) if to_goal is None else to_goal
 
     def path_length(nodes, mask):
         return jnp.where(mask[1:], lookup(nodes[:-1], nodes[1:]), zero).sum()
 
     tl = path_length(traj, tmask)
-    ne = lookup(final, goal)
-    oracle = jnp.where(tmask, lookup(traj, goal), jnp.inf).min()
+    ne = to_goal(final)
+    oracle = jnp.where(tmask, to_goal(traj), jnp.inf).min()
     success = ne < radius
     sr = success.astype(dtype)
     osr = (oracle < radius).astype(dtype)
     steps = (n - 1).astype(dtype)
-    shortest = lookup(start, goal)
+    shortest = to_goal(start)
     # where() rather than S * l / ... so an unreachable goal gives 0, not 0 * inf = nan.
     spl = jnp.where(success, shortest / jnp.maximum(jnp.maximum(tl, shortest), 0.01), zero)
 

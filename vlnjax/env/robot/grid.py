@@ -10,9 +10,11 @@ faces (``vlnjax.env.world.house``), so they are free where the gap is wider than
 Layout: ``Grids.free`` is ``[H, ny, nx]`` (row i is y, column j is x), every house padded to the same shape;
 cell (i, j) has its centre at ``origin[h] + (j, i) * resolution`` (metres, the houses' x / y frame).
 
-Distance fields are 8-connected shortest paths on the free cells (step ``res`` or ``res * sqrt 2``; a diagonal
-step needs both cells beside it free, so no corner is cut), computed under jit by relaxation (every cell takes the
-min over its neighbours of field + step) in a ``lax.while_loop`` until nothing changes.
+Distance fields are shortest paths on the free cells of the 16-connected grid (king moves of ``res`` or
+``res * sqrt 2`` and knight moves of ``res * sqrt 5``, every cell the straight step passes through free, so no
+corner is cut; a straight line is at most 2.7% longer on it, against 8% with ``connectivity=8``), computed under
+jit by relaxation (every cell takes the min over its neighbours of field + step) in a ``lax.while_loop`` until
+nothing changes.
 The source is a continuous point: the free cells of the 3 x 3 block around it start at their Euclidean distance.
 ``lookup`` reads a field at continuous points (min over a small window of field + Euclidean offset), which also
 serves points a little inside the inflated band, where a physical robot may stand.
@@ -32,9 +34,26 @@ from vlnjax.env.world.house import WALL_HALF
 from vlnjax.env.world.types import Houses
 
 SQRT2 = math.sqrt(2.0)
-# The 8 neighbour offsets (di, dj) and their step lengths in cells.
-OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
-STEP_CELLS = (1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2)
+# Neighbour offsets (di, dj): the 8 king moves, then the 8 knight moves of the 16-connected neighbourhood.
+OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1),
+           (-1, -2), (-1, 2), (1, -2), (1, 2), (-2, -1), (-2, 1), (2, -1), (2, 1))
+CONNECTIVITY = (8, 16)
+
+
+def step_cells(di: int, dj: int) -> float:
+    return math.hypot(di, dj)
+
+
+def via_cells(di: int, dj: int) -> tuple:
+    """Cells (relative to the step's first end) besides both ends that the straight step passes through and that
+    must be free: the two side cells of a diagonal (no corner cutting), the two middle cells of a knight move."""
+    if abs(di) == 1 and abs(dj) == 1:
+        return ((di, 0), (0, dj))
+    if abs(dj) == 2:
+        return ((0, dj // 2), (di, dj // 2))
+    if abs(di) == 2:
+        return ((di // 2, 0), (di // 2, dj))
+    return ()
 
 
 class GridError(ValueError):
@@ -51,6 +70,7 @@ class GridConfig:
     obstacle_height: float = 0.3  # objects starting below this height block the robot ...
     min_obstacle_top: float = 0.05  # ... unless they are flatter than this (rugs, 0.02 m)
     lookup_window: float = 0.2  # ``lookup`` searches free cells this far (L-inf) around a point
+    connectivity: int = 16  # 8 (king moves: up to 8% longer than straight lines) or 16 (+ knight moves: <= 2.7%)
     shape: tuple[int, int] | None = None  # padded (ny, nx); None: fit the houses given to build_grids
 
     def __post_init__(self):
@@ -62,6 +82,8 @@ class GridConfig:
                             f"got {self.robot_radius}")
         if self.margin < 0:
             raise GridError(f"GridConfig.margin must be >= 0, got {self.margin}")
+        if self.connectivity not in CONNECTIVITY:
+            raise GridError(f"GridConfig.connectivity must be one of {CONNECTIVITY}, got {self.connectivity}")
         if self.shape is not None and (len(self.shape) != 2 or min(self.shape) < 3):
             raise GridError(f"GridConfig.shape must be (ny, nx) with both >= 3, got {self.shape}")
 
@@ -82,6 +104,7 @@ class Grids:
     origin: jax.Array
     resolution: float = struct.field(pytree_node=False, default=0.1)
     window: int = struct.field(pytree_node=False, default=2)
+    connectivity: int = struct.field(pytree_node=False, default=16)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -159,7 +182,8 @@ def build_grids(houses: Houses, cfg: GridConfig = GridConfig()) -> Grids:
     hs = jax.tree_util.tree_map(jnp.asarray, houses)
     free = jax.jit(lambda hs, o: jax.lax.map(lambda a: _house_free(a[0], a[1], shape, cfg), (hs, o)))(
         hs, jnp.asarray(origin))
-    return Grids(free=free, origin=jnp.asarray(origin), resolution=float(cfg.resolution), window=cfg.window_cells)
+    return Grids(free=free, origin=jnp.asarray(origin), resolution=float(cfg.resolution), window=cfg.window_cells,
+                 connectivity=cfg.connectivity)
 
 
 # ----------------------------------------------------------------------------- distance fields
@@ -168,18 +192,20 @@ def build_grids(houses: Houses, cfg: GridConfig = GridConfig()) -> Grids:
 def _shift(a, di: int, dj: int, fill):
     """out[i, j] = a[i + di, j + dj] (``fill`` outside)."""
     ny, nx = a.shape
-    p = jnp.pad(a, 1, constant_values=fill)
-    return jax.lax.dynamic_slice(p, (1 + di, 1 + dj), (ny, nx))
+    w = max(abs(di), abs(dj), 1)
+    p = jnp.pad(a, w, constant_values=fill)
+    return jax.lax.dynamic_slice(p, (w + di, w + dj), (ny, nx))
 
 
-def _edge_costs(free, res: float):
-    """Per offset k: cost [ny, nx] of the step from cell (i, j) + OFFSETS[k] into (i, j); inf where not allowed."""
+def _edge_costs(free, res: float, connectivity: int = 16):
+    """Per offset k < connectivity: cost [ny, nx] of the step between cell (i, j) and (i, j) + OFFSETS[k] (symmetric);
+    inf where an end or a passed-through cell (``via_cells``) is occupied."""
     costs = []
-    for (di, dj), step in zip(OFFSETS, STEP_CELLS):
+    for di, dj in OFFSETS[:connectivity]:
         ok = free & _shift(free, di, dj, False)
-        if di and dj:  # diagonal: both cells beside the step must be free (no corner cutting)
-            ok = ok & _shift(free, di, 0, False) & _shift(free, 0, dj, False)
-        costs.append(jnp.where(ok, jnp.float32(step * res), jnp.inf))
+        for vi, vj in via_cells(di, dj):
+            ok = ok & _shift(free, vi, vj, False)
+        costs.append(jnp.where(ok, jnp.float32(step_cells(di, dj) * res), jnp.inf))
     return costs
 
 
@@ -194,23 +220,27 @@ def seed_field(free, origin, res: float, xy) -> jax.Array:
     return jnp.where(near & free, d, jnp.inf).astype(jnp.float32)
 
 
-def relax(free, init, res: float, max_sweeps: int | None = None, unroll: int = 4):
+def relax(free, init, res: float, max_sweeps: int | None = None, connectivity: int = 16):
     """Shortest-path field on ``free`` [ny, nx] from the initial values ``init`` [ny, nx] (inf: not a source).
 
     Returns (field [ny, nx] float32, sweeps int32). A sweep sets every free cell to the min over its allowed
-    neighbours of field + step; ``unroll`` sweeps run between convergence checks. Stops at the fixed point (the
-    exact 8-connected Dijkstra distances; the number of sweeps is about the longest shortest path in cells) or after
-    ``max_sweeps`` (default 4 (ny + nx)). (Min-plus line scans per sweep need ~4x fewer sweeps but cost more than
-    they save on the CPU: 0.43 s vs 0.10 s per field on a 142 x 306 grid, measured.)"""
+    neighbours of field + step (16 static slices of one padded copy). Stops at the fixed point (the
+    exact Dijkstra distances of the 8- or 16-connected grid; the number of sweeps is about the longest shortest path
+    in steps) or after ``max_sweeps`` (default 4 (ny + nx)). Measured on the 2-core CPU: min-plus line scans per sweep
+    need ~4x fewer sweeps but cost more than they save (0.43 s vs 0.10 s per 8-connected field on 142 x 306 cells),
+    and unrolling several sweeps per convergence check was slower too."""
     ny, nx = free.shape
     max_sweeps = 4 * (ny + nx) if max_sweeps is None else max_sweeps
-    costs = _edge_costs(free, res)
+    costs = _edge_costs(free, res, connectivity)
     init = jnp.where(free, init, jnp.inf).astype(jnp.float32)
 
+    w = 2 if connectivity == 16 else 1
+
     def sweep(d):
+        p = jnp.pad(d, w, constant_values=jnp.inf)
         best = d
         for (di, dj), c in zip(OFFSETS, costs):
-            best = jnp.minimum(best, _shift(d, di, dj, jnp.inf) + c)
+            best = jnp.minimum(best, p[w + di:w + di + ny, w + dj:w + dj + nx] + c)
         return best
 
     def cond(s):
@@ -219,10 +249,8 @@ def relax(free, init, res: float, max_sweeps: int | None = None, unroll: int = 4
 
     def body(s):
         d, _, n = s
-        new = d
-        for _ in range(unroll):
-            new = sweep(new)
-        return new, jnp.any(new < d), n + unroll
+        new = sweep(d)
+        return new, jnp.any(new < d), n + 1
 
     d, _, n = jax.lax.while_loop(cond, body, (init, jnp.array(True), jnp.int32(0)))
     return d, n
@@ -233,13 +261,22 @@ def distance_field(grids: Grids, house, xy, max_sweeps: int | None = None) -> ja
     at occupied or unreachable cells. Jittable; vmap over (house, xy) for many fields (``distance_fields``)."""
     free, origin = grids.free[house], grids.origin[house]
     xy = jnp.asarray(xy, jnp.float32)
-    d, _ = relax(free, seed_field(free, origin, grids.resolution, xy), grids.resolution, max_sweeps)
+    d, _ = relax(free, seed_field(free, origin, grids.resolution, xy), grids.resolution, max_sweeps,
+                 connectivity=grids.connectivity)
     return d
 
 
-def distance_fields(grids: Grids, house, xy, max_sweeps: int | None = None) -> jax.Array:
-    """Batched ``distance_field``: house [N] int, xy [N, 2] -> [N, ny, nx] float32 (one while loop for all)."""
-    return jax.vmap(lambda h, p: distance_field(grids, h, p, max_sweeps))(jnp.asarray(house), jnp.asarray(xy))
+def distance_fields(grids: Grids, house, xy, max_sweeps: int | None = None, vectorize: bool = False) -> jax.Array:
+    """Batched ``distance_field``: house [N] int, xy [N, 2] -> [N, ny, nx] float32. ``vectorize=False`` (CPU) runs
+    the fields one after another (``lax.map``: each stops at its own convergence); True vmaps them into one while
+    loop that runs until the slowest converges (for accelerators)."""
+    def one(h, p):
+        return distance_field(grids, h, p, max_sweeps)
+
+    house, xy = jnp.asarray(house), jnp.asarray(xy, jnp.float32)
+    if vectorize:
+        return jax.vmap(one)(house, xy)
+    return jax.lax.map(lambda a: one(*a), (house, xy))
 
 
 def cell_of(origin, res: float, xy):
@@ -274,10 +311,11 @@ def is_free(grids: Grids, house, xy) -> jax.Array:
     return inside & grids.free[house, jnp.clip(i, 0, ny - 1), jnp.clip(j, 0, nx - 1)]
 
 
-def descend(field, origin, res: float, xy, max_cells: int):
+def descend(field, origin, res: float, xy, max_cells: int, connectivity: int = 16):
     """The cell path of steepest descent on ``field`` from the point ``xy`` [2]: [max_cells, 2] float32 cell centres
     (the start's best cell first; after reaching a minimum the last cell repeats). Each step moves to the
-    neighbour (8-connected) that minimises field + step length, i.e. along a shortest path to the source."""
+    neighbour (of the field's connectivity) that minimises field + step length, i.e. along a shortest path to the
+    source."""
     ny, nx = field.shape
     i0, j0 = cell_of(origin, res, xy[None])
     i0, j0 = i0[0], j0[0]
@@ -287,14 +325,14 @@ def descend(field, origin, res: float, xy, max_cells: int):
     cj = jnp.clip(j0 + off[:, 1], 0, nx - 1)
     k = jnp.argmin(field[ci, cj])
     start = jnp.stack([ci[k], cj[k]])
-    nb = jnp.array(OFFSETS, jnp.int32)
+    nb = jnp.array(OFFSETS[:connectivity], jnp.int32)
     # Allowed steps as in ``relax`` (costs[k][c]: the step between c and c + OFFSETS[k]); unreachable cells are inf,
     # so treating them as occupied leaves every step of a shortest path allowed.
-    costs = jnp.stack(_edge_costs(jnp.isfinite(field), res))  # [8, ny, nx]
-    pad = jnp.pad(field, 1, constant_values=jnp.inf)
+    costs = jnp.stack(_edge_costs(jnp.isfinite(field), res, connectivity))  # [C, ny, nx]
+    pad = jnp.pad(field, 2, constant_values=jnp.inf)
 
     def body(c, _):
-        fn = pad[c[0] + 1 + nb[:, 0], c[1] + 1 + nb[:, 1]]
+        fn = pad[c[0] + 2 + nb[:, 0], c[1] + 2 + nb[:, 1]]
         k = jnp.argmin(fn + costs[:, c[0], c[1]])
         # Move only while it strictly lowers the field (the source region is the minimum).
         nxt = jnp.where(fn[k] < field[c[0], c[1]], c + nb[k], c)
@@ -304,21 +342,16 @@ def descend(field, origin, res: float, xy, max_cells: int):
     return jnp.stack([origin[0] + cells[:, 1] * res, origin[1] + cells[:, 0] * res], -1).astype(jnp.float32)
 
 
-def viewpoint_fields(grids: Grids, houses: Houses, house_ids, chunk: int = 8) -> jax.Array:
+def viewpoint_fields(grids: Grids, houses: Houses, house_ids) -> jax.Array:
     """Distance fields to every viewpoint of the houses ``house_ids`` [H'] (indices into ``grids`` / ``houses``):
     [H', V, ny, nx] float32 (padded viewpoints get a field too; never read them). The table the teacher and the
-    metrics gather from (``fields[house, goal]``, ``fields[house, path[k]]``). Computed ``chunk`` fields at a time."""
+    metrics gather from (``fields[row, goal]``, ``fields[row, path[k]]``)."""
     house_ids = np.asarray(house_ids, np.int32)
     v = houses.vp_pos.shape[1]
     hh = np.repeat(house_ids, v)
     xy = np.asarray(houses.vp_pos)[hh, np.tile(np.arange(v), len(house_ids)), :2]
-    n = len(hh)
-    pad = (-n) % chunk
-    hh = np.concatenate([hh, np.repeat(hh[-1:], pad)]).reshape(-1, chunk)
-    xy = np.concatenate([xy, np.repeat(xy[-1:], pad, 0)]).reshape(-1, chunk, 2)
-    run = jax.jit(lambda g, a, b: jax.lax.map(lambda ab: distance_fields(g, ab[0], ab[1]), (a, b)))
-    out = run(grids, jnp.asarray(hh), jnp.asarray(xy, jnp.float32))
-    return out.reshape((-1,) + grids.shape)[:n].reshape((len(house_ids), v) + grids.shape)
+    out = jax.jit(distance_fields)(grids, jnp.asarray(hh), jnp.asarray(xy, jnp.float32))
+    return out.reshape((len(house_ids), v) + grids.shape)
 
 
 def clearance(houses: Houses, house, xy, cfg: GridConfig = GridConfig()) -> jax.Array:
