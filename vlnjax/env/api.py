@@ -89,6 +89,7 @@ class World:
     cand_features [H, V, K, F]     optional candidate-major copy of ``features``: the view containing neighbour
                                    slot k of viewpoint v (one contiguous [K, F] block per step instead of K rows)
     pixels      [H, V, 36, h, w, 4] optional rendered RGB-D views (pixels mode; rendered on the fly when absent)
+    robot       optional tables of the MJX robot (``vlnjax.env.robot.env.RobotTables``: occupancy grids, goal fields)
     """
 
     houses: Houses
@@ -97,6 +98,7 @@ class World:
     pano_depth: Optional[Array] = None
     cand_features: Optional[Array] = None
     pixels: Optional[Array] = None
+    robot: Optional[Any] = None
 
 
 @struct.dataclass
