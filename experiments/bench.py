@@ -1,9 +1,11 @@
-"""Benchmarks: ``python -m experiments.bench {env,render,train,scaling,all} [--sizes ...] [--no-record]``.
+"""Benchmarks: ``python -m experiments.bench {env,render,train,robot,scaling,all} [--sizes ...] [--no-record]``.
 
 Each suite measures the jitted code at several batch sizes and a plain NumPy/Python reference of the
 same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.md. ``scaling``
 (``experiments.bench_scaling``) is the data-parallel train step at 1, 2, 4, 8 devices with a fixed per-device batch
-(``--sizes``: that batch); it is not part of ``all``.
+(``--sizes``: that batch); it is not part of ``all``. ``robot`` (``experiments.bench_robot``): MJX robot physics
+per wall layout vs ``mujoco.rollout`` and ``RobotEnv`` env-steps (``--config``: the houses, default small; ``--impl``
+jax or warp).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import bench_render, bench_scaling, bench_train, benchlib
+from experiments import bench_render, bench_robot, bench_scaling, bench_train, benchlib
 from tests.reference.numpy_env import NumpyNavEnv
 from vlnjax import cli, fileio
 from vlnjax.env import api
@@ -140,7 +142,7 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
 
 def main(argv=None):
     p = cli.ArgumentParser(prog="python -m experiments.bench", description=__doc__)
-    p.add_argument("suite", choices=["env", "render", "train", "scaling", "all", "merge"])
+    p.add_argument("suite", choices=["env", "render", "train", "robot", "scaling", "all", "merge"])
     p.add_argument("files", nargs="*", help="for merge: benchmark JSON files (e.g. from a GPU run) to add; for "
                    "train: key=value config overrides for every model (e.g. scan_unroll=3; the rows' names carry them)")
     p.add_argument("--json-out", default=None, type=cli.output_file,
@@ -148,7 +150,9 @@ def main(argv=None):
     p.add_argument("--sizes", type=cli.positive_int, nargs="*", default=None, help="batch sizes")
     p.add_argument("--repeats", type=cli.positive_int, default=5)
     p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
-    p.add_argument("--config", default="r2r", help="dataset config for the env suite")
+    p.add_argument("--config", default=None, help="dataset config for the env suite (r2r) / robot suite (small)")
+    p.add_argument("--impl", default="jax", choices=["jax", "warp"], help="robot suite: the MJX implementation")
+    p.add_argument("--env-sizes", type=cli.positive_int, nargs="*", default=None, help="robot suite: env batch sizes")
     p.add_argument("--models", default=None,
                    help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
@@ -167,7 +171,7 @@ def main(argv=None):
         return rows
     if args.suite in ("env", "all"):
         sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304, 16777216] if gpu else [256, 4096, 65536])
-        rows += bench_env(sizes, repeats=args.repeats, config=args.config)
+        rows += bench_env(sizes, repeats=args.repeats, config=args.config or "r2r")
     if args.suite in ("render", "all"):
 
         sizes = args.sizes or ([256, 4096, 65536, 262144] if gpu else [16, 256, 1024])
@@ -185,6 +189,11 @@ def main(argv=None):
         rows += bench_train.run(benchlib.device_label(), gpu=gpu, models=models, batches=args.sizes,
                                 repeats=args.repeats, sink=sink,
                                 overrides=configs.cli_overrides([f for f in args.files if "=" in f], args.set))
+    if args.suite == "robot":
+        sizes = args.sizes or ([1024, 16384, 131072] if gpu else [16, 64, 256])
+        env_sizes = args.env_sizes or ([256, 4096] if gpu else [8, 32])
+        rows += bench_robot.run(sizes, benchlib.device_label(), config=args.config or "small", env_sizes=env_sizes,
+                                repeats=args.repeats, impl=args.impl)
     if args.suite == "scaling":
 
         rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],

@@ -47,6 +47,7 @@ MIN_OBSTACLE_TOP = 0.05  # ... unless flatter than this (rugs)
 WALL_TOP = 1.0  # box walls span z 0..WALL_TOP (only the chassis height matters)
 PARK = 1.0e4  # unused slots sit here, far from every house and from each other
 LAYOUTS = ("capsule", "box", "nearby")
+IMPLS = ("jax", "warp")  # MJX implementations (warp: NVIDIA GPUs, ``mujoco-mjx[warp]``)
 WALL_GROUP, ROBOT_GROUP = 2, 1  # contype/conaffinity bits: walls/obstacles <-> chassis, floor <-> wheels/casters
 
 
@@ -59,6 +60,7 @@ class ModelConfig:
     """Static structure of the robot model (hashable: one compiled program per config)."""
 
     layout: str = "capsule"
+    impl: str = "jax"  # MJX implementation; "warp" is untested here (no GPU this session)
     wall_budget: int = 96  # wall slots ("capsule" / "box"); the houses' wall faces must fit
     obstacle_budget: int = 32  # obstacle slots
     nearby_walls: int = 8  # slots refilled per substep ("nearby")
@@ -73,6 +75,8 @@ class ModelConfig:
     def __post_init__(self):
         if self.layout not in LAYOUTS:
             raise ValueError(f"ModelConfig.layout must be one of {LAYOUTS}, got {self.layout!r}")
+        if self.impl not in IMPLS:
+            raise ValueError(f"ModelConfig.impl must be one of {IMPLS}, got {self.impl!r}")
         for f in ("wall_budget", "obstacle_budget", "nearby_walls", "nearby_obstacles", "iterations"):
             if int(getattr(self, f)) < 1:
                 raise ValueError(f"ModelConfig.{f} must be >= 1, got {getattr(self, f)!r}")

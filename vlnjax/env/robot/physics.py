@@ -30,8 +30,10 @@ CONTACT_TOL = 0.005  # metres: a chassis this close to a wall / obstacle surface
 
 @functools.lru_cache(maxsize=8)
 def mjx_model(cfg: M.ModelConfig):
-    """The (cached) MJX model of a config, with the slots' geom ids."""
-    return mjx.put_model(M.mj_model(cfg)), M.slot_ids(cfg)
+    """The (cached) MJX model of a config, with the slots' geom ids. Built concretely even when first asked for
+    inside a trace (the cache outlives it)."""
+    with jax.ensure_compile_time_eval():
+        return mjx.put_model(M.mj_model(cfg), impl=cfg.impl), M.slot_ids(cfg)
 
 
 @struct.dataclass
@@ -76,7 +78,8 @@ def velocity_of(qvel):
 def init_data(cfg: M.ModelConfig, x, y, heading):
     """Batched ``mjx.Data`` [B] at rest at the given poses (x, y, heading [B])."""
     m, _ = mjx_model(cfg)
-    d0 = mjx.make_data(m)
+    with jax.ensure_compile_time_eval():
+        d0 = mjx.make_data(m, impl=cfg.impl)
     qpos = qpos_of_pose(jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32),
                         jnp.asarray(heading, jnp.float32))
     data = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, qpos.shape[:1] + a.shape), d0)
