@@ -10,7 +10,10 @@ dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), 
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
                 (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
                 visual features: candidates carry only angle features), "random" (noise; benchmarks only).
-max_steps       episode length limit (panoramic ~15; low-level needs ~40).
+max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
+env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
+                low-level models imitate the continuous teacher; panoramic models drive by waypoints);
+                ``robot_layout``: its wall layout (vlnjax.env.robot.model.LAYOUTS).
 forcing         which action the *training* rollout takes (labels are always the teacher's action):
                 "teacher" (teacher forcing), "student" (sample from the policy), "argmax" (the policy's best
                 action), "mixed" (per step and episode the teacher action with probability ``mixed_ratio``,
@@ -60,6 +63,8 @@ from vlnjax.models import configs as model_configs
 FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
+ENVS = ("graph", "robot")
+ROBOT_LAYOUTS = ("capsule", "box", "nearby")  # vlnjax.env.robot.model.LAYOUTS
 RL_ALGOS = ("a2c", "reinforce")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
@@ -87,6 +92,8 @@ class TrainConfig:
     eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
     # environment
     max_steps: int = 15
+    env: str = "graph"  # "graph" | "robot"
+    robot_layout: str = "nearby"
     # optimisation (SMNA: batch 64, Adam 1e-4)
     batch_size: int = 64
     iterations: int = 10000
@@ -209,6 +216,8 @@ def _validate(c: TrainConfig) -> None:
             raise ConfigError(f"TrainConfig.{field} must be a number >= 0, got {v!r}")
 
     choice("forcing", FORCING)
+    choice("env", ENVS)
+    choice("robot_layout", ROBOT_LAYOUTS)
     choice("features", FEATURES)
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
@@ -309,6 +318,10 @@ _NAMED = [
     # CMA (Krantz et al. 2020): low-level actions as VLN-CE (mixed forcing = its DAgger mixing); and panoramic.
     _cfg("cma", "cma", max_steps=40),
     _cfg("cma_panoramic", "cma_panoramic"),
+    # The same low-level agents on the MJX robot (VLN-CE's setting): 0.25 m / 15 deg actions executed by the
+    # controller on the physics, imitation of the continuous teacher with mixed (DAgger-like) forcing.
+    _cfg("seq2seq_robot", "seq2seq_lowlevel", env="robot", max_steps=60),
+    _cfg("cma_robot", "cma", env="robot", max_steps=60),
 ]
 
 
@@ -318,8 +331,10 @@ def tiny(cfg: TrainConfig) -> TrainConfig:
     mk.update(TINY_MODEL)
     if cfg.model.startswith("cma"):
         mk["depth_proj"] = 16
+    steps = {"max_steps": 12} if cfg.env == "robot" else {}  # physics steps are the cost of a tiny robot run
     return dataclasses.replace(
         cfg, name=cfg.name + "_tiny", dataset="tiny", model_kwargs=_freeze_kwargs(mk), batch_size=8, iterations=20,
+        **steps,
         eval_every=10, log_every=5, checkpoint_every=10, eval_batch_size=64, rl_start=min(cfg.rl_start, 5))
 
 

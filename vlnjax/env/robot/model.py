@@ -61,8 +61,8 @@ class ModelConfig:
 
     layout: str = "capsule"
     impl: str = "jax"  # MJX implementation; "warp" is untested here (no GPU this session)
-    wall_budget: int = 96  # wall slots ("capsule" / "box"); the houses' wall faces must fit
-    obstacle_budget: int = 32  # obstacle slots
+    wall_budget: int = 96  # wall slots ("capsule" / "box"); the houses' wall faces must fit (r2r: up to 74)
+    obstacle_budget: int = 48  # obstacle slots (r2r houses: up to 41)
     nearby_walls: int = 8  # slots refilled per substep ("nearby")
     nearby_obstacles: int = 4
     timestep: float = 0.02  # seconds per physics substep
