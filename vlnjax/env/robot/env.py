@@ -24,8 +24,8 @@ Privileged signals: ``teacher_action`` is the continuous teacher (``teacher.teac
 distance field; low-level only), ``labels`` the progress on the grid geodesic and the room of the nearest
 viewpoint. ``record`` is the nearest viewpoint by default (so the one evaluator scores the robot with the graph
 metrics unchanged) or, with ``record_pose=True``, a dict of node, pose [3] and collided for ``metrics`` on the
-driven path. Collisions, clipped commands and NaN are counted in the state; a NaN ends the episode (``nan`` flag,
-``RobotEnv.check`` warns naming the episodes). The reward is the geodesic distance gained (+ the success bonus at
+driven path. Collisions, clipped commands and NaN are counted in the state; a NaN ends the episode (``nan`` flag and
+a RuntimeWarning from the step naming the batch rows; ``RobotEnv.check`` names them by episode id). The reward is the geodesic distance gained (+ the success bonus at
 STOP), as the graph environment's.
 """
 
@@ -195,6 +195,7 @@ class RobotEnv:
             stopped=state.stopped | (live & stop), collisions=state.collisions + (live & info.collided),
             collided=live & info.collided, clipped=state.clipped + jnp.where(live, n_clip, 0), nan=nan)
         reward = self._reward(world, state, new)
+        jax.debug.callback(_warn_nan, live & info.nan, state.house, state.t)  # never silent, even under jit
         return self.observation(world, new), new, reward, new.done, {"stopped": new.stopped,
                                                                       "collided": new.collided, "nan": new.nan}
 
@@ -295,6 +296,16 @@ class RobotEnv:
             names = [str(episode_ids[i]) if episode_ids is not None else f"episode {i}" for i in bad]
             warnings.warn(f"RobotEnv: the physics produced NaN in {', '.join(names)}; those episodes were ended "
                           "(state.nan) at their last finite state", RuntimeWarning, stacklevel=2)
+
+
+def _warn_nan(fresh, house, t):
+    """Host callback: warn naming the batch rows (episodes) whose physics produced NaN at this step."""
+    bad = np.nonzero(np.asarray(fresh).reshape(-1))[0]
+    if len(bad):
+        h, tt = np.asarray(house).reshape(-1), np.asarray(t).reshape(-1)
+        rows = ", ".join(f"row {i} (house {h[i]}, step {tt[i]})" for i in bad)
+        warnings.warn(f"RobotEnv: the physics produced NaN in batch {rows}; those episodes were ended at their last "
+                      "finite state (state.nan)", RuntimeWarning, stacklevel=2)
 
 
 def nearest_viewpoint(houses, house, xy):
