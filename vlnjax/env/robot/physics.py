@@ -2,7 +2,7 @@
 
 One MJX model (``model.ModelConfig``) serves every house: per substep each episode's model is the shared one with
 its house's wall / obstacle slots written into ``geom_pos`` / ``geom_size`` / ``geom_quat`` / ``geom_rbound``
-(``slots``), so the batch is ``vmap`` over (model fields, ``mjx.Data``). ``drive`` runs a controller for a fixed
+(``slots``, ``geom_fields``), so the batch is ``vmap`` over (those model fields, ``mjx.Data``). ``drive`` runs a controller for a fixed
 number of substeps as one ``lax.scan``: each substep asks the controller for wheel speeds, steps the physics, and
 watches the clearance to the walls (a motion into a wall ends it: the wheels are stopped and a collision counted)
 and NaNs (the last finite state is kept and the episode flagged).
@@ -166,8 +166,9 @@ def slots(geoms: dict, cfg: M.ModelConfig, xy=None) -> dict:
     return out
 
 
-def model_with(cfg: M.ModelConfig, sl: dict):
-    """The shared MJX model with one episode's slot geometry written in (``sl`` unbatched)."""
+def geom_fields(cfg: M.ModelConfig, sl: dict) -> dict:
+    """One episode's model fields (``sl`` unbatched): geom_pos / geom_size / geom_quat / geom_rbound of every geom,
+    the slots written in (the rest of the model is shared, unbatched)."""
     m, (wid, oid) = mjx_model(cfg)
     ids = jnp.concatenate([jnp.asarray(wid), jnp.asarray(oid)])
 
@@ -175,19 +176,23 @@ def model_with(cfg: M.ModelConfig, sl: dict):
         vals = jnp.concatenate([sl["walls"][key], sl["obstacles"][key]], 0).astype(field.dtype)
         return field.at[ids].set(vals)
 
-    return m.replace(geom_pos=put(m.geom_pos, "pos"), geom_size=put(m.geom_size, "size"),
-                     geom_quat=put(m.geom_quat, "quat"), geom_rbound=put(m.geom_rbound, "rbound"))
+    return dict(geom_pos=put(m.geom_pos, "pos"), geom_size=put(m.geom_size, "size"),
+                geom_quat=put(m.geom_quat, "quat"), geom_rbound=put(m.geom_rbound, "rbound"))
 
 
-def substep(cfg: M.ModelConfig, data, geoms: dict, ctrl):
-    """One physics step of B episodes: data [B], geoms (per episode, leaves [B, ...]), ctrl [B, 2] wheel speeds."""
-    xy = data.qpos[:, :2]
-    sl = slots(geoms, cfg, xy)
+def episode_fields(cfg: M.ModelConfig, geoms: dict, xy=None) -> dict:
+    """The batched per-episode model fields [B, G, ...] of ``geom_fields``."""
+    return jax.vmap(lambda s: geom_fields(cfg, s))(slots(geoms, cfg, xy))
 
-    def one(d, s, c):
-        return mjx.step(model_with(cfg, s), d.replace(ctrl=c))
 
-    return jax.vmap(one)(data, sl, ctrl)
+def substep(cfg: M.ModelConfig, data, geoms: dict, ctrl, fields=None):
+    """One physics step of B episodes: data [B], geoms (per episode, leaves [B, ...]), ctrl [B, 2] wheel speeds.
+    ``fields``: the episodes' model fields (``episode_fields``) when they do not change between substeps (the
+    layouts other than "nearby"); computed here otherwise."""
+    if fields is None:
+        fields = episode_fields(cfg, geoms, data.qpos[:, :2])
+    m, _ = mjx_model(cfg)
+    return jax.vmap(lambda f, d, c: mjx.step(m.replace(**f), d.replace(ctrl=c)))(fields, data, ctrl)
 
 
 def drive(cfg: M.ModelConfig, data, geoms: dict, controller, n_substeps: int, active=None):
@@ -199,13 +204,15 @@ def drive(cfg: M.ModelConfig, data, geoms: dict, controller, n_substeps: int, ac
     b = data.qpos.shape[0]
     active = jnp.ones(b, bool) if active is None else active
     clear0 = clearance(geoms, data.qpos[:, :2])
+    # the house geometry of "capsule" / "box" is fixed: write the models once, not every substep
+    fields = None if cfg.layout == "nearby" else episode_fields(cfg, geoms)
 
     def body(c, i):
         d, going, collided, nan, used, clear, min_clear = c
         cmd, finished = controller(pose_of(d.qpos), d.qvel, i)
         going = going & ~finished
         cmd = jnp.where(going[:, None], cmd, 0.0)
-        new = substep(cfg, d, geoms, cmd)
+        new = substep(cfg, d, geoms, cmd, fields)
         bad = ~(jnp.isfinite(new.qpos).all(-1) & jnp.isfinite(new.qvel).all(-1))
         new = jax.tree_util.tree_map(
             lambda n, o: jnp.where(bad.reshape(bad.shape + (1,) * (n.ndim - 1)), o, n), new, d)
