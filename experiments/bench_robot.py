@@ -147,14 +147,15 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
             slots = f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots"
             rows.append(benchlib.row(f"robot.physics.{layout}" + ("" if impl == "jax" else f".{impl}"), dev, b, rate,
                                      "physics-steps/s", rate / roll, compile_s=round(first - sec, 2),
-                                     notes=f"MJX {impl}, {slots}, {SUBSTEPS} substeps of 0.02 s, {config} houses"))
+                                     notes=f"MJX {impl}, {slots}, {SUBSTEPS} substeps of 0.02 s, {config} houses, "
+                                           f"compile {first - sec:.0f} s"))
             print(f"robot.physics.{layout:8s} B={b:>7d} {rate:12.0f} steps/s  compile {first - sec:6.1f} s  "
                   f"mujoco.rollout {roll:10.0f}/s  ratio {rate / roll:.2f}")
     # the environment: low-level actions on the physics + the view feature at the true pose
     no_tokens = api.Instruction(tokens=jnp.zeros((1, 1), jnp.int32))
     world = api.World(houses=houses, features=jnp.zeros((1, 1, 1, 1)), room_label=jnp.zeros(houses.vp_mask.shape,
                                                                                                jnp.int32))
-    cfg = M.ModelConfig(layout="capsule", impl=impl, wall_budget=max(n_walls, 1), obstacle_budget=max(n_obst, 1))
+    cfg = M.ModelConfig(layout="nearby", impl=impl)  # the default layout (the fastest above)
     steps = 5
     env = env_lib.RobotEnv(max_steps=steps, model=cfg, features=feat_lib.FeatureConfig())
     ep = jax.tree_util.tree_map(jnp.asarray, ds.split("train"))
@@ -174,7 +175,7 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
         sec = benchlib.time_fn(roll_env, jax.random.PRNGKey(1), batch_ep, repeats=repeats)
         rate = b * steps / sec
         rows.append(benchlib.row("robot.env.lowlevel", dev, b, rate, "env-steps/s", compile_s=round(first - sec, 2),
-                                 notes=f"RobotEnv capsule, {SUBSTEPS} substeps/action, view_feat 16 px rendered, "
-                                       f"T={steps}, {config} houses"))
+                                 notes=f"RobotEnv {cfg.layout}, {SUBSTEPS} substeps/action, view_feat 16 px rendered, "
+                                       f"T={steps}, {config} houses, compile {first - sec:.0f} s"))
         print(f"robot.env.lowlevel B={b:>5d} {rate:10.1f} env-steps/s  compile {first - sec:.1f} s")
     return rows

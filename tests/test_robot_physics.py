@@ -50,7 +50,8 @@ def _room(w: float, h: float, obstacle=None):
 
 # house 0: an open 8 x 8 m room with a chair at (6, 6); house 1: a 3 x 1.5 m box room
 HOUSES = to_device(house_lib.pad_houses([_room(8.0, 8.0, (6.0, 6.0, 0.3)), _room(3.0, 1.5)]))
-MCFG = M.ModelConfig(layout="capsule", wall_budget=4, obstacle_budget=1)
+# "nearby" (the default layout) with 2 wall slots for 4 walls: the per-substep selection is what keeps the robot out
+MCFG = M.ModelConfig(layout="nearby", nearby_walls=2, nearby_obstacles=1, wall_budget=4, obstacle_budget=1)
 CCFG = ctl.ControlConfig()
 GEOMS = P.house_geoms(HOUSES, MCFG)
 
@@ -187,8 +188,8 @@ def test_out_of_range_commands_are_clipped_and_counted():
 def test_a_house_over_the_wall_budget_is_an_error_naming_it():
     big = to_device(house_lib.pad_houses([_room(3.0, 1.5), _room(8.0, 8.0, (6.0, 6.0, 0.3))]))
     with pytest.raises(M.WallBudgetError, match="house_A has 4 walls.*wall_budget=3"):
-        M.check_budget(big, M.ModelConfig(wall_budget=3), names=["house_A", "house_B"])
-    M.check_budget(big, MCFG)  # fits
+        M.check_budget(big, M.ModelConfig(layout="capsule", wall_budget=3), names=["house_A", "house_B"])
+    M.check_budget(big, M.ModelConfig(layout="box", wall_budget=4, obstacle_budget=1))  # fits
     M.check_budget(big, M.ModelConfig(layout="nearby", wall_budget=1))  # nearby slots have no house limit
 
 

@@ -59,7 +59,7 @@ class WallBudgetError(ValueError):
 class ModelConfig:
     """Static structure of the robot model (hashable: one compiled program per config)."""
 
-    layout: str = "capsule"
+    layout: str = "nearby"  # fastest measured (docs/benchmarks.md: CPU B=64, 4.9 k vs capsule 1.3 k, box 0.7 k steps/s)
     impl: str = "jax"  # MJX implementation; "warp" is untested here (no GPU this session)
     wall_budget: int = 96  # wall slots ("capsule" / "box"); the houses' wall faces must fit (r2r: up to 74)
     obstacle_budget: int = 48  # obstacle slots (r2r houses: up to 41)
