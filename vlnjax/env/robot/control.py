@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 
 from vlnjax.env.graph_nav.dynamics import FORWARD, LEFT, RIGHT, STOP
@@ -39,6 +40,7 @@ class ControlConfig:
     heading_tol_deg: float = 0.5  # ... a TURN within this ...
     rest_speed: float = 0.03  # ... once slower than this (m/s, and rad/s for turning)
     arrive_tol: float = 0.1  # a waypoint is reached within this
+    carrot_cells: int = 4  # waypoints on the grid: steer at the lowest-geodesic cell this many cells around
     align_deg: float = 30.0  # waypoints: turn in place while the bearing is off by more than this
     lowlevel_substeps: int = 50  # budget per low-level action (1 s at 0.02 s)
     waypoint_substeps: int = 300  # budget per waypoint action (6 s: a 3.5 m edge at 0.5 m/s and the turn)
@@ -111,17 +113,42 @@ def lowlevel_controller(pose0, action, cfg: ControlConfig):
     return ctrl, h_target
 
 
-def waypoint_controller(target_xy, cfg: ControlConfig):
+def carrot(field, origin, res: float, xy, target_xy, window: int):
+    """Pure-pursuit sub-goal on the target's grid distance field: the cell of lowest geodesic distance within
+    ``window`` cells of xy (the farthest point along the shortest path within reach, so a waypoint edge that grazes
+    a door frame is driven around it), or the target itself when the field gives nothing better. One episode:
+    field [ny, nx], origin [2], xy / target_xy [2] -> [2]."""
+    ny, nx = field.shape
+    c = (xy - origin) / res
+    i0, j0 = jnp.round(c[1]).astype(jnp.int32), jnp.round(c[0]).astype(jnp.int32)
+    off = jnp.arange(-window, window + 1)
+    ii, jj = jnp.meshgrid(jnp.clip(i0 + off, 0, ny - 1), jnp.clip(j0 + off, 0, nx - 1), indexing="ij")
+    f = field[ii, jj]
+    k = jnp.argmin(f)
+    best = jnp.stack([origin[0] + jj.reshape(-1)[k] * res, origin[1] + ii.reshape(-1)[k] * res])
+    here = field[jnp.clip(i0, 0, ny - 1), jnp.clip(j0, 0, nx - 1)]
+    near = jnp.linalg.norm(target_xy - xy) < window * res
+    use = jnp.isfinite(f.reshape(-1)[k]) & (f.reshape(-1)[k] < here) & ~near
+    return jnp.where(use, best, target_xy)
+
+
+def waypoint_controller(target_xy, cfg: ControlConfig, guide=None):
     """Pose controller toward target_xy [B, 2]: turn in place while the bearing is off by more than
-    ``align_deg``, else drive with speed ~ distance * cos(bearing error) and heading correction."""
+    ``align_deg``, else drive with speed ~ distance * cos(bearing error) and heading correction. ``guide``:
+    optional (field [B, ny, nx], origin [B, 2], res, window) of the targets' grid distance fields; the robot then
+    steers at the ``carrot`` on the shortest path instead of straight at the target."""
     align = math.radians(cfg.align_deg)
 
     def ctrl(pose, qvel, i):
-        d = target_xy - pose[:, :2]
-        dist = jnp.linalg.norm(d, axis=-1)
+        dist = jnp.linalg.norm(target_xy - pose[:, :2], axis=-1)
+        aim = target_xy
+        if guide is not None:
+            field, origin, res, window = guide
+            aim = jax.vmap(lambda f, o, p, t: carrot(f, o, res, p, t, window))(field, origin, pose[:, :2], target_xy)
+        d = aim - pose[:, :2]
         bearing = jnp.arctan2(d[:, 0], d[:, 1])  # R2R heading of the target
         e_h = rel_angle(bearing - pose[:, 2])
-        v = jnp.where(jnp.abs(e_h) > align, 0.0, approach_speed(dist, cfg) * jnp.cos(e_h))
+        v = jnp.where(jnp.abs(e_h) > align, 0.0, approach_speed(dist, cfg) * jnp.cos(e_h))  # slow down at the target
         rate = jnp.where(dist > cfg.arrive_tol, cfg.k_heading * e_h, 0.0)
         speed = jnp.linalg.norm(qvel[:, :2], axis=-1)
         finished = (dist < cfg.arrive_tol) & (speed < 5 * cfg.rest_speed)

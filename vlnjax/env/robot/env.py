@@ -181,7 +181,7 @@ class RobotEnv:
                 valid = houses.nbr_mask[state.house, state.node, slot] & ~stop
                 target = houses.vp_pos[state.house, houses.nbr[state.house, state.node, slot]][:, :2]
                 target = jnp.where(valid[:, None], target, pose0[:, :2])  # a padded slot: stay
-                controller, tilt = ctl.waypoint_controller(target, cfg), 0.0
+                controller, tilt = ctl.waypoint_controller(target, cfg, self._guide(world, state, target)), 0.0
         moving = live & ~stop
         data, info = P.drive(self.model, state.data, geoms, controller, self.substeps, active=moving)
         pose = P.pose_of(data.qpos)
@@ -229,6 +229,22 @@ class RobotEnv:
                 "collided": state.collided}
 
     # -- helpers ---------------------------------------------------------------------------------
+
+    def _guide(self, world: World, state: RobotState, target_xy):
+        """The targets' grid distance fields for the waypoint controller (None without grids: straight lines).
+        From the ``vp_fields`` table when the world has it, else computed here (one field per episode)."""
+        tables = world.robot
+        if tables is None:
+            return None
+        g = tables.grids
+        if tables.vp_fields is not None:
+            k = jnp.clip(jnp.asarray(state.node), 0, None)
+            nxt = world.houses.nbr[state.house, k]  # [B, K]; the target is one of them (or the robot's own spot)
+            d = jnp.sum((world.houses.vp_pos[state.house[:, None], nxt][..., :2] - target_xy[:, None]) ** 2, -1)
+            field = tables.vp_fields[state.house, jnp.take_along_axis(nxt, jnp.argmin(d, -1)[:, None], 1)[:, 0]]
+        else:
+            field = G.distance_fields(g, state.house, target_xy)
+        return field, g.origin[state.house], g.resolution, self.control.carrot_cells
 
     def _geodesic(self, grids, house, field, xy):
         return jax.vmap(lambda h, f, p: G.lookup(f, grids.origin[h], grids.resolution, p, grids.window))(
