@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env.api import Observation, World
+from vlnjax.env.api import Observation, World, freeze
 from vlnjax.env.graph_nav.dynamics import DOWN, STOP, UP
 from vlnjax.env.graph_nav.geometry import angle_feature, view_angles, view_index
 from vlnjax.env.perception import features as feat_lib
@@ -194,6 +194,7 @@ class RobotEnv:
             node=nearest_viewpoint(houses, state.house, pose[:, :2]), t=t, done=done,
             stopped=state.stopped | (live & stop), collisions=state.collisions + (live & info.collided),
             collided=live & info.collided, clipped=state.clipped + jnp.where(live, n_clip, 0), nan=nan)
+        new = freeze(live, new, state)  # finished episodes change nothing (their resting robot is not even stepped)
         reward = self._reward(world, state, new)
         jax.debug.callback(_warn_nan, live & info.nan, state.house, state.t)  # never silent, even under jit
         return self.observation(world, new), new, reward, new.done, {"stopped": new.stopped,
