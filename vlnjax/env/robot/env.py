@@ -194,7 +194,7 @@ class RobotEnv:
             node=nearest_viewpoint(houses, state.house, pose[:, :2]), t=t, done=done,
             stopped=state.stopped | (live & stop), collisions=state.collisions + (live & info.collided),
             collided=live & info.collided, clipped=state.clipped + jnp.where(live, n_clip, 0), nan=nan)
-        new = freeze(live, new, state)  # finished episodes change nothing (their resting robot is not even stepped)
+        new = freeze(live, new, state)  # finished episodes change nothing (their physics step is discarded)
         reward = self._reward(world, state, new)
         jax.debug.callback(_warn_nan, live & info.nan, state.house, state.t)  # never silent, even under jit
         return self.observation(world, new), new, reward, new.done, {"stopped": new.stopped,
