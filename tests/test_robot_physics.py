@@ -1,12 +1,15 @@
-"""MJX robot physics and controllers on hand-made rooms: one compiled program for the whole module.
+"""MJX robot physics, controllers and ``RobotEnv`` on hand-made rooms: one compiled program for the whole module.
 
-Every physics case runs through ``RUN`` (B = 6 robots, T = 8 low-level actions as one jitted scan over actions,
-each action a ``physics.drive`` of the feedback controller), compiled once (``chex.assert_max_traces``).
+Every physics case runs through ``_run``: B = 6 robots reset by ``RobotEnv`` and placed at given poses, then T = 8
+low-level actions by ``RobotEnv.step`` (each the feedback controller on the physics) as one jitted scan, compiled
+once (``chex.assert_max_traces``).
 """
 
 from __future__ import annotations
 
 import math
+import types
+import warnings
 
 import chex
 import jax
@@ -16,12 +19,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from vlnjax.env import api
 from vlnjax.env.graph_nav.dynamics import FORWARD, LEFT, RIGHT, STOP
 from vlnjax.env.robot import control as ctl
+from vlnjax.env.robot import env as robot_env
 from vlnjax.env.robot import model as M
 from vlnjax.env.robot import physics as P
 from vlnjax.env.world import house as house_lib
-from vlnjax.env.world.types import to_device
+from vlnjax.env.world.types import Episodes, to_device
 
 B, T = 6, 8
 E = house_lib.WALL_HALF
@@ -56,27 +61,38 @@ CCFG = ctl.ControlConfig()
 GEOMS = P.house_geoms(HOUSES, MCFG)
 
 
+ENV = robot_env.RobotEnv(action_space="lowlevel", max_steps=T, observe=(), model=MCFG, control=CCFG)
+WORLD = api.World(houses=HOUSES, features=jnp.zeros((2, 2, 36, 1)), room_label=jnp.zeros((2, 2), jnp.int32))
+
+
 @jax.jit
 @chex.assert_max_traces(n=1)
 def _run(house, pose0, qvel0, actions):
-    """house [B], pose0 [B, 3], qvel0 [B, 8], actions [T, B] -> poses [T, B, 3], DriveInfo [T, B]."""
-    geoms = jax.tree_util.tree_map(lambda a: a[house], GEOMS)
+    """house [B], pose0 [B, 3], qvel0 [B, 8], actions [T, B] -> poses [T, B, 3], step infos [T, B]."""
+    z = jnp.zeros(B, jnp.int32)
+    episodes = Episodes(house=house, start=z, goal=z + 1, path=jnp.stack([z, z + 1], -1), path_len=z + 2,
+                        heading=pose0[:, 2], distance=jnp.ones(B), path_id=z)
+    _, state = ENV.reset(WORLD, episodes)
     data = P.init_data(MCFG, pose0[:, 0], pose0[:, 1], pose0[:, 2]).replace(qvel=qvel0)
+    state = state.replace(data=data, x=pose0[:, 0], y=pose0[:, 1], heading=pose0[:, 2])
 
-    def body(d, a):
-        ctrl, _ = ctl.lowlevel_controller(P.pose_of(d.qpos), a, CCFG)
-        d, info = P.drive(MCFG, d, geoms, ctrl, CCFG.lowlevel_substeps, active=a != STOP)
-        return d, (P.pose_of(d.qpos), info)
+    def body(st, a):
+        _, st, _, _, info = ENV.step(WORLD, st, a)
+        return st, (jnp.stack([st.x, st.y, st.heading], -1), info)
 
-    _, out = jax.lax.scan(body, data, actions)
-    return out
+    final, (poses, info) = jax.lax.scan(body, state, actions)
+    return poses, info, final
 
 
 def run(house, pose0, actions, qvel0=None):
     qvel0 = np.zeros((B, 8), np.float32) if qvel0 is None else qvel0
-    poses, info = _run(jnp.asarray(house, jnp.int32), jnp.asarray(pose0, jnp.float32), jnp.asarray(qvel0),
-                       jnp.asarray(actions, jnp.int32))
-    return np.asarray(poses), jax.tree_util.tree_map(np.asarray, info)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the NaN case warns (host callback)
+        poses, info, final = _run(jnp.asarray(house, jnp.int32), jnp.asarray(pose0, jnp.float32), jnp.asarray(qvel0),
+                                  jnp.asarray(actions, jnp.int32))
+    info = types.SimpleNamespace(**{k: np.asarray(v) for k, v in info.items()})
+    info.final = jax.tree_util.tree_map(np.asarray, final)
+    return np.asarray(poses), info
 
 
 def _wrap_deg(a):
@@ -124,6 +140,7 @@ def test_blocked_forward_stops_at_the_wall_and_counts_a_collision():
     stop_x = np.array([3.0 - E - M.CHASSIS_RADIUS] * 3 + [E + M.CHASSIS_RADIUS] * 3)
     assert info.collided[:, :].any(0).all()  # every robot ran into its wall
     assert (info.collided.sum(0) >= T - 3).all()  # ... and every later FORWARD is blocked too
+    np.testing.assert_array_equal(info.final.collisions, info.collided.sum(0))  # RobotEnv counts them
     np.testing.assert_allclose(poses[-1, :, 0], stop_x, atol=PENETRATION_TOL)
     assert (info.min_clearance > -PENETRATION_TOL).all()
 
@@ -150,6 +167,8 @@ def test_nan_in_the_physics_is_flagged_and_the_state_kept_finite():
     assert info.nan[:, 2].all() and not info.nan[:, [0, 1, 3, 4, 5]].any()
     assert np.isfinite(poses).all()
     np.testing.assert_allclose(poses[-1, 2], pose0[2], atol=1e-6)  # held at the last finite state
+    assert info.final.done[2] and int(info.final.t[2]) == 1  # the NaN ended that episode at its first step
+    assert int(info.final.t[0]) == T and not info.final.nan[0]
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -160,7 +179,14 @@ def test_never_passes_through_a_wall(seq, headings):
     house = np.array([1, 1, 1, 0, 0, 0])
     pose0 = np.array([[0.6, 0.5], [1.5, 0.75], [2.4, 1.0], [5.4, 5.6], [6.0, 5.4], [7.5, 7.5]], np.float32)
     pose0 = np.concatenate([pose0, np.asarray(headings, np.float32)[:, None]], -1)
-    poses, info = run(house, pose0, np.asarray(seq).reshape(T, B))
+    actions = np.asarray(seq).reshape(T, B)
+    poses, info = run(house, pose0, actions)
+    # a STOP ends the episode: RobotEnv freezes it (nothing moves after)
+    first_stop = np.where((actions == STOP).any(0), (actions == STOP).argmax(0), T)
+    for i in range(B):
+        if first_stop[i] < T - 1:
+            np.testing.assert_array_equal(poses[first_stop[i] + 1:, i], poses[first_stop[i], i][None].repeat(
+                T - 1 - first_stop[i], 0))
     w = np.where(house == 1, 3.0, 8.0)[None]
     h = np.where(house == 1, 1.5, 8.0)[None]
     r = E + M.CHASSIS_RADIUS - PENETRATION_TOL

@@ -197,8 +197,9 @@ class RobotEnv:
         new = freeze(live, new, state)  # finished episodes change nothing (their physics step is discarded)
         reward = self._reward(world, state, new)
         jax.debug.callback(_warn_nan, live & info.nan, state.house, state.t)  # never silent, even under jit
-        return self.observation(world, new), new, reward, new.done, {"stopped": new.stopped,
-                                                                      "collided": new.collided, "nan": new.nan}
+        info = {"stopped": new.stopped, "collided": new.collided, "nan": new.nan,
+                "min_clearance": jnp.where(live, info.min_clearance, jnp.inf)}  # metres to a surface in the action
+        return self.observation(world, new), new, reward, new.done, info
 
     def teacher_action(self, world: World, state: RobotState) -> jnp.ndarray:
         """The continuous teacher's low-level action (needs ``world.robot``); waypoint mode: the graph teacher's
