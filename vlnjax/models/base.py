@@ -90,17 +90,27 @@ class Agent(nn.Module):
 
     cfg: AgentConfig
 
+    @property
+    def cdtype(self):
+        """The compute dtype (``cfg.dtype``): matrix products and activations; parameters stay float32."""
+        return jnp.dtype(self.cfg.dtype)
+
+    def dense(self, features: int, **kw) -> nn.Dense:
+        """A Dense layer computing in ``cdtype`` (its float32 kernel is cast where it is used, so a gradient summed
+        over the steps of a scan accumulates in float32)."""
+        return nn.Dense(features, dtype=self.cdtype, **kw)
+
     def setup_common(self, init_carry: bool = True, pixel_encoder: bool = True):
-        c = self.cfg
-        self.encoder = layers.InstructionEncoder(c.vocab_size, c.word_embed, c.hidden, c.bidirectional, c.dropout)
+        c, dt = self.cfg, self.cdtype
+        self.encoder = layers.InstructionEncoder(c.vocab_size, c.word_embed, c.hidden, c.bidirectional, c.dropout, dt)
         if init_carry:
-            self.init_h = nn.Dense(c.hidden)
-            self.init_c = nn.Dense(c.hidden)
+            self.init_h = self.dense(c.hidden)
+            self.init_c = self.dense(c.hidden)
         if c.obs_mode == "pixels" and pixel_encoder:
-            self.pixel_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out)
-        self.value_head = nn.Dense(1)
+            self.pixel_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out, dtype=dt)
+        self.value_head = self.dense(1)
         if c.room_head is not None:
-            self.room = layers.RoomHead(c.room_hidden, c.num_rooms)
+            self.room = layers.RoomHead(c.room_hidden, c.num_rooms, dtype=dt)
         self.drop = nn.Dropout(c.dropout)
 
     def setup_action_head(self):
@@ -108,10 +118,10 @@ class Agent(nn.Module):
         scored against a query projection of the decision state (``action_logits``)."""
         c = self.cfg
         if c.action_space == "lowlevel":
-            self.action_head = nn.Dense(NUM_LOWLEVEL_ACTIONS)
+            self.action_head = self.dense(NUM_LOWLEVEL_ACTIONS)
         else:
-            self.cand_enc = layers.CandidateEncoder(c.img_proj)
-            self.query_proj = nn.Dense(c.img_proj)
+            self.cand_enc = layers.CandidateEncoder(c.img_proj, self.cdtype)
+            self.query_proj = self.dense(c.img_proj)
 
     # -- shared pieces -------------------------------------------------------------------------
 
@@ -119,7 +129,7 @@ class Agent(nn.Module):
         """Logits ``[B, A]`` from the decision state ``x [B, D]``: low-level ``[B, 6]``; panoramic ``[B, K+1]``
         over the candidates (``raw, mask``: their features ``[B, K, Fc]`` and mask, default ``candidates(obs)``)."""
         if self.cfg.action_space == "lowlevel":
-            return self.action_head(x)
+            return self.action_head(x).astype(jnp.float32)
         if raw is None:
             raw, mask = self.candidates(obs)
         g, gmask = self.cand_enc(raw, mask)
@@ -138,8 +148,9 @@ class Agent(nn.Module):
         return self.encoder(tokens.astype(jnp.int32), train)
 
     def initial_lstm_carry(self, summary):
+        """(c float32, h in ``cdtype``): ``layers.LSTMCell`` keeps the cell state in float32."""
         c, h = summary
-        return (self.init_c(c), jnp.tanh(self.init_h(h)))
+        return (self.init_c(c).astype(jnp.float32), jnp.tanh(self.init_h(h)))
 
     def value(self, h):
         return self.value_head(h)[..., 0]
@@ -165,11 +176,11 @@ class Agent(nn.Module):
         """Feature (features mode) or image (pixels mode) with any leading dims -> vector."""
         if self.cfg.obs_mode == "pixels":
             return self.pixel_enc(layers.normalize_rgbd(x, self.cfg.depth_scale))
-        return x.astype(jnp.float32)
+        return x.astype(self.cdtype)
 
     def candidate_raw(self, x, angle):
         """Raw candidate vector [..., R] from its feature/image and angle feature."""
-        return jnp.concatenate([self.encode_view_input(x), angle.astype(jnp.float32)], -1)
+        return jnp.concatenate([self.encode_view_input(x), angle.astype(self.cdtype)], -1)
 
     def candidates(self, obs: Obs):
         """(raw [B, K, R], mask [B, K])."""
@@ -181,7 +192,7 @@ class Agent(nn.Module):
         """Raw views [B, 36, R] = [feature or CNN encoding, angle]."""
         key = "pano_feat" if self.cfg.obs_mode == "features" else "pano_pixels"
         x, ang = self.need(obs, key), self.need(obs, "pano_angle")
-        return jnp.concatenate([self.encode_view_input(x), ang.astype(jnp.float32)], -1)
+        return jnp.concatenate([self.encode_view_input(x), ang.astype(self.cdtype)], -1)
 
     def current_view(self, obs: Obs):
         key = "view_feat" if self.cfg.obs_mode == "features" else "view_pixels"

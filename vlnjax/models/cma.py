@@ -32,26 +32,26 @@ class CMA(Agent):
     cfg: CMAConfig
 
     def setup(self):
-        c = self.cfg
+        c, dt = self.cfg, self.cdtype
         self.setup_common(init_carry=False, pixel_encoder=False)
         if c.obs_mode == "pixels":
             spatial = c.action_space == "lowlevel"
-            self.rgb_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out, spatial)
-            self.depth_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out, spatial)
-        self.v_proj = nn.Dense(c.img_proj)
-        self.d_proj = nn.Dense(c.depth_proj)
-        self.act_embed = nn.Dense(c.action_embed)
-        self.gru1 = nn.GRUCell(c.hidden)
-        self.gru2 = nn.GRUCell(c.hidden)
-        self.s_attn = layers.Attention(c.attention, c.hidden)
-        self.v_attn = layers.Attention(c.attention, c.img_proj)
-        self.d_attn = layers.Attention(c.attention, c.depth_proj)
+            self.rgb_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out, spatial, dt)
+            self.depth_enc = layers.ConvEncoder(c.cnn_channels, c.cnn_strides, c.cnn_out, spatial, dt)
+        self.v_proj = self.dense(c.img_proj)
+        self.d_proj = self.dense(c.depth_proj)
+        self.act_embed = self.dense(c.action_embed)
+        self.gru1 = nn.GRUCell(c.hidden, dtype=dt)  # the GRU state (the carry) is in the compute dtype
+        self.gru2 = nn.GRUCell(c.hidden, dtype=dt)
+        self.s_attn = layers.Attention(c.attention, c.hidden, dt)
+        self.v_attn = layers.Attention(c.attention, c.img_proj, dt)
+        self.d_attn = layers.Attention(c.attention, c.depth_proj, dt)
         self.setup_action_head()
 
     def encode(self, tokens, train: bool = False):
         words, mask, _ = self.encode_words(tokens, train)
         b, h = tokens.shape[0], self.cfg.hidden
-        carry = (jnp.zeros((b, h), jnp.float32), jnp.zeros((b, h), jnp.float32))
+        carry = (jnp.zeros((b, h), self.cdtype), jnp.zeros((b, h), self.cdtype))
         return Ctx(words, mask, self.s_attn.project_keys(words)), carry
 
     # pixels mode: separate RGB and depth CNNs
@@ -62,16 +62,16 @@ class CMA(Agent):
     def candidate_raw(self, x, angle):
         if self.cfg.obs_mode == "pixels":
             rgb, depth = self._rgbd(x)
-            return jnp.concatenate([rgb, depth, angle.astype(jnp.float32)], -1)
+            return jnp.concatenate([rgb, depth, angle.astype(self.cdtype)], -1)
         return super().candidate_raw(x, angle)
 
     def visual_sets(self, obs: Obs):
         """(V [B, N, *], V mask or None, D [B, M, *], D mask or None)."""
         c = self.cfg
         if c.obs_mode == "features":
-            v = self.need(obs, "pano_feat").astype(jnp.float32)
+            v = self.need(obs, "pano_feat").astype(self.cdtype)
             d = obs.pano_depth if obs.pano_depth is not None else self.need(obs, "pano_angle")
-            return v, None, d.astype(jnp.float32), None
+            return v, None, d.astype(self.cdtype), None
         if c.action_space == "lowlevel":
             rgb, depth = self._rgbd(self.need(obs, "view_pixels"))  # [B, h', w', C]
             flat = lambda x: x.reshape(x.shape[0], -1, x.shape[-1])
@@ -96,7 +96,7 @@ class CMA(Agent):
         x = self.dropout(h2, train)
         raw = mask = None
         if c.action_space == "panoramic" and c.obs_mode == "pixels":  # reuse the V and D encodings, not twice
-            raw = jnp.concatenate([v_set, d_set, self.need(obs, "cand_angle").astype(jnp.float32)], -1)
+            raw = jnp.concatenate([v_set, d_set, self.need(obs, "cand_angle").astype(self.cdtype)], -1)
             mask = v_mask
         out = StepOut(
             logits=self.action_logits(x, obs, raw, mask),

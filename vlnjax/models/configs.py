@@ -20,6 +20,7 @@ OBS_MODES = ("features", "pixels")
 ROOM_HEAD_INPUTS = (None, "ht", "img", "img+ht")
 ATTENTION_KINDS = ("additive", "general", "dot")
 VISUAL_INPUTS = (None, "view", "pano_mean")
+DTYPES = ("float32", "bfloat16")
 NUM_LOWLEVEL_ACTIONS = C.NUM_LOWLEVEL_ACTIONS
 
 
@@ -45,6 +46,9 @@ class AgentConfig:
     cnn_strides: tuple = (2, 2, 2)
     cnn_out: int = 256
     depth_scale: float = 10.0  # metres -> network input
+    # compute dtype: "bfloat16" runs the matrix products and activations in bfloat16 with float32 parameters (master
+    # weights, their gradients summed in float32), float32 softmaxes, logits, LSTM cell state and losses
+    dtype: str = "float32"
 
     def __post_init__(self):
         name = type(self).__name__
@@ -74,6 +78,8 @@ class AgentConfig:
             )
         if self.depth_scale <= 0:
             raise ValueError(f"{name}.depth_scale must be > 0, got {self.depth_scale!r}")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"{name}.dtype must be one of {DTYPES}, got {self.dtype!r}")
 
     def required_obs(self) -> tuple:
         """Obs fields this configuration reads (each model's config overrides this)."""

@@ -8,11 +8,12 @@ backward direction starting at the last real token).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+from flax.linen.recurrent import DenseParams, flip_sequences
 
 from vlnjax.models.configs import ATTENTION_KINDS  # noqa: F401  (layers.ATTENTION_KINDS: the kinds Attention takes)
 
@@ -30,8 +31,9 @@ def masked_logits(logits, mask):
 
 
 def masked_softmax(logits, mask, axis: int = -1):
-    """Softmax over ``axis`` with masked entries at exactly 0. All-masked rows give a uniform row."""
-    return jax.nn.softmax(masked_logits(logits, mask), axis=axis)
+    """Softmax over ``axis`` with masked entries at exactly 0. All-masked rows give a uniform row. Computed in
+    float32 whatever the logits' dtype (a bfloat16 model's normalisers stay exact to float32)."""
+    return jax.nn.softmax(masked_logits(logits.astype(jnp.float32), mask), axis=axis)
 
 
 def masked_pool(x, mask, axis: int = -2):
@@ -69,16 +71,17 @@ class Attention(nn.Module):
 
     kind: str = "additive"
     dim: int = 256
+    dtype: Any = jnp.float32  # compute dtype of the products (the softmax is float32)
 
     def setup(self):
         if self.kind not in ATTENTION_KINDS:
             raise ValueError(f"Attention.kind must be one of {ATTENTION_KINDS}, got {self.kind!r}")
         if self.kind == "additive":
-            self.w_query = nn.Dense(self.dim, use_bias=False)
-            self.w_key = nn.Dense(self.dim)
-            self.w_score = nn.Dense(1, use_bias=False)
+            self.w_query = nn.Dense(self.dim, use_bias=False, dtype=self.dtype)
+            self.w_key = nn.Dense(self.dim, dtype=self.dtype)
+            self.w_score = nn.Dense(1, use_bias=False, dtype=self.dtype)
         elif self.kind == "general":
-            self.w_query = nn.Dense(self.dim, use_bias=False)
+            self.w_query = nn.Dense(self.dim, use_bias=False, dtype=self.dtype)
 
     def project_keys(self, keys):
         if self.kind == "additive":
@@ -106,14 +109,86 @@ class Attention(nn.Module):
     def __call__(self, query, keys=None, values=None, mask=None, projected_keys=None):
         """query [B, Dq]; keys [B, N, Dk] (or ``projected_keys``); values [B, N, Dv] (default keys).
 
-        Returns (context [B, Dv], alpha [B, N]); alpha is exactly 0 where mask is False.
+        Returns (context [B, Dv] in the values' dtype, alpha [B, N] float32); alpha is exactly 0 where mask is False.
         """
         if projected_keys is None:
             projected_keys = self.project_keys(keys)
         if values is None:
             values = keys
         alpha = masked_softmax(self.scores(query, projected_keys), mask)
-        return jnp.einsum("bn,bnd->bd", alpha, values), alpha
+        return jnp.einsum("bn,bnd->bd", alpha.astype(values.dtype), values), alpha
+
+
+def lstm_gates(z, c):
+    """The LSTM update of ``OptimizedLSTMCell`` from the gate pre-activations z [..., 4H] (order i, f, g, o) and the
+    cell state c: c' = f c + i g, h' = o tanh c'. The gates and c' are computed in float32 whatever z's dtype (a
+    bfloat16 model keeps its cell state in float32; a no-op for a float32 model). Returns (c' float32, h' float32)."""
+    zi, zf, zg, zo = jnp.split(z.astype(jnp.float32), 4, -1)
+    new_c = jax.nn.sigmoid(zf) * c.astype(jnp.float32) + jax.nn.sigmoid(zi) * jnp.tanh(zg)
+    return new_c, jax.nn.sigmoid(zo) * jnp.tanh(new_c)
+
+
+class LSTMCell(nn.Module):
+    """An LSTM cell with the parameters of ``flax.linen.OptimizedLSTMCell`` (same names ``ii .. io`` / ``hi .. ho``,
+    shapes, initialisers and scopes, so seeded initial values and checkpoints are the Flax cell's) and its
+    arithmetic (z = (h W_h + b) + x W_i, then ``lstm_gates``).
+
+    ``weights(in_dim)`` returns them fused: input kernel [E, 4H], recurrent kernel [H, 4H], bias [4H] (for
+    ``lstm_scan``, which hoists x W_i out of a recurrence). ``__call__((c, h), x)`` is one step: the products run in
+    the dtype of x and h (bfloat16 for a bfloat16 model, the float32 parameters cast), the cell state c stays
+    float32 and h' comes back in h's dtype. Returns ((c', h'), h').
+    """
+
+    features: int
+
+    @nn.compact
+    def weights(self, in_dim: int):
+        x, h = jnp.zeros((1, in_dim), jnp.float32), jnp.zeros((1, self.features), jnp.float32)
+        wi, wh, b = [], [], []
+        for gate in "ifgo":
+            wi.append(DenseParams(self.features, use_bias=False, kernel_init=nn.initializers.lecun_normal(),
+                                  name=f"i{gate}")(x)[0])
+            k, bias = DenseParams(self.features, use_bias=True, kernel_init=nn.initializers.orthogonal(),
+                                  bias_init=nn.initializers.zeros_init(), name=f"h{gate}")(h)
+            wh.append(k)
+            b.append(bias)
+        return jnp.concatenate(wi, -1), jnp.concatenate(wh, -1), jnp.concatenate(b, -1)
+
+    def __call__(self, carry, x):
+        c, h = carry
+        wi, wh, b = self.weights(x.shape[-1])
+        z = (jnp.dot(h, wh.astype(h.dtype)) + b.astype(h.dtype)) + jnp.dot(x, wi.astype(x.dtype))
+        new_c, new_h = lstm_gates(z, c)
+        new_h = new_h.astype(h.dtype)
+        return (new_c, new_h), new_h
+
+
+def lstm_scan(proj, wh, bias, lengths, unroll: int = 1):
+    """D independent LSTMs (e.g. the two directions of a BiLSTM) advanced together in one ``lax.scan``.
+
+    proj [L, D, B, 4H]: the input projections x_t W_i of every step, computed before the scan as one matrix product
+    (the per-step work is only the recurrent product h W_h); wh [D, H, 4H]; bias [D, 4H]; lengths [B]. The cell is
+    ``LSTMCell``'s (``lstm_gates``; products in proj's dtype, cell state float32). The state is frozen after a
+    sequence's last real step, so the final carry is the state at step ``lengths - 1`` (the initial zeros for an
+    empty sequence). Returns (outputs h_t [L, D, B, H] in proj's dtype, (c float32, h) [D, B, H]).
+    """
+    steps, d, b, h4 = proj.shape
+    hid = h4 // 4
+    dt = proj.dtype
+    wh, bias = wh.astype(dt), bias.astype(dt)[:, None, :]
+
+    def body(carry, xs):
+        c, h = carry
+        p, t = xs
+        new_c, new_h = lstm_gates((jnp.einsum("dbh,dhk->dbk", h, wh) + bias) + p, c)
+        new_h = new_h.astype(dt)
+        live = (t < lengths)[None, :, None]
+        return (jnp.where(live, new_c, c), jnp.where(live, new_h, h)), new_h
+
+    ts = jnp.arange(steps, dtype=jnp.int32)
+    init = (jnp.zeros((d, b, hid), jnp.float32), jnp.zeros((d, b, hid), dt))
+    (c, h), out = jax.lax.scan(body, init, (proj, ts), unroll=unroll)
+    return out, (c, h)
 
 
 class InstructionEncoder(nn.Module):
@@ -122,6 +197,12 @@ class InstructionEncoder(nn.Module):
     Padding is assumed to be trailing (right-padded tokens). The backward direction of the BiLSTM
     starts at the last real token (``flip_sequences`` with the lengths), so extra padding changes
     nothing at real positions. Output states at padded positions are zero.
+
+    Speed (issue 17): both directions run in ONE scan over the tokens (``lstm_scan``), and the input projections
+    of all tokens are one matrix product before it, so a BiLSTM costs L sequential steps of one recurrent product
+    each instead of 2 L steps of two products (forward and again in the backward pass). The parameters are those
+    of ``nn.Bidirectional(nn.RNN(nn.OptimizedLSTMCell))`` (``LSTMCell.weights``), and so are the results, up to float
+    rounding of the reordered sums (tests/test_models.py compares against the Flax modules).
 
     Returns (words [B, L, hidden], mask [B, L] bool, summary (c [B, hidden], h [B, hidden])) where the
     summary is the final forward state (and, for the BiLSTM, concatenated with the backward state at
@@ -133,31 +214,35 @@ class InstructionEncoder(nn.Module):
     hidden: int
     bidirectional: bool = True
     dropout: float = 0.0
+    dtype: Any = jnp.float32  # compute dtype: of the embeddings, products and outputs (parameters stay float32)
 
     @nn.compact
     def __call__(self, tokens, train: bool = False):
         mask = tokens != 0
         lengths = mask.sum(-1).astype(jnp.int32)
-        emb = nn.Embed(self.vocab_size, self.embed_dim, name="embed")(tokens)
+        emb = nn.Embed(self.vocab_size, self.embed_dim, name="embed")(tokens).astype(self.dtype)
         emb = emb * mask[..., None].astype(emb.dtype)
         emb = nn.Dropout(self.dropout)(emb, deterministic=not train)
-        if self.bidirectional:
-            half = self.hidden // 2
-            rnn = nn.Bidirectional(
-                nn.RNN(nn.OptimizedLSTMCell(half), name="fwd"),
-                nn.RNN(nn.OptimizedLSTMCell(half), name="bwd"),
-                name="bilstm",
-            )
-            (cf, cb), out = rnn(emb, seq_lengths=lengths, return_carry=True)
-            c = jnp.concatenate([cf[0], cb[0]], -1)
-            h = jnp.concatenate([cf[1], cb[1]], -1)
+        hid = self.hidden // 2 if self.bidirectional else self.hidden
+        ndir = 2 if self.bidirectional else 1
+        # the cells' scopes are named as the Flax modules named them (OptimizedLSTMCell_0 forward, _1 backward)
+        weights = [LSTMCell(hid, name=f"OptimizedLSTMCell_{d}").weights(self.embed_dim) for d in range(ndir)]
+        wi, wh, b = (jnp.stack(w) for w in zip(*weights))
+        inputs = [emb] + ([flip_sequences(emb, lengths, num_batch_dims=1, time_major=False)] if ndir == 2 else [])
+        proj = jnp.einsum("dble,dek->ldbk", jnp.stack(inputs), wi.astype(self.dtype))  # [L, D, B, 4H]
+        out, (c, h) = lstm_scan(proj, wh, b, lengths)
+        out = jnp.swapaxes(out, 1, 2)  # [L, B, D, H]
+        fwd = jnp.swapaxes(out[:, :, 0], 0, 1)  # [B, L, H]
+        if ndir == 2:
+            bwd = flip_sequences(jnp.swapaxes(out[:, :, 1], 0, 1), lengths, num_batch_dims=1, time_major=False)
+            out = jnp.concatenate([fwd, bwd], -1)
+            c = jnp.concatenate([c[0], c[1]], -1)
+            h = jnp.concatenate([h[0], h[1]], -1)
         else:
-            (c, h), out = nn.RNN(nn.OptimizedLSTMCell(self.hidden), name="lstm")(
-                emb, seq_lengths=lengths, return_carry=True
-            )
+            out, c, h = fwd, c[0], h[0]
         out = out * mask[..., None].astype(out.dtype)
         nonempty = (lengths > 0)[:, None]
-        c = jnp.where(nonempty, c, 0.0)
+        c = jnp.where(nonempty, c, 0.0).astype(self.dtype)
         h = jnp.where(nonempty, h, 0.0)
         return out, mask, (c, h)
 
@@ -173,16 +258,17 @@ class ConvEncoder(nn.Module):
     strides: Sequence[int] = (2, 2, 2)
     out_dim: int = 256
     spatial: bool = False
+    dtype: Any = jnp.float32  # compute dtype
 
     @nn.compact
     def __call__(self, x):
         lead, img = x.shape[:-3], x.shape[-3:]
-        x = x.reshape((-1,) + img).astype(jnp.float32)
+        x = x.reshape((-1,) + img).astype(self.dtype)
         for i, (ch, st) in enumerate(zip(self.channels, self.strides)):
-            x = nn.relu(nn.Conv(ch, (3, 3), strides=(st, st), padding="SAME", name=f"conv{i}")(x))
+            x = nn.relu(nn.Conv(ch, (3, 3), strides=(st, st), padding="SAME", name=f"conv{i}", dtype=self.dtype)(x))
         if self.spatial:
             return x.reshape(lead + x.shape[1:])
-        x = nn.relu(nn.Dense(self.out_dim, name="proj")(x.mean((1, 2))))
+        x = nn.relu(nn.Dense(self.out_dim, name="proj", dtype=self.dtype)(x.mean((1, 2))))
         return x.reshape(lead + (self.out_dim,))
 
 
@@ -204,9 +290,10 @@ class CandidateEncoder(nn.Module):
     """
 
     dim: int
+    dtype: Any = jnp.float32  # compute dtype
 
     def setup(self):
-        self.proj = nn.Dense(self.dim)
+        self.proj = nn.Dense(self.dim, dtype=self.dtype)
         self.stop = self.param("stop", nn.initializers.normal(0.1), (self.dim,))
 
     def embed(self, raw):
@@ -221,8 +308,8 @@ class CandidateEncoder(nn.Module):
 
 
 def score_candidates(query, cand_emb, cand_mask):
-    """Dot-product candidate logits [B, K+1] = G q, NEG_INF where masked."""
-    return masked_logits(jnp.einsum("bkd,bd->bk", cand_emb, query), cand_mask)
+    """Dot-product candidate logits [B, K+1] = G q (float32, whatever the inputs' dtype), NEG_INF where masked."""
+    return masked_logits(jnp.einsum("bkd,bd->bk", cand_emb, query).astype(jnp.float32), cand_mask)
 
 
 class RoomHead(nn.Module):
@@ -230,8 +317,9 @@ class RoomHead(nn.Module):
 
     hidden: int = 256
     num_classes: int = 11
+    dtype: Any = jnp.float32  # compute dtype
 
     @nn.compact
     def __call__(self, x):
-        x = nn.relu(nn.Dense(self.hidden, name="fc1")(x))
-        return nn.Dense(self.num_classes, name="fc2")(x)
+        x = nn.relu(nn.Dense(self.hidden, name="fc1", dtype=self.dtype)(x))
+        return nn.Dense(self.num_classes, name="fc2", dtype=self.dtype)(x)

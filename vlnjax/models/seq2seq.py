@@ -33,10 +33,10 @@ class _AttentionLSTM(Agent):
     def setup(self):
         c = self.cfg
         self.setup_common()
-        self.word_attn = layers.Attention(c.attention, c.hidden)
-        self.act_embed = nn.Dense(c.action_embed)
-        self.lstm = nn.OptimizedLSTMCell(c.hidden)
-        self.out_proj = nn.Dense(c.hidden)
+        self.word_attn = layers.Attention(c.attention, c.hidden, self.cdtype)
+        self.act_embed = self.dense(c.action_embed)
+        self.lstm = layers.LSTMCell(c.hidden)
+        self.out_proj = self.dense(c.hidden)
         self.setup_action_head()
         self.setup_visual()
 
@@ -70,7 +70,7 @@ class Seq2Seq(_AttentionLSTM):
     cfg: Seq2SeqConfig
 
     def setup_visual(self):
-        self.vis_proj = nn.Dense(self.cfg.img_proj)
+        self.vis_proj = self.dense(self.cfg.img_proj)
 
     def visual_input(self, obs: Obs):
         if self.cfg.visual == "view":
@@ -85,7 +85,7 @@ class Follower(_AttentionLSTM):
     cfg: FollowerConfig
 
     def setup_visual(self):
-        self.pano_attn = layers.Attention(self.cfg.pano_attention, self.cfg.hidden)
+        self.pano_attn = layers.Attention(self.cfg.pano_attention, self.cfg.hidden, self.cdtype)
 
     def visual_feature(self, carry, obs: Obs, train: bool):
         v, _ = self.pano_attn(carry[1], self.panorama(obs))  # attend over the 36 views with h_{t-1}

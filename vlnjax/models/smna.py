@@ -27,14 +27,15 @@ class SMNA(Agent):
     def setup(self):
         c = self.cfg
         self.setup_common()
-        self.cand_enc = layers.CandidateEncoder(c.img_proj)  # g
-        self.vis_attn = layers.Attention(c.attention, c.img_proj)  # z_k = (W_v h)^T g(v_k)
-        self.txt_attn = layers.Attention(c.attention, c.hidden)  # z_l = (W_x h)^T PE(x_l)
-        self.lstm = nn.OptimizedLSTMCell(c.hidden)
-        self.w_a = nn.Dense(c.img_proj)
+        dt = self.cdtype
+        self.cand_enc = layers.CandidateEncoder(c.img_proj, dt)  # g
+        self.vis_attn = layers.Attention(c.attention, c.img_proj, dt)  # z_k = (W_v h)^T g(v_k)
+        self.txt_attn = layers.Attention(c.attention, c.hidden, dt)  # z_l = (W_x h)^T PE(x_l)
+        self.lstm = layers.LSTMCell(c.hidden)
+        self.w_a = self.dense(c.img_proj)
         if c.progress_monitor:
-            self.w_h = nn.Dense(c.hidden)
-            self.w_pm = nn.Dense(1)
+            self.w_h = self.dense(c.hidden)
+            self.w_pm = self.dense(1)
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
