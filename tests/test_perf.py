@@ -12,36 +12,9 @@ import pytest
 import test_models as tm
 
 from experiments import profile_train
+from experiments.bench_encoder import FlaxEncoder
 from vlnjax import models as M
 from vlnjax.models import layers
-
-
-class FlaxEncoder(nn.Module):
-    """The encoder as it was before issue 17: Flax's nn.Bidirectional(nn.RNN(OptimizedLSTMCell)) (the reference)."""
-
-    vocab_size: int
-    embed_dim: int
-    hidden: int
-    bidirectional: bool = True
-
-    @nn.compact
-    def __call__(self, tokens):
-        mask = tokens != 0
-        lengths = mask.sum(-1).astype(jnp.int32)
-        emb = nn.Embed(self.vocab_size, self.embed_dim, name="embed")(tokens)
-        emb = emb * mask[..., None].astype(emb.dtype)
-        if self.bidirectional:
-            half = self.hidden // 2
-            rnn = nn.Bidirectional(nn.RNN(nn.OptimizedLSTMCell(half), name="fwd"),
-                                   nn.RNN(nn.OptimizedLSTMCell(half), name="bwd"), name="bilstm")
-            (cf, cb), out = rnn(emb, seq_lengths=lengths, return_carry=True)
-            c, h = jnp.concatenate([cf[0], cb[0]], -1), jnp.concatenate([cf[1], cb[1]], -1)
-        else:
-            (c, h), out = nn.RNN(nn.OptimizedLSTMCell(self.hidden), name="lstm")(
-                emb, seq_lengths=lengths, return_carry=True)
-        out = out * mask[..., None].astype(out.dtype)
-        nonempty = (lengths > 0)[:, None]
-        return out, mask, (jnp.where(nonempty, c, 0.0), jnp.where(nonempty, h, 0.0))
 
 
 def _float_leaves(tree):

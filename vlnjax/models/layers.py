@@ -227,10 +227,14 @@ class InstructionEncoder(nn.Module):
         ndir = 2 if self.bidirectional else 1
         # the cells' scopes are named as the Flax modules named them (OptimizedLSTMCell_0 forward, _1 backward)
         weights = [LSTMCell(hid, name=f"OptimizedLSTMCell_{d}").weights(self.embed_dim) for d in range(ndir)]
-        wi, wh, b = (jnp.stack(w) for w in zip(*weights))
         inputs = [emb] + ([flip_sequences(emb, lengths, num_batch_dims=1, time_major=False)] if ndir == 2 else [])
-        proj = jnp.einsum("dble,dek->ldbk", jnp.stack(inputs), wi.astype(self.dtype))  # [L, D, B, 4H]
-        out, (c, h) = lstm_scan(proj, wh, b, lengths)
+        # the input projections: one plain 2-D product [L B, E] x [E, 4H] per direction, time-major (XLA:CPU is
+        # several times slower on a batched einsum with this output layout, and on its gradient)
+        b, steps = tokens.shape
+        proj = [jnp.dot(jnp.swapaxes(x, 0, 1).reshape(steps * b, -1), w[0].astype(self.dtype)).reshape(steps, b, -1)
+                for x, w in zip(inputs, weights)]  # D x [L, B, 4H]
+        out, (c, h) = lstm_scan(jnp.stack(proj, 1), jnp.stack([w[1] for w in weights]),
+                                jnp.stack([w[2] for w in weights]), lengths)
         out = jnp.swapaxes(out, 1, 2)  # [L, B, D, H]
         fwd = jnp.swapaxes(out[:, :, 0], 0, 1)  # [B, L, H]
         if ndir == 2:
