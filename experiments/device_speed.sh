@@ -9,7 +9,7 @@
 # checkout has git history to extract it from; otherwise compare with the earlier device rows (same card only).
 # Usage on the device tool: DEADLINE=560 bash experiments/device_speed.sh      (PART=sr: only the SR comparison)
 set -u
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)
 export PYTHONUNBUFFERED=1
 DEADLINE=${DEADLINE:-560}
 PART=${PART:-all}
@@ -31,8 +31,9 @@ if [ "$PART" != sr ]; then
     rm -rf /tmp/before && mkdir -p /tmp/before && git archive "$BEFORE_REF" vlnjax | tar -x -C /tmp/before
     mkdir -p /tmp/before_exp/experiments && cp experiments/__init__.py experiments/profile_train.py experiments/bench_train.py \
       experiments/benchlib.py /tmp/before_exp/experiments/
-    PYTHONPATH=/tmp/before_exp:/tmp/before run 90 python -m experiments.profile_train --config smna_room_ht --hlo \
-      --json-out "$OUT/speed.jsonl" --batches 64 1024 --tag "before_$BEFORE_REF"
+    # from /tmp/before_exp: `python -m` puts the working directory first on sys.path (it would import this checkout)
+    (cd /tmp/before_exp && PYTHONPATH=/tmp/before_exp:/tmp/before run 90 python -m experiments.profile_train \
+      --config smna_room_ht --hlo --json-out "$OUT/speed.jsonl" --batches 64 1024 --tag "before_$BEFORE_REF")
   else
     echo "== no git history here: no before-state rows (compare with docs/benchmarks.md rows of the same card)" | tee -a "$L"
   fi
