@@ -6,6 +6,8 @@ Fields (defaults follow the SMNA paper / DESIGN 4-5 unless noted):
 
 model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwargs`` are overrides of that model's
                 config (``model.<field>=value`` on the command line). ``vocab_size`` / ``max_len`` come from the data.
+                ``model.dtype=bfloat16``: matrix products and activations in bfloat16, float32 parameters (master
+                weights), softmaxes, logits, LSTM cell state and losses (``AgentConfig.dtype``; default float32).
 dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
                 (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
