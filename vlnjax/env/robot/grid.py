@@ -12,7 +12,7 @@ cell (i, j) has its centre at ``origin[h] + (j, i) * resolution`` (metres, the h
 
 Distance fields are shortest paths on the free cells of the 16-connected grid (king moves of ``res`` or
 ``res * sqrt 2`` and knight moves of ``res * sqrt 5``, every cell the straight step passes through free, so no
-corner is cut; a straight line is at most 2.7% longer on it, against 8% with ``connectivity=8``), computed under
+corner is cut; a straight line is at most 2.75% longer on it, against 8.2% with ``connectivity=8``), computed under
 jit by relaxation (every cell takes the min over its neighbours of field + step) in a ``lax.while_loop`` until
 nothing changes.
 The source is a continuous point: the free cells of the 3 x 3 block around it start at their Euclidean distance.
@@ -70,7 +70,7 @@ class GridConfig:
     obstacle_height: float = 0.3  # objects starting below this height block the robot ...
     min_obstacle_top: float = 0.05  # ... unless they are flatter than this (rugs, 0.02 m)
     lookup_window: float = 0.2  # ``lookup`` searches free cells this far (L-inf) around a point
-    connectivity: int = 16  # 8 (king moves: up to 8% longer than straight lines) or 16 (+ knight moves: <= 2.7%)
+    connectivity: int = 16  # 8 (king moves: up to 8.2% longer than straight lines) or 16 (+ knight: <= 2.75%)
     shape: tuple[int, int] | None = None  # padded (ny, nx); None: fit the houses given to build_grids
 
     def __post_init__(self):

@@ -77,6 +77,17 @@ def densify_reference(field_at, origin, res: float, ref_xy, ref_len, spacing: fl
     return out, count, total, reached.all() & ~truncated
 
 
+@functools.partial(jax.jit, static_argnums=(7, 8, 9, 10))
+def _dense(vp_fields, rows, origin, vp_pos, house, path, path_len, res, spacing, max_points, seg_cells):
+    def one(args):
+        h, p, pl = args
+        r = rows[h]
+        return densify_reference(lambda k: vp_fields[r, p[k]], origin[h], res, vp_pos[h, p, :2], pl, spacing,
+                                 max_points, seg_cells)
+
+    return jax.lax.map(one, (house, path, path_len))
+
+
 def reference_paths(grids: G.Grids, vp_fields, rows, houses, episodes, spacing: float = 0.25, max_points: int = 160,
                     seg_cells: int = 96, check: bool = True):
     """Dense reference paths of N episodes: (points [N, max_points, 2], count [N] int32, length [N]).
@@ -85,21 +96,9 @@ def reference_paths(grids: G.Grids, vp_fields, rows, houses, episodes, spacing: 
     of house h in vp_fields, -1 where absent). Episodes run one at a time (``lax.map``) so no [N, L, ny, nx] stack
     is built. ``check``: raise ReferenceError_ naming the first episode whose path could not be densified (a
     reference viewpoint unreachable for the robot, or more than ``max_points`` points)."""
-    rows = jnp.asarray(rows, jnp.int32)
-    hv = jnp.asarray(houses.vp_pos)
-
-    @jax.jit
-    def run(vp_fields, origin, house, path, path_len):
-        def one(args):
-            h, p, pl = args
-            r = rows[h]
-            return densify_reference(lambda k: vp_fields[r, p[k]], origin[h], grids.resolution, hv[h, p, :2], pl,
-                                     spacing, max_points, seg_cells)
-
-        return jax.lax.map(one, (house, path, path_len))
-
-    pts, count, length, ok = run(vp_fields, grids.origin, jnp.asarray(episodes.house), jnp.asarray(episodes.path),
-                                 jnp.asarray(episodes.path_len))
+    pts, count, length, ok = _dense(vp_fields, jnp.asarray(rows, jnp.int32), grids.origin, jnp.asarray(houses.vp_pos),
+                                    jnp.asarray(episodes.house), jnp.asarray(episodes.path),
+                                    jnp.asarray(episodes.path_len), grids.resolution, spacing, max_points, seg_cells)
     if check:
         bad = np.nonzero(~np.asarray(ok))[0]
         if len(bad):
