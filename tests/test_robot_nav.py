@@ -20,6 +20,7 @@ from vlnjax.env.robot import metrics as RM
 from vlnjax.env.robot import teacher as T
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import Episodes
+from vlnjax.report import maps
 
 CORRIDOR, L_TURN, BLOCKED, RUG = range(4)
 
@@ -268,3 +269,19 @@ def test_metrics_of_driven_trajectories_by_hand(world):
     np.testing.assert_allclose(m["SDTW"], m["SR"] * m["nDTW"], atol=1e-6)
     np.testing.assert_array_equal(m["collisions"], [0, 0, 0, 2])
     assert set(RM.METRIC_NAMES) == set(m)
+
+
+def test_map_draws_the_driven_track_its_collisions_and_the_reference(world, teacher_runs):
+    xy = np.asarray(teacher_runs["out"]["pose"][1, :, :2])
+    hit = np.zeros(len(xy), bool)
+    hit[[3, 7]] = True  # marks drawn where told (the teacher itself never collides)
+    ref = np.array([0, 1, 2])
+    fig = maps.top_down_map(world["houses"].index(L_TURN), path=[(ref, "tab:green", "reference")],
+                            tracks=[(xy, "tab:red", "robot", hit)])
+    ax = fig.axes[0]
+    lines = {ln.get_label(): np.asarray(ln.get_xydata()) for ln in ax.lines}
+    np.testing.assert_allclose(lines["robot"], xy, atol=1e-6)
+    np.testing.assert_allclose(lines["reference"], np.asarray(world["houses"].vp_pos[L_TURN])[ref, :2], atol=1e-6)
+    crosses = [c for c in ax.collections if c.get_label() == "collision"]
+    assert len(crosses) == 1
+    np.testing.assert_allclose(np.asarray(crosses[0].get_offsets()), xy[[3, 7]], atol=1e-6)

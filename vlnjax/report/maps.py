@@ -25,7 +25,7 @@ def _one(house):
 
 
 def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: bool = False, figsize=None,
-                 markers=None):
+                 markers=None, tracks=None):
     """Draw one house from above and return the matplotlib Figure.
 
     Rooms are filled with their category colour (``ROOM_RGB``) and labelled; wall faces are dark lines
@@ -36,6 +36,10 @@ def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: 
     ``figsize`` defaults to 10 inches wide with the house's aspect ratio; ``node_ids`` labels viewpoints.
     ``markers``: a list of ``(nodes, colour, marker, label)`` drawn as large markers on those viewpoints under the paths
     (e.g. where a detector puts a landmark).
+    ``tracks``: continuous paths (the robot's driven trajectory, a densified reference), a list of
+    ``(xy [T, 2], colour, label)`` or ``(xy, colour, label, collided [T] bool)``: a polyline with a start circle and an
+    end square; positions where ``collided`` is true (the action that ended there hit a wall or an obstacle) are
+    marked with black crosses (labelled "collision" once).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
@@ -100,7 +104,23 @@ def top_down_map(house, path=None, ax=None, title: str | None = None, node_ids: 
             ax.plot(p[:, 0], p[:, 1], "-", color=colour, linewidth=2.4, alpha=0.9, label=label, zorder=8)
             ax.scatter(p[:1, 0], p[:1, 1], marker="o", s=90, facecolors="white", edgecolors=colour, linewidths=2.0, zorder=9)
             ax.scatter(p[-1:, 0], p[-1:, 1], marker="*", s=220, c=colour, edgecolors="black", linewidths=0.6, zorder=9)
+    coll_label = "collision"
+    for track in tracks or ():
+        xy_t, colour, label = np.asarray(track[0], np.float64).reshape(-1, 2), track[1], track[2]
+        if len(xy_t) == 0:
+            continue
+        ax.plot(xy_t[:, 0], xy_t[:, 1], "-", color=colour, linewidth=1.8, alpha=0.95, label=label, zorder=8)
+        ax.scatter(xy_t[:1, 0], xy_t[:1, 1], marker="o", s=70, facecolors="white", edgecolors=colour, linewidths=1.8,
+                   zorder=9)
+        ax.scatter(xy_t[-1:, 0], xy_t[-1:, 1], marker="s", s=60, c=colour, edgecolors="black", linewidths=0.6, zorder=9)
+        if len(track) > 3 and track[3] is not None:
+            hit = np.asarray(track[3], bool).reshape(-1)[: len(xy_t)]
+            if hit.any():
+                ax.scatter(xy_t[hit, 0], xy_t[hit, 1], marker="x", s=60, c="black", linewidths=1.8, zorder=10,
+                           label=coll_label)
+                coll_label = None
     labelled = any(lbl for _, _, lbl in path) if path is not None else False
+    labelled = labelled or any(t[2] for t in tracks or ())
     if labelled or any(m[3] for m in markers or ()):
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=8, frameon=False)
     if len(boxes):
