@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from experiments import robot_teacher
 from vlnjax.env import constants as C
 from vlnjax.env.graph_nav.dynamics import FORWARD, LEFT, RIGHT, STOP
 from vlnjax.env.robot import grid as G
@@ -285,3 +286,11 @@ def test_map_draws_the_driven_track_its_collisions_and_the_reference(world, teac
     crosses = [c for c in ax.collections if c.get_label() == "collision"]
     assert len(crosses) == 1
     np.testing.assert_allclose(np.asarray(crosses[0].get_offsets()), xy[[3, 7]], atol=1e-6)
+
+
+def test_robot_teacher_cli_rejects_bad_options(capsys):
+    assert robot_teacher.main(["bogus=1"]) == 2
+    assert "unknown key 'bogus'" in capsys.readouterr().err
+    assert robot_teacher.main(["episodes=0"]) == 2
+    assert robot_teacher.main(["layout=cylinder"]) == 2
+    assert "layout" in capsys.readouterr().err
