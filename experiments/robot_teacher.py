@@ -200,9 +200,10 @@ def table(rows: dict) -> list[str]:
     return lines
 
 
-def draw_maps(sp: Split, run: dict, count: int, out: Path) -> list[str]:
+def draw_maps(sp: Split, run: dict, which, out: Path) -> list[str]:
+    """Maps of the episodes ``which`` (indices) of a physics run."""
     names = []
-    for i in range(min(count, sp.episodes.size)):
+    for i in [int(j) for j in which if j < sp.episodes.size]:
         h = int(sp.episodes.house[i])
         n = int(run["traj_len"][i])
         ref_nodes = np.asarray(sp.episodes.path[i, : int(sp.episodes.path_len[i])])
@@ -242,6 +243,10 @@ def study(cfg: Config, progress: bool = True) -> dict:
         report["physics_clipped"] = int(phys["clipped"].sum())
         report["physics_nan"] = int(phys["nan"].sum())
         report["physics_failures"] = [int(i) for i in np.nonzero(mp["SR"] < 1)[0]]
+        # per failed episode: where it ended, how many actions, whether it stopped (max_steps hit otherwise)
+        report["physics_failure_detail"] = [
+            {"episode": i, "NE": float(mp["NE"][i]), "actions": int(phys["traj_len"][i]),
+             "collisions": int(phys["collisions"][i])} for i in report["physics_failures"]]
     out = Path(cfg.out)
     fileio.make_dirs(out.parent)
     lines = [f"# The continuous teacher on the robot ({cfg.dataset} {cfg.split})", "",
@@ -261,7 +266,7 @@ def study(cfg: Config, progress: bool = True) -> dict:
                       f"SR = {100 * sr:.1f} %, {verdict}.** Commands clipped: {report['physics_clipped']}; "
                       f"episodes ended by NaN: {report['physics_nan']}; failed episodes: "
                       f"{report['physics_failures'][:20]}."]
-        names = draw_maps(sp, phys, cfg.maps, out)
+        names = draw_maps(sp, phys, list(range(cfg.maps)) + report["physics_failures"][:2], out)
         lines += [""] + [f"![map {i}]({n})" for i, n in enumerate(names)]
     lines += ["", f"Device: CPU ({platform.processor() or platform.machine()}, shared 2-core machine), "
                   f"jax {jax.__version__}; seconds: "
