@@ -164,12 +164,12 @@ def over_seeds(per_seed: list[dict]) -> dict:
     return {k: stats([d[k] for d in per_seed]) for k in per_seed[0] if k != "episodes"}
 
 
-def table(rows: list[tuple[str, int, str, dict]]) -> list[str]:
-    head = "| agent | execution | seeds | " + " | ".join(c[1] for c in COLS) + " |"
-    lines = [head, "|" + "---|" * (len(COLS) + 3)]
-    for label, seeds, how, st in rows:
+def table(rows: list[tuple[str, int, str, dict, int]]) -> list[str]:
+    head = "| agent | execution | seeds | episodes | " + " | ".join(c[1] for c in COLS) + " |"
+    lines = [head, "|" + "---|" * (len(COLS) + 4)]
+    for label, seeds, how, st, n in rows:
         cells = [cell(*st[k], rate) if k in st else "-" for k, _, rate in COLS]
-        lines.append(f"| {label} | {how} | {seeds} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | {how} | {seeds} | {n} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -186,14 +186,16 @@ def write_page(cfg: Config, report: dict, sp: RT.Split, n: int, graph_batch: int
     hows = {"graph_on_graph": "graph (viewpoints)", "graph_on_robot": "robot, waypoints (MJX)"}
     for key, row in report["rows"].items():
         how = hows.get(key, "robot, low-level (MJX)")
-        rows_c.append((row["label"], cfg.seeds, how, over_seeds(row["continuous"])))
-        rows_o.append((row["label"], cfg.seeds, how, over_seeds(row["official"])))
+        ne = row.get("episodes", n)
+        rows_c.append((row["label"], len(row["continuous"]), how, over_seeds(row["continuous"]), ne))
+        rows_o.append((row["label"], len(row["official"]), how, over_seeds(row["official"]), ne))
     gap_txt = (", ".join(f"{k} {cell(*report['gap'][k], k != 'NE')}" for k in GAP_KEYS) if "gap" in report
                else "not measured yet")
     lines = [
         "# Results on the robot (continuous mode, the VLN-CE analog)", "",
-        f"**Scale of this run: CPU, tiny, not a reference.** Dataset `{cfg.dataset}`; {n} val_unseen instructions "
-        f"(the first {n}, {len(np.unique(sp.episodes.house))} houses); {cfg.seeds} seeds per agent (vmapped), "
+        f"**Scale of this run: CPU, tiny, not a reference.** Dataset `{cfg.dataset}`; the first val_unseen "
+        f"instructions (the `episodes` column; {n} here, {len(np.unique(sp.episodes.house))} houses); "
+        f"{cfg.seeds} seeds per agent (vmapped), "
         f"greedy decoding; cells are mean ± sample std over seeds (rates in %). The graph agent "
         f"`{cfg.graph_model}` trained {cfg.graph_iterations} iterations at batch {graph_batch} on the graph "
         f"(docs/results.md trains 1,000); the low-level robot agents {cfg.robot_iterations} iterations at batch "
@@ -263,6 +265,8 @@ def study(cfg: Config) -> dict:
         got = fileio.read_json(f, "robot results JSON (merge)")
         if not isinstance(got, dict) or not isinstance(got.get("rows"), dict):
             raise ValueError(f"{f}: not a robot results JSON (expected an object with 'rows')")
+        for row in got["rows"].values():  # runs before the per-row count: the run's own episode count
+            row.setdefault("episodes", int(got.get("config", {}).get("episodes", 0)) or None)
         report["rows"].update(got["rows"])
         for k in ("gap", "gap_per_seed"):
             if k in got:
@@ -306,8 +310,8 @@ def graph_stage(cfg, report, data, gcfg, sp, episodes, tokens, n, workdir):
     w_off = score_graph(sp.houses, sp.episodes, w_nodes, wlen)
     w_cont = score_continuous(sp, wtraj["pose"][..., :2], wlen, wcoll)
     label = f"{cfg.graph_model} (graph agent, {cfg.graph_iterations} it.)"
-    report["rows"]["graph_on_graph"] = {"label": label, "official": g_off, "continuous": g_cont}
-    report["rows"]["graph_on_robot"] = {"label": label, "official": w_off, "continuous": w_cont}
+    report["rows"]["graph_on_graph"] = {"label": label, "official": g_off, "continuous": g_cont, "episodes": n}
+    report["rows"]["graph_on_robot"] = {"label": label, "official": w_off, "continuous": w_cont, "episodes": n}
     gap = [{k: w[k] - g[k] for k in GAP_KEYS} for w, g in zip(w_cont, g_cont)]
     report["gap"] = {k: stats([d[k] for d in gap]) for k in GAP_KEYS}
     report["gap_per_seed"] = gap
@@ -333,7 +337,8 @@ def robot_stage(cfg, report, data, gcfg, sp, tokens, n, workdir, shared, waypoin
         low[name] = (ltraj, llen, lcoll)
         report["rows"][name] = {"label": f"{name} (low-level, {cfg.robot_iterations} it. x batch {cfg.robot_batch})",
                                 "official": score_graph(sp.houses, sp.episodes, ltraj["node"], llen),
-                                "continuous": score_continuous(sp, ltraj["pose"][..., :2], llen, lcoll)}
+                                "continuous": score_continuous(sp, ltraj["pose"][..., :2], llen, lcoll),
+                                "episodes": n}
         write_page(cfg, report, sp, n, gcfg.batch_size, waypoints=(wtraj, wlen), low=low)
 
 
