@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.report import cell, stats
-from vlnjax import fileio
+from vlnjax import cli, fileio
 from vlnjax.agents.modular import detectors as Det
 from vlnjax.agents.modular import planner as PL
 from vlnjax.agents.modular import policy as Pol
@@ -83,26 +83,8 @@ class StudyConfig:
 
 
 def parse_overrides(argv) -> StudyConfig:
-    """key=value arguments -> StudyConfig (tuples comma-separated)."""
-    fields = {f.name: f for f in dataclasses.fields(StudyConfig)}
-    kw = {}
-    for a in argv:
-        if "=" not in a:
-            raise ValueError(f"modular: expected key=value, got {a!r} (keys: {', '.join(fields)})")
-        k, v = a.split("=", 1)
-        if k not in fields:
-            raise ValueError(f"modular: unknown key {k!r} (keys: {', '.join(fields)})")
-        default = getattr(StudyConfig, k) if not isinstance(fields[k].default, dataclasses._MISSING_TYPE) else None
-        if isinstance(default, tuple):
-            kw[k] = tuple(x for x in v.split(",") if x)
-        elif isinstance(default, bool):
-            kw[k] = v.lower() in ("1", "true", "yes")
-        elif isinstance(default, int):
-            kw[k] = int(v)
-        elif isinstance(default, float):
-            kw[k] = float(v)
-        else:
-            kw[k] = v
+    """key=value arguments -> StudyConfig (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
+    kw = cli.dataclass_overrides(StudyConfig, argv, "modular")
     if kw.get("quick"):
         kw = {"datasets": ("tiny",), "seeds": 2, "learned_steps": 50, "out": "runs/modular_quick/results_modular.md",
               **{k: v for k, v in kw.items() if k != "quick"}, "quick": True}

@@ -97,20 +97,8 @@ class Config:
 
 
 def parse(argv) -> Config:
-    fields = {f.name: f for f in dataclasses.fields(Config)}
-    kw = {}
-    for a in argv:
-        if "=" not in a:
-            raise ValueError(f"robot_results: expected key=value, got {a!r} (keys: {', '.join(fields)})")
-        k, v = a.split("=", 1)
-        if k not in fields:
-            raise ValueError(f"robot_results: unknown key {k!r} (keys: {', '.join(fields)})")
-        default = fields[k].default
-        try:
-            kw[k] = type(default)(v)
-        except ValueError:
-            raise ValueError(f"robot_results: {k}={v!r} is not a {type(default).__name__}") from None
-    return Config(**kw)
+    """key=value arguments -> Config (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
+    return Config(**cli.dataclass_overrides(Config, argv, "robot_results"))
 
 
 # ----------------------------------------------------------------------------- decoding and scoring

@@ -71,20 +71,8 @@ class Config:
 
 
 def parse(argv) -> Config:
-    fields = {f.name: f for f in dataclasses.fields(Config)}
-    kw = {}
-    for a in argv:
-        if "=" not in a:
-            raise ValueError(f"robot_teacher: expected key=value, got {a!r} (keys: {', '.join(fields)})")
-        k, v = a.split("=", 1)
-        if k not in fields:
-            raise ValueError(f"robot_teacher: unknown key {k!r} (keys: {', '.join(fields)})")
-        default = fields[k].default
-        try:
-            kw[k] = (v.lower() in ("1", "true", "yes")) if isinstance(default, bool) else type(default)(v)
-        except ValueError:
-            raise ValueError(f"robot_teacher: {k}={v!r} is not a {type(default).__name__}") from None
-    return Config(**kw)
+    """key=value arguments -> Config (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
+    return Config(**cli.dataclass_overrides(Config, argv, "robot_teacher"))
 
 
 # ----------------------------------------------------------------------------- the split's robot world

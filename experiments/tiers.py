@@ -98,26 +98,8 @@ class TiersConfig:
 
 
 def parse_overrides(argv) -> TiersConfig:
-    fields = {f.name: f for f in dataclasses.fields(TiersConfig)}
-    kw = {}
-    for a in argv:
-        if "=" not in a:
-            raise ValueError(f"tiers: expected key=value, got {a!r} (keys: {', '.join(fields)})")
-        k, v = a.split("=", 1)
-        if k not in fields:
-            raise ValueError(f"tiers: unknown key {k!r} (keys: {', '.join(fields)})")
-        default = fields[k].default
-        try:
-            if isinstance(default, tuple):
-                kw[k] = tuple(type(default[0])(x) if default else x for x in v.split(",") if x)
-            elif isinstance(default, bool):
-                kw[k] = v.lower() in ("1", "true", "yes")
-            elif isinstance(default, int):
-                kw[k] = int(v)
-            else:
-                kw[k] = v
-        except ValueError:
-            raise ValueError(f"tiers: {k}={v!r} is not a valid {type(default).__name__}") from None
+    """key=value arguments -> TiersConfig (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
+    kw = cli.dataclass_overrides(TiersConfig, argv, "tiers")
     if kw.get("quick"):
         kw = {"dataset": "tiny", "out": "runs/tiers_quick/results_tiers.md", "stop_grid": (0.5, 0.6),
               "advance_grid": (0.5,), "results_json": "", "modular_json": "",

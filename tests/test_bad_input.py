@@ -11,6 +11,7 @@ that nothing but the model init compiles) serves every checkpoint case.
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import json
 import os
@@ -464,3 +465,26 @@ def test_checkpoint_without_checksums_restores_with_a_note(run, tmp_path, capsys
     assert got == meta
     assert "has no array checksums (written by an older vlnjax): restored unverified" in capsys.readouterr().err
     assert ckpt_lib.array_manifest(restored) == manifest(run, 4)
+
+
+def test_study_overrides_are_typed_by_the_defaults_and_bad_ones_are_named():
+    @dataclasses.dataclass(frozen=True)
+    class Study:
+        seeds: int = 5
+        radius: float = 3.0
+        quick: bool = False
+        splits: tuple = ("val_seen", "val_unseen")
+        grid: tuple = (0.5, 0.6)
+        out: str = "docs/x.md"
+
+    kw = cli.dataclass_overrides(Study, ["seeds=2", "radius=2.5", "quick=true", "splits=val_unseen",
+                                         "grid=0.1,0.2,", "out=a=b.md"], "study")
+    assert kw == dict(seeds=2, radius=2.5, quick=True, splits=("val_unseen",), grid=(0.1, 0.2), out="a=b.md")
+    assert cli.dataclass_overrides(Study, ["quick=0"], "study") == dict(quick=False)
+    for argv, msg in ((["seeds"], "study: expected key=value, got 'seeds'"),
+                      (["bogus=1"], "study: unknown key 'bogus'"),
+                      (["seeds=two"], "study: seeds='two' is not a valid int"),
+                      (["quick=maybe"], "study: quick='maybe' is not a bool"),
+                      (["grid=0.1,x"], "study: grid='x' is not a valid float")):
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            cli.dataclass_overrides(Study, argv, "study")

@@ -21,6 +21,7 @@ message naming the option.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -182,3 +183,40 @@ def nonempty(text: str) -> str:
 nonempty.__name__ = "path"
 output_file = _path_type(lambda t: fileio.check_output_file(t, "output file"))
 output_dir = _path_type(lambda t: fileio.check_output_dir(t, "output folder"))
+
+
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _typed(prog: str, key: str, text: str, like):
+    """``text`` as a value of the type of ``like`` (bool / int / float / str)."""
+    if isinstance(like, bool):
+        if text.lower() not in _TRUE + _FALSE:
+            raise ValueError(f"{prog}: {key}={text!r} is not a bool (true / false / 1 / 0)")
+        return text.lower() in _TRUE
+    try:
+        return type(like)(text) if isinstance(like, (int, float)) else text
+    except ValueError:
+        raise ValueError(f"{prog}: {key}={text!r} is not a valid {type(like).__name__}") from None
+
+
+def dataclass_overrides(cls, argv: Sequence[str], prog: str) -> dict:
+    """``key=value`` arguments -> keyword arguments for the dataclass ``cls``, typed by each field's default (bool:
+    true/false/1/0; tuples: comma-separated, items typed by the default's first item). Unknown keys, arguments
+    without ``=`` and values of the wrong type are a ``ValueError`` naming ``prog``, the key and the value."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kw = {}
+    for a in argv:
+        if "=" not in a:
+            raise ValueError(f"{prog}: expected key=value, got {a!r} (keys: {', '.join(fields)})")
+        k, v = a.split("=", 1)
+        if k not in fields:
+            raise ValueError(f"{prog}: unknown key {k!r} (keys: {', '.join(fields)})")
+        f = fields[k]
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else "")
+        if isinstance(default, tuple):
+            kw[k] = tuple(_typed(prog, k, x, default[0]) if default else x for x in v.split(",") if x)
+        else:
+            kw[k] = _typed(prog, k, v, default)
+    return kw
