@@ -1,18 +1,14 @@
 """One training iteration of a low-level agent on the MJX robot (imitation of the continuous teacher) runs, is
 finite and follows the teacher; the robot configs exist.
 
-The training step compiles the whole robot rollout (MJX physics, the renderer, the model and its gradient): 322 s
-on the shared 2-core CPU under load (~20), est. ~100 s idle, over the suite's per-helper budget, so it runs only with
-``VLNJAX_ROBOT_TRAIN_TEST=1`` (the config test always runs)."""
+The training step compiles the whole robot rollout (MJX physics, the renderer, the model and its gradient): 50 s
+on the idle 2-core development machine (the slowest single test after the end-to-end studies)."""
 
 from __future__ import annotations
-
-import os
 
 import chex
 import jax
 import numpy as np
-import pytest
 import trainlib
 
 from vlnjax.env.robot import env as robot_env
@@ -29,8 +25,6 @@ def test_robot_configs():
         assert configs.get_config(name + "_tiny").max_steps == 12
 
 
-@pytest.mark.skipif(os.environ.get("VLNJAX_ROBOT_TRAIN_TEST") != "1",
-                    reason="compiles the whole robot training step (~100 s idle); set VLNJAX_ROBOT_TRAIN_TEST=1")
 def test_one_teacher_forced_step_on_the_robot():
     data = trainlib.tiny_data()
     cfg = configs.get_config("seq2seq_robot_tiny", ["forcing=teacher", "batch_size=4", "max_steps=10"])
