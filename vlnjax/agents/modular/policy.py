@@ -78,7 +78,8 @@ def parse_instructions(texts, house, max_subgoals: int = P.MAX_SUBGOALS):
 
 
 def instruction_of(texts, house, max_subgoals: int = P.MAX_SUBGOALS, tokens=None):
-    """``api.Instruction`` for B texts (``tokens`` default: an all-zero [B, 1] array, since this navigator reads only the slots, never tokens)."""
+    """``api.Instruction`` for B texts (``tokens`` default: an all-zero [B, 1] array, since this navigator reads
+    only the slots, never tokens)."""
     parsed, parses = parse_instructions(texts, house, max_subgoals)
     tok = jnp.zeros((len(texts), 1), jnp.int32) if tokens is None else jnp.asarray(tokens)
     return api.Instruction(tokens=tok, slots=parsed), parses

@@ -199,7 +199,8 @@ def encode_plans(plans: Sequence[Sequence[P.SubGoal]], keys: Sequence[tuple[int,
 
 
 def instruction_of(plans, keys, house, max_subgoals: int = P.MAX_SUBGOALS, tokens=None) -> api.Instruction:
-    """``api.Instruction`` for B plans (``tokens`` default: an all-zero [B, 1] array, since this navigator reads only the slots, never tokens)."""
+    """``api.Instruction`` for B plans (``tokens`` default: an all-zero [B, 1] array, since this navigator reads
+    only the slots, never tokens)."""
     slots = encode_plans(plans, keys, house, max_subgoals)
     tok = jnp.zeros((len(plans), 1), jnp.int32) if tokens is None else jnp.asarray(tokens)
     return api.Instruction(tokens=tok, slots=slots)
