@@ -152,7 +152,10 @@ def main(argv=None):
     p.add_argument("--no-record", action="store_true", help="print only; do not touch docs/")
     p.add_argument("--config", default=None, help="dataset config for the env suite (r2r) / robot suite (small)")
     p.add_argument("--impl", default="jax", choices=["jax", "warp"], help="robot suite: the MJX implementation")
-    p.add_argument("--env-sizes", type=cli.positive_int, nargs="*", default=None, help="robot suite: env batch sizes")
+    p.add_argument("--env-sizes", type=cli.positive_int, nargs="*", default=None,
+                   help="robot suite: env batch sizes (given with no value: no env rows)")
+    p.add_argument("--layouts", nargs="+", default=None, choices=list(bench_robot.M.LAYOUTS),
+                   help="robot suite: the wall layouts to time (default: all)")
     p.add_argument("--models", default=None,
                    help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
@@ -191,9 +194,9 @@ def main(argv=None):
                                 overrides=configs.cli_overrides([f for f in args.files if "=" in f], args.set))
     if args.suite == "robot":
         sizes = args.sizes or ([1024, 16384, 131072] if gpu else [16, 64, 256])
-        env_sizes = args.env_sizes or ([256, 4096] if gpu else [8, 32])
+        env_sizes = ([256, 4096] if gpu else [8, 32]) if args.env_sizes is None else args.env_sizes
         rows += bench_robot.run(sizes, benchlib.device_label(), config=args.config or "small", env_sizes=env_sizes,
-                                repeats=args.repeats, impl=args.impl)
+                                repeats=args.repeats, impl=args.impl, layouts=tuple(args.layouts or bench_robot.M.LAYOUTS))
     if args.suite == "scaling":
 
         rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],

@@ -35,6 +35,7 @@ from vlnjax.env.robot import physics as P
 from vlnjax.env.world import dataset
 
 SUBSTEPS = 50  # one low-level action's budget
+REF_MAX_BATCH = 65536  # plain MuJoCo is timed at up to this many robots (its per-robot setup is a Python loop)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,15 +136,16 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
             first = time.perf_counter() - t0
             sec = benchlib.time_fn(runner, *args, repeats=repeats)
             rate = b * SUBSTEPS / sec
-            if (wtype, b) not in refs:
+            rb = min(b, REF_MAX_BATCH)  # the reference's rate is flat in B once every thread is busy
+            if (wtype, rb) not in refs:
                 m = _cpu_model(cfg, houses, int(house[0]))
-                refs[(wtype, b)] = _mujoco_rates(m, xy, heading, wheels, b)
-                roll, step, threads = refs[(wtype, b)]
-                rows.append(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, b, roll, "physics-steps/s",
+                refs[(wtype, rb)] = _mujoco_rates(m, xy[:rb], heading[:rb], wheels[:rb], rb)
+                roll, step, threads = refs[(wtype, rb)]
+                rows.append(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, rb, roll, "physics-steps/s",
                                          notes=f"mujoco.rollout, {threads} threads, {n_walls} walls + {n_obst} obstacles"))
                 rows.append(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step, "physics-steps/s",
                                          notes="mj_step loop, 1 thread"))
-            roll = refs[(wtype, b)][0]
+            roll = refs[(wtype, rb)][0]
             slots = f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots"
             rows.append(benchlib.row(f"robot.physics.{layout}" + ("" if impl == "jax" else f".{impl}"), dev, b, rate,
                                      "physics-steps/s", rate / roll, compile_s=round(first - sec, 2),
