@@ -4,8 +4,8 @@ Rows (``benchlib.row``):
 - ``robot.physics.<layout>[.<impl>]``: physics substeps/s (robots x substeps per second) of B robots driving with
   held random wheel speeds through the houses, for each wall layout (``model.LAYOUTS``); ``compile_s`` is the first
   call's extra time; ``ratio_to_reference`` is against ``mujoco.rollout`` (MuJoCo's own multi-threaded CPU
-  stepping, all cores) of the same robot with the same walls (the full-house model of the same geom type: MuJoCo
-  has its own broadphase).
+  stepping, all cores) of the same robot with the same walls (the full-house model of the same geom type, or the
+  whole house as one heightfield: MuJoCo has its own broadphase).
 - ``robot.mujoco.rollout.<type>`` / ``robot.mujoco.mj_step.<type>``: the references (B robots; one thread for
   mj_step).
 - ``robot.env.lowlevel``: ``RobotEnv`` low-level env-steps/s (random FORWARD / LEFT / RIGHT, the view feature
@@ -79,7 +79,15 @@ def _mjx_runner(cfg: M.ModelConfig, houses):
 
 
 def _cpu_model(cfg: M.ModelConfig, houses, h: int) -> mujoco.MjModel:
-    """A copy of the MuJoCo model with house h's walls / obstacles written into its slots."""
+    """Plain MuJoCo's model of house h: its walls / obstacles written into the slots of the full-house model of
+    the same geom type, or ("heightfield") the whole house as one heightfield on the windows' lattice."""
+    if cfg.layout == "heightfield":
+        geoms = jax.tree_util.tree_map(lambda a: a[h], P.house_geoms(houses, cfg))
+        centre, nrow, ncol, hx, hy, heights = P.house_map(geoms, cfg)
+        m = mujoco.MjModel.from_xml_string(M.mjcf(dataclasses.replace(cfg, impl="jax"), (nrow, ncol, hx, hy)))
+        m.hfield_data[:] = heights / M.HFIELD_TOP
+        m.geom_pos[M.hfield_geom(cfg)] = [centre[0], centre[1], 0.0]
+        return m
     full = dataclasses.replace(cfg, layout="box" if cfg.layout == "box" else "capsule", impl="jax")
     m = M.mj_model(full).__copy__()
     g = P.slots(jax.tree_util.tree_map(lambda a: a[h], P.house_geoms(houses, full)), full)
@@ -126,7 +134,7 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
     refs = {}
     for layout in layouts:
         cfg = M.ModelConfig(layout=layout, impl=impl, wall_budget=max(n_walls, 1), obstacle_budget=max(n_obst, 1))
-        wtype = cfg.wall_type
+        wtype = "hfield" if layout == "heightfield" else cfg.wall_type
         runner = _mjx_runner(cfg, houses)
         for b in sizes:
             house, xy, heading, wheels = _starts(houses, b, b)
@@ -146,7 +154,9 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
                 rows.append(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step, "physics-steps/s",
                                          notes="mj_step loop, 1 thread"))
             roll = refs[(wtype, rb)][0]
-            slots = f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots"
+            slots = (f"{cfg.hfield_vertices}^2-vertex heightfield window at {cfg.hfield_res} m from the "
+                     f"{cfg.nearby_walls} + {cfg.nearby_obstacles} nearest" if layout == "heightfield"
+                     else f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots")
             rows.append(benchlib.row(f"robot.physics.{layout}" + ("" if impl == "jax" else f".{impl}"), dev, b, rate,
                                      "physics-steps/s", rate / roll, compile_s=round(first - sec, 2),
                                      notes=f"MJX {impl}, {slots}, {SUBSTEPS} substeps of 0.02 s, {config} houses, "

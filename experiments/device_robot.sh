@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # GPU calls for the MJX robot (issue 16): the physics / env benchmark (item 8) and the robot results (item 6).
 # PART=jax     the benchmark with MJX's JAX implementation: every wall layout, physics at SIZES (the layouts with
-#              the whole house in the model at BIG_SIZES only: their contact arrays grow with the walls), env-steps
+#              the whole house in the model, capsule / box, at BIG_SIZES only: their contacts grow with the walls), env-steps
 #              at ENV_SIZES; rows to $OUT/bench_robot_jax.json
 # PART=warp    the same with the Warp implementation (`mujoco-mjx[warp]`, NVIDIA only; if it is not importable the
 #              rows are skipped and the import error logged, not faked)
@@ -18,9 +18,9 @@ PART=${PART:-jax}
 SIZES=${SIZES:-"8192 131072 1048576"}
 BIG_SIZES=${BIG_SIZES:-"131072"}
 ENV_SIZES=${ENV_SIZES:-"256 4096"}
-LAYOUTS=${LAYOUTS:-"nearby capsule box"}
+LAYOUTS=${LAYOUTS:-"nearby heightfield capsule box"}
 LIM=${LIM:-280}  # seconds per robot_results part and per benchmark layout (LIM_NEARBY for "nearby": more sizes)
-LIM_NEARBY=${LIM_NEARBY:-$LIM}
+LIM_NEARBY=${LIM_NEARBY:-$LIM}  # ... and for "heightfield"
 RR=${RR:-""}
 nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.mem --format=csv >> "$OUT/gpu.txt" 2>&1
 python -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" >> "$OUT/gpu.txt" 2>&1
@@ -34,7 +34,7 @@ bench() {  # impl
   local first=1
   for layout in $LAYOUTS; do
     local sizes=$BIG_SIZES env="--env-sizes" lim=$LIM
-    if [ "$layout" = nearby ]; then sizes=$SIZES; lim=$LIM_NEARBY; fi
+    if [ "$layout" = nearby ] || [ "$layout" = heightfield ]; then sizes=$SIZES; lim=$LIM_NEARBY; fi
     if [ $first = 1 ]; then env="--env-sizes $ENV_SIZES"; first=0; fi
     echo "== robot ($impl, $layout)"
     timeout "$lim" python -m experiments.bench robot --impl "$impl" --layouts "$layout" --sizes $sizes $env \

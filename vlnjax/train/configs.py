@@ -66,7 +66,7 @@ FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
-ROBOT_LAYOUTS = ("capsule", "box", "nearby")  # vlnjax.env.robot.model.LAYOUTS
+ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
 RL_ALGOS = ("a2c", "reinforce")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",

@@ -18,6 +18,11 @@ slots parked far away, so one compiled program serves any stack of houses. Wall 
 - ``"nearby"``: capsules, but only ``nearby_walls`` / ``nearby_obstacles`` slots, refilled before every physics
   substep with the walls / obstacles nearest the robot (``physics.nearby``): the physics then sees a few pairs
   instead of the whole house.
+- ``"heightfield"``: the house as one elevation map on a lattice of ``hfield_res`` metres (walls and obstacles
+  raised, ``elevation``), of which MJX sees the ``hfield_vertices``-square window around the robot, rewritten before
+  every substep from the nearest walls / obstacles (one sphere-heightfield pair; the window moves by whole cells,
+  so the surface is the whole-house map's). The ramps are linear in the signed distance to the footprints, so at
+  the chassis' height the surface is the exact face (see ``elevation``).
 
 Obstacles (large furniture: ``grid.obstacle_mask``'s rule, objects starting below 0.3 m and taller than 0.05 m) are
 vertical cylinders (sphere-cylinder is a MJX primitive). Lengths in metres, the houses' x / y frame, z up.
@@ -46,7 +51,8 @@ OBSTACLE_HEIGHT = 0.3  # objects starting below this height block the robot ...
 MIN_OBSTACLE_TOP = 0.05  # ... unless flatter than this (rugs)
 WALL_TOP = 1.0  # box walls span z 0..WALL_TOP (only the chassis height matters)
 PARK = 1.0e4  # unused slots sit here, far from every house and from each other
-LAYOUTS = ("capsule", "box", "nearby")
+HFIELD_TOP = 0.3  # metres: the elevation map's ceiling (above the chassis' top, 0.218 m)
+LAYOUTS = ("capsule", "box", "nearby", "heightfield")
 IMPLS = ("jax", "warp")  # MJX implementations (warp: NVIDIA GPUs, ``mujoco-mjx[warp]``)
 WALL_GROUP, ROBOT_GROUP = 2, 1  # contype/conaffinity bits: walls/obstacles <-> chassis, floor <-> wheels/casters
 
@@ -71,6 +77,7 @@ class ModelConfig:
     wheel_kv: float = 0.05  # velocity actuator gain (N m per rad/s)
     wheel_armature: float = 0.001  # kg m^2: the geared motor's reflected rotor inertia (steadies the wheel DOF)
     wheel_torque: float = 0.2  # N m motor limit: more only spins the wheel and pitches the base up (a wheelie)
+    hfield_res: float = 0.05  # "heightfield": metres between elevation samples
 
     def __post_init__(self):
         if self.layout not in LAYOUTS:
@@ -80,29 +87,52 @@ class ModelConfig:
         for f in ("wall_budget", "obstacle_budget", "nearby_walls", "nearby_obstacles", "iterations"):
             if int(getattr(self, f)) < 1:
                 raise ValueError(f"ModelConfig.{f} must be >= 1, got {getattr(self, f)!r}")
+        if not 0.01 <= self.hfield_res <= WALL_HALF * 2:  # coarser than the walls' thickness leaves holes
+            raise ValueError(f"ModelConfig.hfield_res must be in [0.01, {WALL_HALF * 2}] m, got {self.hfield_res!r}")
         if not 0 < self.timestep <= 0.05:
             raise ValueError(f"ModelConfig.timestep must be in (0, 0.05] s, got {self.timestep!r}")
 
     @property
+    def per_substep(self) -> bool:
+        """Whether the house geometry in the model follows the robot (rewritten before every substep)."""
+        return self.layout in ("nearby", "heightfield")
+
+    @property
     def wall_slots(self) -> int:
-        return self.nearby_walls if self.layout == "nearby" else self.wall_budget
+        """Wall geoms in the model (the heightfield layout has none: its walls are in the elevation map)."""
+        return {"nearby": self.nearby_walls, "heightfield": 0}.get(self.layout, self.wall_budget)
 
     @property
     def obstacle_slots(self) -> int:
-        return self.nearby_obstacles if self.layout == "nearby" else self.obstacle_budget
+        return {"nearby": self.nearby_obstacles, "heightfield": 0}.get(self.layout, self.obstacle_budget)
+
+    @property
+    def hfield_vertices(self) -> int:
+        """Vertices per side of the window MJX sees: it covers the chassis plus 1.5 cells each side (the window's
+        centre is the lattice point nearest the robot, and MJX tests the cells under the sphere's bounding box)."""
+        return 2 * math.ceil((CHASSIS_RADIUS + 1.5 * self.hfield_res) / self.hfield_res) + 1
 
     @property
     def wall_type(self) -> str:
         return "box" if self.layout == "box" else "capsule"
 
 
-def mjcf(cfg: ModelConfig) -> str:
-    """The MJCF text of the model: floor, robot, ``wall_slots`` walls and ``obstacle_slots`` cylinders (parked)."""
+def mjcf(cfg: ModelConfig, hfield_map=None) -> str:
+    """The MJCF text of the model: floor, robot, ``wall_slots`` walls and ``obstacle_slots`` cylinders (parked);
+    "heightfield": the window's heightfield, or with ``hfield_map = (nrow, ncol, half_x, half_y)`` a whole-house
+    map of that shape (plain MuJoCo's reference model)."""
     wall_geom = (f'type="{cfg.wall_type}" contype="{WALL_GROUP}" conaffinity="0" condim="1" '
                  f'size="{WALL_HALF} {WALL_HALF} {WALL_HALF}"')
     walls = "".join(f'<geom name="wall{i}" {wall_geom} pos="{PARK + 3 * i} {PARK} 0"/>' for i in range(cfg.wall_slots))
     obst = "".join(f'<geom name="obst{i}" type="cylinder" contype="{WALL_GROUP}" conaffinity="0" condim="1" '
                    f'size="0.1 0.1" pos="{PARK + 3 * i} {-PARK} 0"/>' for i in range(cfg.obstacle_slots))
+    asset, hfield = "", ""
+    if cfg.layout == "heightfield":
+        n, half = cfg.hfield_vertices, (cfg.hfield_vertices - 1) / 2 * cfg.hfield_res
+        nrow, ncol, hx, hy = hfield_map or (n, n, half, half)
+        asset = f'<asset><hfield name="house" nrow="{nrow}" ncol="{ncol}" size="{hx} {hy} {HFIELD_TOP} 0.05"/></asset>'
+        hfield = (f'<geom name="hfield" type="hfield" hfield="house" contype="{WALL_GROUP}" conaffinity="0" '
+                  f'condim="1" pos="{PARK} {PARK} 0"/>')
     floor_pair = f'contype="0" conaffinity="{ROBOT_GROUP}"'
     wheel = (f'<geom type="sphere" size="{WHEEL_RADIUS}" mass="0.1" {floor_pair} condim="3" '
              f'friction="1 0.005 0.0001"/>')
@@ -110,6 +140,7 @@ def mjcf(cfg: ModelConfig) -> str:
     return f"""<mujoco model="vlnjax_robot">
   <option timestep="{cfg.timestep}" integrator="implicitfast" cone="pyramidal" solver="Newton"
           iterations="{cfg.iterations}" ls_iterations="{cfg.ls_iterations}"/>
+  {asset}
   <worldbody>
     <geom name="floor" type="plane" size="0 0 1" contype="{ROBOT_GROUP}" conaffinity="0" condim="1"/>
     <body name="base" pos="0 0 {WHEEL_RADIUS}">
@@ -124,7 +155,7 @@ def mjcf(cfg: ModelConfig) -> str:
       <body name="wheel_left" pos="0 {half} 0"><joint name="left" type="hinge" axis="0 1 0" armature="{cfg.wheel_armature}"/>{wheel}</body>
       <body name="wheel_right" pos="0 {-half} 0"><joint name="right" type="hinge" axis="0 1 0" armature="{cfg.wheel_armature}"/>{wheel}</body>
     </body>
-    {walls}{obst}
+    {walls}{obst}{hfield}
   </worldbody>
   <actuator>
     <velocity name="left" joint="left" kv="{cfg.wheel_kv}" ctrllimited="true"
@@ -146,10 +177,16 @@ def mj_model(cfg: ModelConfig) -> mujoco.MjModel:
 def slot_ids(cfg: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
     """Geom ids of the wall slots [Ws] and obstacle slots [Os] in the model."""
     m = mj_model(cfg)
-    walls = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wall{i}") for i in range(cfg.wall_slots)])
+    walls = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wall{i}") for i in range(cfg.wall_slots)],
+                     np.int32)
     obst = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"obst{i}")
-                     for i in range(cfg.obstacle_slots)])
+                     for i in range(cfg.obstacle_slots)], np.int32)
     return walls, obst
+
+
+def hfield_geom(cfg: ModelConfig) -> int:
+    """Geom id of the heightfield ("heightfield" layout)."""
+    return mujoco.mj_name2id(mj_model(cfg), mujoco.mjtObj.mjOBJ_GEOM, "hfield")
 
 
 def chassis_height() -> float:
@@ -224,8 +261,8 @@ def house_geoms(houses, cfg: ModelConfig) -> dict:
 
 def check_budget(houses, cfg: ModelConfig, names=None) -> None:
     """Host-side: raise ``WallBudgetError`` naming the first house whose walls (or obstacles) exceed the model's
-    slots ("capsule" / "box": every wall is a slot; "nearby" has no house-size limit)."""
-    if cfg.layout == "nearby":
+    slots ("capsule" / "box": every wall is a slot; "nearby" / "heightfield" have no house-size limit)."""
+    if cfg.per_substep:
         return
     n_walls = np.asarray(houses.wall_mask).sum(-1)
     n_obst = np.asarray(obstacle_mask(houses)).sum(-1)

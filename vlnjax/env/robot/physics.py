@@ -20,6 +20,7 @@ import flax.struct as struct
 import jax
 import jax.numpy as jnp
 import mujoco.mjx as mjx
+import numpy as np
 
 from vlnjax.env.robot import model as M
 from vlnjax.env.world.house import WALL_HALF
@@ -34,6 +35,64 @@ def mjx_model(cfg: M.ModelConfig):
     inside a trace (the cache outlives it)."""
     with jax.ensure_compile_time_eval():
         return mjx.put_model(M.mj_model(cfg), impl=cfg.impl), M.slot_ids(cfg)
+
+
+def _ramp(res: float) -> tuple[float, float]:
+    """(slope k, inset d) of the elevation ramp ``z = zc + k * (sd - d)`` (sd: signed distance into a footprint).
+
+    A sphere of radius R with its centre at height zc touches the plane of slope k when its centre is
+    R * sqrt(1 + k^2) / k from the plane's zc-line, so the line sits d = R * (sqrt(1 + k^2) / k - 1) inside the
+    footprint and the sphere stops R from the exact face. k is the steepest slope that keeps the vertex just
+    outside a face (sd >= -res) above the floor: zc - k * (res + d) = 0 (solved by fixed point)."""
+    zc, r = M.chassis_height(), M.CHASSIS_RADIUS
+    k = zc / res
+    for _ in range(50):
+        d = r * (math.sqrt(1 + k * k) / k - 1)
+        k = zc / (res + d)
+    return k, r * (math.sqrt(1 + k * k) / k - 1)
+
+
+def elevation(parts: dict, pts, res: float):
+    """Heights [..., P] (metres) of the house's elevation map at points pts [..., P, 2]: walls are the capsules'
+    footprints (``seg`` with radius WALL_HALF, the same shapes as the clearance), obstacles their discs; the ramp
+    (``_ramp``) is linear in the signed distance into the nearest footprint, clipped to [0, HFIELD_TOP]. ``parts``:
+    the walls / obstacles to raise (leaves [..., N, ...], masked entries ignored)."""
+    w, o = parts["walls"], parts["obstacles"]
+    sd_w = WALL_HALF - _seg_dist(pts, w["seg"][..., None, :, :])
+    sd_o = o["size"][..., None, :, 0] - jnp.linalg.norm(pts[..., :, None, :] - o["pos"][..., None, :, :2], axis=-1)
+    sd = jnp.maximum(jnp.where(w["mask"][..., None, :], sd_w, -jnp.inf).max(-1),
+                     jnp.where(o["mask"][..., None, :], sd_o, -jnp.inf).max(-1))
+    k, d = _ramp(res)
+    return jnp.clip(M.chassis_height() + k * (sd - d), 0.0, M.HFIELD_TOP)
+
+
+def house_map(geoms: dict, cfg: M.ModelConfig, margin: float = 0.5):
+    """One house's whole elevation map on the same lattice as the windows (NumPy; plain MuJoCo's reference and
+    the tests): (centre [2], nrow, ncol, half_x, half_y, heights [nrow * ncol] in MuJoCo's order). ``geoms``: one
+    house's ``house_geoms``."""
+    res = cfg.hfield_res
+    seg = np.asarray(geoms["walls"]["seg"])[np.asarray(geoms["walls"]["mask"])]
+    lo, hi = seg.reshape(-1, 2).min(0) - margin, seg.reshape(-1, 2).max(0) + margin
+    centre = np.round((lo + hi) / 2 / res) * res
+    half_cells = np.ceil((hi - lo) / 2 / res).astype(int)
+    ncol, nrow = 2 * half_cells + 1
+    xs = centre[0] + (np.arange(ncol) - half_cells[0]) * res
+    ys = centre[1] + (np.arange(nrow) - half_cells[1]) * res
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.stack([gx.ravel(), gy.ravel()], -1).astype(np.float32)
+    f = jax.jit(lambda p: elevation(geoms, p, res))
+    h = np.concatenate([np.asarray(f(jnp.asarray(c))) for c in np.array_split(pts, max(1, len(pts) // 8192))])
+    return centre, int(nrow), int(ncol), float(half_cells[0] * res), float(half_cells[1] * res), h
+
+
+def hfield_window(cfg: M.ModelConfig, xy):
+    """The elevation window around a robot at xy [..., 2]: its centre [..., 2] (the lattice point nearest xy) and
+    its vertices [..., n * n, 2] in MuJoCo's order (row r = y, column c = x, flat index r * n + c)."""
+    n, res = cfg.hfield_vertices, cfg.hfield_res
+    centre = jnp.round(xy / res) * res
+    off = (jnp.arange(n) - (n - 1) / 2) * res
+    gx, gy = jnp.meshgrid(off, off)  # [n (y), n (x)]
+    return centre, centre[..., None, :] + jnp.stack([gx.ravel(), gy.ravel()], -1)
 
 
 @struct.dataclass
@@ -150,8 +209,9 @@ def _fill(part: dict, n_slots: int, park_y: float):
 
 def slots(geoms: dict, cfg: M.ModelConfig, xy=None) -> dict:
     """The geometry written into the model's slots: all walls / obstacles ("capsule", "box"), or the nearest
-    ``nearby_walls`` / ``nearby_obstacles`` to the robot at xy [..., 2] ("nearby")."""
-    if cfg.layout != "nearby":
+    ``nearby_walls`` / ``nearby_obstacles`` to the robot at xy [..., 2] ("nearby"; "heightfield" raises them in its
+    window, and adds ``xy``)."""
+    if not cfg.per_substep:
         return dict(walls=_fill(geoms["walls"], cfg.wall_slots, M.PARK),
                     obstacles=_fill(geoms["obstacles"], cfg.obstacle_slots, -M.PARK))
     dw, do = surface_distances(geoms, xy)
@@ -163,13 +223,22 @@ def slots(geoms: dict, cfg: M.ModelConfig, xy=None) -> dict:
         else:
             _, idx = jax.lax.top_k(-dist, k)
             out[name] = _take(part, idx)
+    if cfg.layout == "heightfield":
+        out["xy"] = xy
     return out
 
 
 def geom_fields(cfg: M.ModelConfig, sl: dict) -> dict:
     """One episode's model fields (``sl`` unbatched): geom_pos / geom_size / geom_quat / geom_rbound of every geom,
-    the slots written in (the rest of the model is shared, unbatched)."""
+    the slots written in (the rest of the model is shared, unbatched); "heightfield": geom_pos with the window's
+    centre and hfield_data, its elevations."""
     m, (wid, oid) = mjx_model(cfg)
+    if cfg.layout == "heightfield":
+        centre, pts = hfield_window(cfg, sl["xy"])
+        h = elevation(sl, pts, cfg.hfield_res)
+        gid = M.hfield_geom(cfg)
+        return dict(geom_pos=m.geom_pos.at[gid].set(jnp.concatenate([centre, jnp.zeros(1)]).astype(m.geom_pos.dtype)),
+                    hfield_data=(h / M.HFIELD_TOP).astype(m.hfield_data.dtype))
     ids = jnp.concatenate([jnp.asarray(wid), jnp.asarray(oid)])
 
     def put(field, key):
@@ -188,7 +257,7 @@ def episode_fields(cfg: M.ModelConfig, geoms: dict, xy=None) -> dict:
 def substep(cfg: M.ModelConfig, data, geoms: dict, ctrl, fields=None):
     """One physics step of B episodes: data [B], geoms (per episode, leaves [B, ...]), ctrl [B, 2] wheel speeds.
     ``fields``: the episodes' model fields (``episode_fields``) when they do not change between substeps (the
-    layouts other than "nearby"); computed here otherwise."""
+    layouts other than "nearby" / "heightfield"); computed here otherwise."""
     if fields is None:
         fields = episode_fields(cfg, geoms, data.qpos[:, :2])
     m, _ = mjx_model(cfg)
@@ -205,7 +274,7 @@ def drive(cfg: M.ModelConfig, data, geoms: dict, controller, n_substeps: int, ac
     active = jnp.ones(b, bool) if active is None else active
     clear0 = clearance(geoms, data.qpos[:, :2])
     # the house geometry of "capsule" / "box" is fixed: write the models once, not every substep
-    fields = None if cfg.layout == "nearby" else episode_fields(cfg, geoms)
+    fields = None if cfg.per_substep else episode_fields(cfg, geoms)
 
     def body(c, i):
         d, going, collided, nan, used, clear, min_clear = c
