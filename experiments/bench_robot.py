@@ -78,26 +78,6 @@ def _mjx_runner(cfg: M.ModelConfig, houses):
     return run
 
 
-def _cpu_model(cfg: M.ModelConfig, houses, h: int) -> mujoco.MjModel:
-    """Plain MuJoCo's model of house h: its walls / obstacles written into the slots of the full-house model of
-    the same geom type, or ("heightfield") the whole house as one heightfield on the windows' lattice."""
-    if cfg.layout == "heightfield":
-        geoms = jax.tree_util.tree_map(lambda a: a[h], P.house_geoms(houses, cfg))
-        centre, nrow, ncol, hx, hy, heights = P.house_map(geoms, cfg)
-        m = mujoco.MjModel.from_xml_string(M.mjcf(dataclasses.replace(cfg, impl="jax"), (nrow, ncol, hx, hy)))
-        m.hfield_data[:] = heights / M.HFIELD_TOP
-        m.geom_pos[M.hfield_geom(cfg)] = [centre[0], centre[1], 0.0]
-        return m
-    full = dataclasses.replace(cfg, layout="box" if cfg.layout == "box" else "capsule", impl="jax")
-    m = M.mj_model(full).__copy__()
-    g = P.slots(jax.tree_util.tree_map(lambda a: a[h], P.house_geoms(houses, full)), full)
-    wid, oid = M.slot_ids(full)
-    for part, ids in (("walls", wid), ("obstacles", oid)):
-        for f in ("pos", "size", "quat", "rbound"):
-            getattr(m, f"geom_{f}")[ids] = np.asarray(g[part][f])
-    return m
-
-
 def _mujoco_rates(m: mujoco.MjModel, xy, heading, wheels, b: int):
     state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d = mujoco.MjData(m)
@@ -146,7 +126,7 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
             rate = b * SUBSTEPS / sec
             rb = min(b, REF_MAX_BATCH)  # the reference's rate is flat in B once every thread is busy
             if (wtype, rb) not in refs:
-                m = _cpu_model(cfg, houses, int(house[0]))
+                m = P.plain_model(cfg, houses, int(house[0]))
                 refs[(wtype, rb)] = _mujoco_rates(m, xy[:rb], heading[:rb], wheels[:rb], rb)
                 roll, step, threads = refs[(wtype, rb)]
                 rows.append(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, rb, roll, "physics-steps/s",

@@ -1,8 +1,9 @@
 """MJX robot physics, controllers and ``RobotEnv`` on hand-made rooms: one compiled program for the whole module.
 
-Every physics case runs through ``_run``: B = 6 robots reset by ``RobotEnv`` and placed at given poses, then T = 8
+Every physics case runs through ``run``: B = 6 robots reset by ``RobotEnv`` and placed at given poses, then T = 8
 low-level actions by ``RobotEnv.step`` (each the feedback controller on the physics) as one jitted scan, compiled
-once (``chex.assert_max_traces``).
+once per wall layout (``chex.assert_max_traces``; "nearby", the default, and "heightfield" for the motion, wall and
+pass-through cases).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import warnings
 import chex
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -55,57 +57,65 @@ def _room(w: float, h: float, obstacle=None):
 
 # house 0: an open 8 x 8 m room with a chair at (6, 6); house 1: a 3 x 1.5 m box room
 HOUSES = to_device(house_lib.pad_houses([_room(8.0, 8.0, (6.0, 6.0, 0.3)), _room(3.0, 1.5)]))
-# "nearby" (the default layout) with 2 wall slots for 4 walls: the per-substep selection is what keeps the robot out
-MCFG = M.ModelConfig(layout="nearby", nearby_walls=2, nearby_obstacles=1, wall_budget=4, obstacle_budget=1)
+# "nearby" (the default layout) with 2 wall slots for 4 walls: the per-substep selection is what keeps the robot out;
+# "heightfield" raises the same 2 + 1 nearest in its window
+CFGS = {"nearby": M.ModelConfig(layout="nearby", nearby_walls=2, nearby_obstacles=1, wall_budget=4, obstacle_budget=1),
+        "heightfield": M.ModelConfig(layout="heightfield", nearby_walls=2, nearby_obstacles=1)}
+MCFG = CFGS["nearby"]
 CCFG = ctl.ControlConfig()
-GEOMS = P.house_geoms(HOUSES, MCFG)
-
-
-ENV = robot_env.RobotEnv(action_space="lowlevel", max_steps=T, observe=(), model=MCFG, control=CCFG)
 WORLD = api.World(houses=HOUSES, features=jnp.zeros((2, 2, 36, 1)), room_label=jnp.zeros((2, 2), jnp.int32))
 
 
-@jax.jit
-@chex.assert_max_traces(n=1)
-def _run(house, pose0, qvel0, actions):
-    """house [B], pose0 [B, 3], qvel0 [B, 8], actions [T, B] -> poses [T, B, 3], step infos [T, B]."""
-    z = jnp.zeros(B, jnp.int32)
-    episodes = Episodes(house=house, start=z, goal=z + 1, path=jnp.stack([z, z + 1], -1), path_len=z + 2,
-                        heading=pose0[:, 2], distance=jnp.ones(B), path_id=z)
-    _, state = ENV.reset(WORLD, episodes)
-    data = P.init_data(MCFG, pose0[:, 0], pose0[:, 1], pose0[:, 2]).replace(qvel=qvel0)
-    state = state.replace(data=data, x=pose0[:, 0], y=pose0[:, 1], heading=pose0[:, 2])
+def _make_run(mcfg: M.ModelConfig):
+    """``run(house, pose0, actions, qvel0=None)`` on the physics of one model config (compiled once)."""
+    env = robot_env.RobotEnv(action_space="lowlevel", max_steps=T, observe=(), model=mcfg, control=CCFG)
 
-    def body(st, a):
-        _, st, _, _, info = ENV.step(WORLD, st, a)
-        return st, (jnp.stack([st.x, st.y, st.heading], -1), info)
+    @jax.jit
+    @chex.assert_max_traces(n=len(CFGS))  # chex counts by the code, shared by the layouts' copies: one trace each
+    def _run(house, pose0, qvel0, actions):
+        """house [B], pose0 [B, 3], qvel0 [B, 8], actions [T, B] -> poses [T, B, 3], step infos [T, B]."""
+        z = jnp.zeros(B, jnp.int32)
+        episodes = Episodes(house=house, start=z, goal=z + 1, path=jnp.stack([z, z + 1], -1), path_len=z + 2,
+                            heading=pose0[:, 2], distance=jnp.ones(B), path_id=z)
+        _, state = env.reset(WORLD, episodes)
+        data = P.init_data(mcfg, pose0[:, 0], pose0[:, 1], pose0[:, 2]).replace(qvel=qvel0)
+        state = state.replace(data=data, x=pose0[:, 0], y=pose0[:, 1], heading=pose0[:, 2])
 
-    final, (poses, info) = jax.lax.scan(body, state, actions)
-    return poses, info, final
+        def body(st, a):
+            _, st, _, _, info = env.step(WORLD, st, a)
+            return st, (jnp.stack([st.x, st.y, st.heading], -1), info)
+
+        final, (poses, info) = jax.lax.scan(body, state, actions)
+        return poses, info, final
+
+    def run(house, pose0, actions, qvel0=None):
+        qvel0 = np.zeros((B, 8), np.float32) if qvel0 is None else qvel0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # the NaN case warns (host callback)
+            poses, info, final = _run(jnp.asarray(house, jnp.int32), jnp.asarray(pose0, jnp.float32),
+                                      jnp.asarray(qvel0), jnp.asarray(actions, jnp.int32))
+        info = types.SimpleNamespace(**{k: np.asarray(v) for k, v in info.items()})
+        info.final = jax.tree_util.tree_map(np.asarray, final)
+        return np.asarray(poses), info
+
+    return run
 
 
-def run(house, pose0, actions, qvel0=None):
-    qvel0 = np.zeros((B, 8), np.float32) if qvel0 is None else qvel0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the NaN case warns (host callback)
-        poses, info, final = _run(jnp.asarray(house, jnp.int32), jnp.asarray(pose0, jnp.float32), jnp.asarray(qvel0),
-                                  jnp.asarray(actions, jnp.int32))
-    info = types.SimpleNamespace(**{k: np.asarray(v) for k, v in info.items()})
-    info.final = jax.tree_util.tree_map(np.asarray, final)
-    return np.asarray(poses), info
+RUNS = {name: _make_run(c) for name, c in CFGS.items()}
+run = RUNS["nearby"]
 
 
 def _wrap_deg(a):
     return (np.degrees(a) + 180.0) % 360.0 - 180.0
 
 
-@pytest.fixture(scope="module")
-def open_room():
+@pytest.fixture(scope="module", params=sorted(CFGS))
+def open_room(request):
     """Six robots in the open room at different headings: 4 FORWARD, then RIGHT, RIGHT, LEFT, FORWARD."""
     pose0 = np.array([[2.0, 2.0, h] for h in np.radians([0, 40, 90, 135, 200, 300])], np.float32)
     seq = [FORWARD] * 4 + [RIGHT, RIGHT, LEFT, FORWARD]
     actions = np.tile(np.array(seq)[:, None], (1, B))
-    poses, info = run(np.zeros(B), pose0, actions)
+    poses, info = RUNS[request.param](np.zeros(B), pose0, actions)
     return pose0, poses, info
 
 
@@ -131,12 +141,13 @@ def test_turns_change_the_heading_by_15_degrees_in_place(open_room):
         assert np.linalg.norm(poses[t, :, :2] - poses[t - 1, :, :2], axis=-1).max() < DRIFT_TOL
 
 
-def test_blocked_forward_stops_at_the_wall_and_counts_a_collision():
+@pytest.mark.parametrize("layout", sorted(CFGS))
+def test_blocked_forward_stops_at_the_wall_and_counts_a_collision(layout):
     # box room [0, 3] x [0, 1.5]: facing +x (heading 90 deg) from x = 2.3, the face is at x = 2.95; the chassis
     # touches at 2.95 - 0.105 = 2.845, after ~2.2 FORWARDs; facing the obstacle-free long side the same.
     pose0 = np.array([[2.3, 0.75, math.pi / 2]] * 3 + [[0.7, 0.75, 3 * math.pi / 2]] * 3, np.float32)
     actions = np.full((T, B), FORWARD)
-    poses, info = run(np.ones(B), pose0, actions)
+    poses, info = RUNS[layout](np.ones(B), pose0, actions)
     stop_x = np.array([3.0 - E - M.CHASSIS_RADIUS] * 3 + [E + M.CHASSIS_RADIUS] * 3)
     assert info.collided[:, :].any(0).all()  # every robot ran into its wall
     assert (info.collided.sum(0) >= T - 3).all()  # ... and every later FORWARD is blocked too
@@ -145,9 +156,10 @@ def test_blocked_forward_stops_at_the_wall_and_counts_a_collision():
     assert (info.min_clearance > -PENETRATION_TOL).all()
 
 
-def test_same_seed_same_trajectory_and_batch_rows_are_independent(open_room):
-    pose0, poses, _ = open_room
+def test_same_seed_same_trajectory_and_batch_rows_are_independent():
+    pose0 = np.array([[2.0, 2.0, h] for h in np.radians([0, 40, 90, 135, 200, 300])], np.float32)
     seq = np.tile(np.array([FORWARD] * 4 + [RIGHT, RIGHT, LEFT, FORWARD])[:, None], (1, B))
+    poses, _ = run(np.zeros(B), pose0, seq)
     again, _ = run(np.zeros(B), pose0, seq)
     np.testing.assert_array_equal(again, poses)  # deterministic
     # mixed houses in one batch == each robot alone in a batch of copies of itself (one house at a time)
@@ -171,16 +183,17 @@ def test_nan_in_the_physics_is_flagged_and_the_state_kept_finite():
     assert int(info.final.t[0]) == T and not info.final.nan[0]
 
 
+@pytest.mark.parametrize("layout", sorted(CFGS))
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.sampled_from([STOP, FORWARD, LEFT, RIGHT]), min_size=T * B, max_size=T * B),
        st.lists(st.floats(0.0, 2 * math.pi), min_size=B, max_size=B))
-def test_never_passes_through_a_wall(seq, headings):
+def test_never_passes_through_a_wall(layout, seq, headings):
     # the box room and the open room's chair corner: random commands, the chassis stays inside the faces
     house = np.array([1, 1, 1, 0, 0, 0])
     pose0 = np.array([[0.6, 0.5], [1.5, 0.75], [2.4, 1.0], [5.4, 5.6], [6.0, 5.4], [7.5, 7.5]], np.float32)
     pose0 = np.concatenate([pose0, np.asarray(headings, np.float32)[:, None]], -1)
     actions = np.asarray(seq).reshape(T, B)
-    poses, info = run(house, pose0, actions)
+    poses, info = RUNS[layout](house, pose0, actions)
     # a STOP ends the episode: RobotEnv freezes it (nothing moves after)
     first_stop = np.where((actions == STOP).any(0), (actions == STOP).argmax(0), T)
     for i in range(B):
@@ -224,3 +237,38 @@ def test_geoms_match_the_faces():
     # the box room's faces: clearance of its centre (1.5, 0.75) is 0.75 - E - radius
     c = float(P.clearance(jax.tree_util.tree_map(lambda a: a[1], g), jnp.array([1.5, 0.75])))
     assert c == pytest.approx(0.75 - E - M.CHASSIS_RADIUS, abs=1e-5)
+
+
+def test_heightfield_window_matches_plain_mujoco_on_the_whole_house_map():
+    # the box room, driving at an angle into its right wall and sliding along it, wheels held: MJX with the moving
+    # window against plain MuJoCo (float64) with the whole house as one heightfield on the same lattice
+    cfg = CFGS["heightfield"]
+    geoms = jax.tree_util.tree_map(lambda a: a[1:2], P.house_geoms(HOUSES, cfg))
+    wheels = jnp.array([[12.0, 9.0]])  # right turn while driving: into the +x wall, then along it
+    n = 150
+
+    @jax.jit
+    def mjx_path(data):
+        def body(d, _):
+            d = P.substep(cfg, d, geoms, wheels)
+            return d, d.qpos[0, :2]
+
+        return jax.lax.scan(body, data, None, length=n)[1]
+
+    data = P.init_data(cfg, jnp.array([2.2]), jnp.array([0.5]), jnp.array([math.radians(70.0)]))
+    ours = np.asarray(mjx_path(data))
+    m = P.plain_model(cfg, HOUSES, 1)
+    assert m.nhfield == 1 and m.hfield_ncol[0] > cfg.hfield_vertices  # the whole house, not a window
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(data.qpos[0])
+    ref = []
+    for _ in range(n):
+        d.ctrl[:] = np.asarray(wheels[0])
+        mujoco.mj_step(m, d)
+        ref.append(d.qpos[:2].copy())
+    ref = np.array(ref)
+    assert ref[:, 0].max() > 3.0 - E - M.CHASSIS_RADIUS - 0.02  # it did reach the wall ...
+    assert ref[:, 0].max() < 3.0 - E - M.CHASSIS_RADIUS + PENETRATION_TOL  # ... and stayed out of it
+    # the same motion, contact and slide included (MJX and MuJoCo differ by up to ~1.1 cm here before any contact,
+    # as much with the capsule walls: integration, not the heightfield)
+    np.testing.assert_allclose(ours, ref, atol=0.015)

@@ -13,12 +13,14 @@ is counter-clockwise from +x, so ``yaw = pi/2 - heading``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
 import flax.struct as struct
 import jax
 import jax.numpy as jnp
+import mujoco
 import mujoco.mjx as mjx
 import numpy as np
 
@@ -83,6 +85,30 @@ def house_map(geoms: dict, cfg: M.ModelConfig, margin: float = 0.5):
     f = jax.jit(lambda p: elevation(geoms, p, res))
     h = np.concatenate([np.asarray(f(jnp.asarray(c))) for c in np.array_split(pts, max(1, len(pts) // 8192))])
     return centre, int(nrow), int(ncol), float(half_cells[0] * res), float(half_cells[1] * res), h
+
+
+def plain_model(cfg: M.ModelConfig, houses, h: int) -> mujoco.MjModel:
+    """Plain MuJoCo's model of house h (the reference of the benchmark and the tests): its walls / obstacles in the
+    slots of the full-house model of the same geom type, or ("heightfield") the whole house as one heightfield on
+    the windows' lattice (``house_map``). Built through ``MjSpec`` so that the compiled collision bounds (MuJoCo's
+    per-body geom BVH) hold the house; moving a static geom in a compiled ``MjModel`` leaves them stale."""
+    if cfg.layout == "heightfield":
+        geoms = jax.tree_util.tree_map(lambda a: a[h], house_geoms(houses, cfg))
+        centre, nrow, ncol, hx, hy, heights = house_map(geoms, cfg)
+        spec = mujoco.MjSpec.from_string(M.mjcf(cfg, (nrow, ncol, hx, hy)))
+        spec.geom("hfield").pos = [float(centre[0]), float(centre[1]), 0.0]
+        m = spec.compile()
+        m.hfield_data[:] = heights / M.HFIELD_TOP  # after compiling: MJCF elevation data would be renormalised
+        return m
+    full = dataclasses.replace(cfg, layout="box" if cfg.layout == "box" else "capsule", impl="jax")
+    g = slots(jax.tree_util.tree_map(lambda a: a[h], house_geoms(houses, full)), full)
+    spec = mujoco.MjSpec.from_string(M.mjcf(full))
+    for part, prefix in (("walls", "wall"), ("obstacles", "obst")):
+        pos, size, quat = (np.asarray(g[part][f], np.float64) for f in ("pos", "size", "quat"))
+        for i in np.nonzero(np.asarray(g[part]["mask"]))[0]:  # the padding stays parked as the MJCF has it
+            geom = spec.geom(f"{prefix}{i}")
+            geom.pos, geom.size, geom.quat = pos[i], size[i], quat[i]
+    return spec.compile()
 
 
 def hfield_window(cfg: M.ModelConfig, xy):
