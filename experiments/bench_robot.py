@@ -131,8 +131,9 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
                 roll, step, threads = refs[(wtype, rb)]
                 rows.append(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, rb, roll, "physics-steps/s",
                                          notes=f"mujoco.rollout, {threads} threads, {n_walls} walls + {n_obst} obstacles"))
-                rows.append(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step, "physics-steps/s",
-                                         notes="mj_step loop, 1 thread"))
+                if not any(r["name"] == f"robot.mujoco.mj_step.{wtype}" for r in rows):  # B-independent: once
+                    rows.append(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step,
+                                             "physics-steps/s", notes="mj_step loop, 1 thread"))
             roll = refs[(wtype, rb)][0]
             slots = (f"{cfg.hfield_vertices}^2-vertex heightfield window at {cfg.hfield_res} m from the "
                      f"{cfg.nearby_walls} + {cfg.nearby_obstacles} nearest" if layout == "heightfield"

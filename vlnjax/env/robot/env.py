@@ -92,6 +92,7 @@ class RobotState:
     x: jax.Array  # [B] float32
     y: jax.Array
     heading: jax.Array  # [B] R2R radians
+    heading0: jax.Array  # [B] the start heading (the teacher's heading lattice: start + n * 15 deg)
     elevation: jax.Array  # [B] camera tilt
     t: jax.Array  # [B] int32 actions taken
     done: jax.Array  # [B] bool
@@ -155,7 +156,7 @@ class RobotEnv:
         b = h.shape[0]
         zi, zb = jnp.zeros(b, jnp.int32), jnp.zeros(b, bool)
         state = RobotState(house=h, node=s, start=s, goal=episodes.goal, x=pos[:, 0], y=pos[:, 1], heading=heading,
-                           elevation=jnp.zeros(b, jnp.float32), t=zi, done=zb, stopped=zb, data=data,
+                           heading0=heading, elevation=jnp.zeros(b, jnp.float32), t=zi, done=zb, stopped=zb, data=data,
                            goal_field=field, d0=d0, collisions=zi, collided=zb, clipped=zi, nan=zb)
         return self.observation(world, state), state
 
@@ -214,7 +215,8 @@ class RobotEnv:
             raise ValueError("RobotEnv.teacher_action needs world.robot (the occupancy grids): build the world with "
                              "vlnjax.env.robot.env.robot_world(world)")
         pose = jnp.stack([state.x, state.y, state.heading], -1)
-        return T.teacher_action(houses, world.robot.grids, state.house, state.goal_field, pose, self.teacher)
+        return T.teacher_action(houses, world.robot.grids, state.house, state.goal_field, pose, self.teacher,
+                                anchor=state.heading0)
 
     def labels(self, world: World, state: RobotState) -> dict:
         """progress_target = clip(1 - d(x_t) / d(x_0), -1, 1) on the grid geodesic (graph distance of the nearest

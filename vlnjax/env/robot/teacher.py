@@ -13,7 +13,11 @@ so a point behind a thin wall is never chosen, and so is one whose step passes c
 or obstacle (exact geometry, ``grid.clearance``), so the quantised 0.25 m / 15 deg motion does not clip corners
 that the grid's cell-centre test lets through. The best k (ties and near-ties within ``slack`` go to the smaller
 turn) gives FORWARD when k = 0, else LEFT for k < 0 and RIGHT for k > 0. While the robot turns in place the
-candidates are the same absolute directions, so the choice does not move and turning converges.
+candidates are the same absolute directions, so the choice does not move and turning converges. On the physics a
+turn is 15 deg only to within the controller's tolerance, so the headings are snapped to the lattice
+``anchor + n * 15 deg`` (``anchor``: the episode's start heading) before the candidates are laid out: otherwise a
+candidate whose step passes exactly at the clearance limit can be ruled in from one heading and out from the one
+15.0x deg away, and the teacher turns LEFT, RIGHT, LEFT, ... forever (small val_unseen episodes 136 and 242 did).
 """
 
 from __future__ import annotations
@@ -73,15 +77,24 @@ def unit(heading):
     return jnp.stack([jnp.sin(heading), jnp.cos(heading)], -1)
 
 
-def teacher_action(houses: Houses, grids: G.Grids, house, field, pose, cfg: TeacherConfig = TeacherConfig()):
+def teacher_action(houses: Houses, grids: G.Grids, house, field, pose, cfg: TeacherConfig = TeacherConfig(),
+                   anchor=None):
     """Low-level teacher actions. house [B] int; field [B, ny, nx] (each episode's goal field, ``grid.distance_field``
-    or a row of ``grid.viewpoint_fields``); pose [B, >=3] (x, y, heading, ...). Returns [B] int32 in
+    or a row of ``grid.viewpoint_fields``); pose [B, >=3] (x, y, heading, ...); anchor [B] the heading lattice's
+    origin (the start heading; default: each heading itself, i.e. no snapping). Returns [B] int32 in
     {STOP, FORWARD, LEFT, RIGHT}. Jittable."""
-    return jax.vmap(lambda h, f, p: _one(houses, grids, h, f, p, cfg))(house, field, pose)
+    anchor = pose[:, 2] if anchor is None else anchor
+    return jax.vmap(lambda h, f, p, a: _one(houses, grids, h, f, p, a, cfg))(house, field, pose, anchor)
 
 
-def _one(houses, grids, h, field, pose, cfg):
-    xy, heading = pose[:2], pose[2]
+def snap_heading(heading, anchor, turn_deg: float):
+    """The heading of the lattice ``anchor + n * turn_deg`` nearest ``heading`` (radians)."""
+    step = math.radians(turn_deg)
+    return anchor + step * jnp.round(((heading - anchor + math.pi) % TWO_PI - math.pi) / step)
+
+
+def _one(houses, grids, h, field, pose, anchor, cfg):
+    xy, heading = pose[:2], snap_heading(pose[2], anchor, cfg.turn_deg)
     origin, res, win = grids.origin[h], grids.resolution, grids.window
     here = G.lookup(field, origin, res, xy, win)
     ks = cfg.offsets()
