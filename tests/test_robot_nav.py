@@ -179,6 +179,31 @@ def test_teacher_actions_by_hand(world):
     np.testing.assert_array_equal(act, [FORWARD, RIGHT, LEFT, STOP, STOP, STOP])
 
 
+def test_teacher_snaps_headings_to_the_start_lattice():
+    # a turn on the physics is 15 deg only to within the controller's tolerance: headings a fraction of a degree off
+    # the lattice start + n * 15 deg are laid out as the lattice heading (so a candidate cannot flip in and out)
+    a0 = 0.3
+    h = a0 + np.radians([15.0 * 3 + 0.4, -15.0 * 2 - 0.7, 15.0 * 11 + 0.2, 0.05])
+    got = np.asarray(T.snap_heading(jnp.asarray(h), a0, 15.0))
+    want = a0 + np.radians([45.0, -30.0, 165.0, 0.0])
+    np.testing.assert_allclose(np.cos(got), np.cos(want), atol=1e-6)
+    np.testing.assert_allclose(np.sin(got), np.sin(want), atol=1e-6)
+
+
+def test_teacher_action_ignores_turn_errors_with_an_anchor(world):
+    dh, g, vpf = world["dh"], world["grids"], world["vpf"]
+    field = jnp.asarray(np.stack([vpf[CORRIDOR, 2]] * 4))
+    house = jnp.array([CORRIDOR] * 4)
+    base = np.array([[1, 1, math.pi / 2 + 0.1], [1, 1, 0.1], [1, 1, math.pi + 0.1], [3, 1.2, 1.2]], np.float32)
+    anchor = jnp.asarray(base[:, 2] - np.radians(15.0) * np.array([0, 2, 5, 1]))  # the lattice through each heading
+    exact = np.asarray(T.teacher_action(dh, g, house, field, jnp.asarray(base), anchor=anchor))
+    for err in (-0.6, 0.4):  # degrees of turn error
+        off = base.copy()
+        off[:, 2] += np.radians(err)
+        np.testing.assert_array_equal(np.asarray(T.teacher_action(dh, g, house, field, jnp.asarray(off),
+                                                                  anchor=anchor)), exact)
+
+
 def test_kinematic_forward_into_a_wall_halts_and_counts_collisions(world):
     dh = world["dh"]
     pose = jnp.array([[1.0, 1.0, math.pi]])  # facing -y, the face at y = 0.05 is 0.95 m away
