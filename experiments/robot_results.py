@@ -3,7 +3,7 @@ waypoints (the graph-to-continuous gap), and the low-level agents imitation-trai
 
     python -m experiments.robot_results [dataset=small] [seeds=5] [graph_iterations=200] [robot_iterations=10] \\
         [robot_batch=8] [episodes=50] [eval_batch=50] [layout=nearby] [workdir=runs/robot_results] \\
-        [out=docs/results_robot.md] [maps=1]
+        [out=docs/results_robot.md] [maps=1] [overrides="model.hidden=128;model.word_embed=64"]
 
 1. ``seq2seq`` (the best graph agent of docs/results.md: panoramic Seq2Seq + attention) trained on the graph,
    ``seeds`` seeds vmapped (``train.train_and_evaluate``; mixed forcing, lr 1e-3 as docs/results.md).
@@ -25,6 +25,7 @@ Everything at a CPU scale stated on the page (iterations, batch, episodes); noth
 from __future__ import annotations
 
 import dataclasses
+import os
 import platform
 import sys
 import time
@@ -73,6 +74,7 @@ class Config:
     maps: int = 1
     stages: str = "graph,robot"  # which parts run: "graph" (the graph agent, both executions), "robot" (low-level)
     merge: str = ""  # comma-separated JSONs of earlier runs of this script whose rows, gap and maps to include
+    overrides: str = ""  # ";"-separated key=value config overrides for every agent (e.g. "model.hidden=128")
 
     def __post_init__(self):
         for k in ("seeds", "graph_iterations", "robot_iterations", "robot_batch", "episodes", "eval_batch"):
@@ -181,15 +183,17 @@ def write_page(cfg: Config, report: dict, sp: RT.Split, n: int, graph_batch: int
                else "not measured yet")
     lines = [
         "# Results on the robot (continuous mode, the VLN-CE analog)", "",
-        f"**Scale of this run: CPU, tiny, not a reference.** Dataset `{cfg.dataset}`; the first val_unseen "
+        f"**Scale of this run: {_device()}; not the reference scale.** Dataset `{cfg.dataset}`; the first val_unseen "
         f"instructions (the `episodes` column; {n} here, {len(np.unique(sp.episodes.house))} houses); "
         f"{cfg.seeds} seeds per agent (vmapped), "
         f"greedy decoding; cells are mean ± sample std over seeds (rates in %). The graph agent "
         f"`{cfg.graph_model}` trained {cfg.graph_iterations} iterations at batch {graph_batch} on the graph "
         f"(docs/results.md trains 1,000); the low-level robot agents {cfg.robot_iterations} iterations at batch "
-        f"{cfg.robot_batch} on the MJX physics ({cfg.layout} walls) — each iteration is {cfg.robot_batch} x "
-        "max_steps low-level actions x 50 physics substeps on a shared 2-core CPU, so they are barely trained; "
-        "their rows measure the pipeline, not the method.", "",
+        f"{cfg.robot_batch} on the MJX physics ({cfg.layout} walls), each iteration {cfg.robot_batch} x "
+        "max_steps low-level actions x 50 physics substeps"
+        + ("; so few that they are barely trained: their rows measure the pipeline, not the method."
+           if cfg.robot_iterations < 100 else ".")
+        + (f" Config overrides for every agent: `{cfg.overrides}`." if cfg.overrides else ""), "",
         "## Continuous metrics (driven positions; grid geodesics; nDTW vs the reference densified on the grid)", ""]
     lines += table(rows_c)
     lines += ["", f"**Graph-to-continuous gap** (the same `{cfg.graph_model}` models, robot by waypoints minus "
@@ -226,7 +230,7 @@ def write_page(cfg: Config, report: dict, sp: RT.Split, n: int, graph_batch: int
         report["seconds"]["total"] = sum(v for k, v in report["seconds"].items() if k != "total")
     else:
         lines += ["", "**Partial page: the run is still going (later stages not yet done).**"]
-    lines += ["", f"Device: CPU ({platform.machine()}, shared 2-core machine), jax {jax.__version__}, "
+    lines += ["", f"Device: {_device()}, jax {jax.__version__}, "
                   f"{time.strftime('%Y-%m-%d %H:%M')}; seconds: "
                   + ", ".join(f"{k} {v:.0f}" for k, v in report["seconds"].items()) + ".", ""]
     fileio.write_text(out, "\n".join(lines), "robot results page")
@@ -235,11 +239,17 @@ def write_page(cfg: Config, report: dict, sp: RT.Split, n: int, graph_batch: int
         print("\n".join(lines))
 
 
+def _device() -> str:
+    d = jax.devices()[0]
+    return f"CPU ({platform.machine()}, {os.cpu_count()} cores)" if d.platform == "cpu" else d.device_kind
+
+
 def study(cfg: Config) -> dict:
     seeds = ",".join(str(s) for s in range(cfg.seeds))
     workdir = Path(cfg.workdir)
     report = {"config": dataclasses.asdict(cfg), "seconds": {}, "rows": {}}
     shared = ["forcing=mixed", "lr=1e-3", "eval_every=0", f"seeds={seeds}", f"dataset={cfg.dataset}"]
+    shared += [o.strip() for o in cfg.overrides.split(";") if o.strip()]
     gcfg = configs.get_config(cfg.graph_model, shared + [f"iterations={cfg.graph_iterations}"])
     data = T.build_data(gcfg)
     arrays = data.arrays("val_unseen")
