@@ -319,3 +319,12 @@ def test_robot_teacher_cli_rejects_bad_options(capsys):
     assert robot_teacher.main(["episodes=0"]) == 2
     assert robot_teacher.main(["layout=cylinder"]) == 2
     assert "layout" in capsys.readouterr().err
+
+
+def test_robot_results_cli_options():
+    from experiments import robot_results
+
+    cfg = robot_results.parse(["layout=heightfield", "overrides=model.hidden=64; model.word_embed=32"])
+    assert cfg.layout == "heightfield" and cfg.overrides.count("=") == 2
+    assert robot_results.main(["layout=cylinder"]) == 2
+    assert robot_results.main(["robot_models=seq2seq_robot,bogus"]) == 2
