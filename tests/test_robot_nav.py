@@ -196,12 +196,12 @@ def test_teacher_action_ignores_turn_errors_with_an_anchor(world):
     house = jnp.array([CORRIDOR] * 4)
     base = np.array([[1, 1, math.pi / 2 + 0.1], [1, 1, 0.1], [1, 1, math.pi + 0.1], [3, 1.2, 1.2]], np.float32)
     anchor = jnp.asarray(base[:, 2] - np.radians(15.0) * np.array([0, 2, 5, 1]))  # the lattice through each heading
-    exact = np.asarray(T.teacher_action(dh, g, house, field, jnp.asarray(base), anchor=anchor))
+    act = jax.jit(lambda pose: T.teacher_action(dh, g, house, field, pose, anchor=anchor))  # one compile
+    exact = np.asarray(act(jnp.asarray(base)))
     for err in (-0.6, 0.4):  # degrees of turn error
         off = base.copy()
         off[:, 2] += np.radians(err)
-        np.testing.assert_array_equal(np.asarray(T.teacher_action(dh, g, house, field, jnp.asarray(off),
-                                                                  anchor=anchor)), exact)
+        np.testing.assert_array_equal(np.asarray(act(jnp.asarray(off))), exact)
 
 
 def test_kinematic_forward_into_a_wall_halts_and_counts_collisions(world):
