@@ -187,7 +187,8 @@ def write_page(cfg: Config, report: dict, sp: RT.Split, n: int, graph_batch: int
         f"instructions (the `episodes` column; {n} here, {len(np.unique(sp.episodes.house))} houses); "
         f"{cfg.seeds} seeds per agent (vmapped), "
         f"greedy decoding; cells are mean ± sample std over seeds (rates in %). The graph agent "
-        f"`{cfg.graph_model}` trained {cfg.graph_iterations} iterations at batch {graph_batch} on the graph "
+        f"`{cfg.graph_model}` trained {report.get('graph_iterations', cfg.graph_iterations)} iterations at batch "
+        f"{graph_batch} on the graph "
         f"(docs/results.md trains 1,000); the low-level robot agents {cfg.robot_iterations} iterations at batch "
         f"{cfg.robot_batch} on the MJX physics ({cfg.layout} walls), each iteration {cfg.robot_batch} x "
         "max_steps low-level actions x 50 physics substeps"
@@ -266,6 +267,8 @@ def study(cfg: Config) -> dict:
         for row in got["rows"].values():  # runs before the per-row count: the run's own episode count
             row.setdefault("episodes", int(got.get("config", {}).get("episodes", 0)) or None)
         report["rows"].update(got["rows"])
+        if "graph_on_graph" in got["rows"]:  # the header states the merged graph agent's training
+            report["graph_iterations"] = int(got.get("config", {}).get("graph_iterations", cfg.graph_iterations))
         for k in ("gap", "gap_per_seed"):
             if k in got:
                 report[k] = got[k]
