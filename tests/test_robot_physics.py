@@ -232,6 +232,13 @@ def test_a_house_over_the_wall_budget_is_an_error_naming_it():
     M.check_budget(big, M.ModelConfig(layout="nearby", wall_budget=1))  # nearby slots have no house limit
 
 
+def test_heightfield_lattice_coarser_than_its_ramp_allows_is_an_error():
+    with pytest.raises(ValueError, match="hfield_res must be in"):
+        M.ModelConfig(layout="heightfield", hfield_res=0.1)
+    k, inset = P._ramp(M.HFIELD_MAX_RES)
+    assert inset < E / 2 and k > 1.0  # the coarsest allowed lattice keeps a steep ramp near the face
+
+
 def test_geoms_match_the_faces():
     g = P.house_geoms(HOUSES, MCFG)
     # the box room's faces: clearance of its centre (1.5, 0.75) is 0.75 - E - radius

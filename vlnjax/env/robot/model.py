@@ -52,6 +52,7 @@ MIN_OBSTACLE_TOP = 0.05  # ... unless flatter than this (rugs)
 WALL_TOP = 1.0  # box walls span z 0..WALL_TOP (only the chassis height matters)
 PARK = 1.0e4  # unused slots sit here, far from every house and from each other
 HFIELD_TOP = 0.3  # metres: the elevation map's ceiling (above the chassis' top, 0.218 m)
+HFIELD_MAX_RES = 0.05  # metres: the coarsest elevation lattice (ramp inset 0.017 m < WALL_HALF / 2)
 LAYOUTS = ("capsule", "box", "nearby", "heightfield")
 IMPLS = ("jax", "warp")  # MJX implementations (warp: NVIDIA GPUs, ``mujoco-mjx[warp]``)
 WALL_GROUP, ROBOT_GROUP = 2, 1  # contype/conaffinity bits: walls/obstacles <-> chassis, floor <-> wheels/casters
@@ -87,8 +88,10 @@ class ModelConfig:
         for f in ("wall_budget", "obstacle_budget", "nearby_walls", "nearby_obstacles", "iterations"):
             if int(getattr(self, f)) < 1:
                 raise ValueError(f"ModelConfig.{f} must be >= 1, got {getattr(self, f)!r}")
-        if not 0.01 <= self.hfield_res <= WALL_HALF * 2:  # coarser than the walls' thickness leaves holes
-            raise ValueError(f"ModelConfig.hfield_res must be in [0.01, {WALL_HALF * 2}] m, got {self.hfield_res!r}")
+        # coarser lattices need shallower ramps whose inset grows past the wall's half thickness (0.03 m at 0.06 m,
+        # 0.15 m at 0.1 m: physics._ramp), so a thin wall's crest sinks below the chassis' contact height
+        if not 0.01 <= self.hfield_res <= HFIELD_MAX_RES:
+            raise ValueError(f"ModelConfig.hfield_res must be in [0.01, {HFIELD_MAX_RES}] m, got {self.hfield_res!r}")
         if not 0 < self.timestep <= 0.05:
             raise ValueError(f"ModelConfig.timestep must be in (0, 0.05] s, got {self.timestep!r}")
 

@@ -39,6 +39,7 @@ def mjx_model(cfg: M.ModelConfig):
         return mjx.put_model(M.mj_model(cfg), impl=cfg.impl), M.slot_ids(cfg)
 
 
+@functools.lru_cache(maxsize=8)
 def _ramp(res: float) -> tuple[float, float]:
     """(slope k, inset d) of the elevation ramp ``z = zc + k * (sd - d)`` (sd: signed distance into a footprint).
 
