@@ -105,12 +105,15 @@ class World:
 class Instruction:
     """The instruction a policy is given at ``init`` (B episodes).
 
-    tokens  [B, L] int32   word ids of ``vlnjax.env.language.tokenizer`` (0 = padding)
-    slots   optional       a parsed instruction (fixed-size slot arrays) for parse-based navigators
+    tokens        [B, L] int32   word ids of ``vlnjax.env.language.tokenizer`` (0 = padding)
+    slots         optional       a parsed instruction (fixed-size slot arrays) for parse-based navigators
+    feature_mask  optional [B, F] a per-episode mask over the visual feature channels (environmental dropout of
+                                 augmented instructions: ``vlnjax.train.augment.FeatureDropPolicy`` applies it)
     """
 
     tokens: Array
     slots: Optional[Any] = None
+    feature_mask: Optional[Array] = None
 
 
 class Environment(Protocol):

@@ -4,6 +4,7 @@
     AgentConfig      fields shared by every agent (sizes, dropout, action space, observation mode, room head)
     Seq2SeqConfig    Seq2Seq + attention (Anderson et al. 2018)    FollowerConfig   Speaker-Follower follower
     SMNAConfig       Self-Monitoring agent (Ma et al. 2019)        CMAConfig        CMA (Krantz et al. 2020)
+    NeuralSpeakerConfig  the Speaker-Follower neural speaker (route -> instruction; not an agent: no actions)
     MODEL_CONFIGS    registry name -> (config class, fixed fields); ``model_config(name, **overrides)``
 """
 
@@ -168,6 +169,32 @@ class CMAConfig(AgentConfig):
         return PANORAMA_FIELDS + (CANDIDATE_FIELDS if self.action_space == "panoramic" else ())
 
 
+@dataclasses.dataclass(frozen=True)
+class NeuralSpeakerConfig(AgentConfig):
+    """The neural speaker (Fried et al. 2018; ``vlnjax.models.neural_speaker``): encodes a route's panoramas and
+    actions, decodes an instruction word by word. ``word_embed`` / ``hidden`` / ``img_proj`` / ``dropout`` /
+    ``attention`` (the decoder's attention over the route) as for the agents; ``bidirectional``: the route
+    encoder's LSTM. ``decode_len``: the most tokens a decoded instruction has, ``<eos>`` included (<= max_len)."""
+
+    dropout: float = 0.3
+    decode_len: int = 64
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.obs_mode != "features":
+            raise ValueError(f"NeuralSpeakerConfig.obs_mode: the neural speaker reads view features; got "
+                             f"{self.obs_mode!r}")
+        if self.room_head is not None:
+            raise ValueError(f"NeuralSpeakerConfig.room_head: the neural speaker has no room head; got "
+                             f"{self.room_head!r}")
+        if not isinstance(self.decode_len, int) or not 2 <= self.decode_len <= self.max_len:
+            raise ValueError(f"NeuralSpeakerConfig.decode_len must be an int in [2, max_len={self.max_len}], got "
+                             f"{self.decode_len!r}")
+
+    def required_obs(self) -> tuple:
+        return CANDIDATE_FIELDS + PANORAMA_FIELDS
+
+
 MODEL_CONFIGS = {
     "seq2seq": (Seq2SeqConfig, {"action_space": "panoramic"}),
     "seq2seq_lowlevel": (Seq2SeqConfig, {"action_space": "lowlevel"}),
@@ -175,6 +202,7 @@ MODEL_CONFIGS = {
     "smna": (SMNAConfig, {"action_space": "panoramic"}),
     "cma": (CMAConfig, {"action_space": "lowlevel"}),
     "cma_panoramic": (CMAConfig, {"action_space": "panoramic"}),
+    "speaker": (NeuralSpeakerConfig, {"action_space": "panoramic"}),
 }
 MODEL_NAMES = tuple(MODEL_CONFIGS)
 

@@ -191,6 +191,33 @@ def lstm_scan(proj, wh, bias, lengths, unroll: int = 1):
     return out, (c, h)
 
 
+def bilstm(x, lengths, hidden: int, bidirectional: bool = True, dtype: Any = jnp.float32):
+    """A (Bi)LSTM over right-padded sequences ``x [B, L, E]`` with ``lengths [B]``, for use inside a compact Flax
+    module: its cells are created in the calling module as ``OptimizedLSTMCell_0`` (forward) and ``_1`` (backward),
+    of ``hidden // 2`` units each for a BiLSTM. Both directions run in ONE ``lstm_scan``, the input projections of
+    all steps as one matrix product before it; the backward direction starts at the last real step
+    (``flip_sequences``). Returns (states [B, L, hidden] (undefined past a sequence's end: mask them), (c, h)
+    [B, hidden]: the final forward state, concatenated with the backward state at the first step for a BiLSTM)."""
+    hid = hidden // 2 if bidirectional else hidden
+    ndir = 2 if bidirectional else 1
+    # the cells' scopes are named as the Flax modules named them (OptimizedLSTMCell_0 forward, _1 backward)
+    weights = [LSTMCell(hid, name=f"OptimizedLSTMCell_{d}").weights(x.shape[-1]) for d in range(ndir)]
+    inputs = [x] + ([flip_sequences(x, lengths, num_batch_dims=1, time_major=False)] if ndir == 2 else [])
+    # the input projections: one plain 2-D product [L B, E] x [E, 4H] per direction, time-major (XLA:CPU is
+    # several times slower on a batched einsum with this output layout, and on its gradient)
+    b, steps = x.shape[:2]
+    proj = [jnp.dot(jnp.swapaxes(v, 0, 1).reshape(steps * b, -1), w[0].astype(dtype)).reshape(steps, b, -1)
+            for v, w in zip(inputs, weights)]  # D x [L, B, 4H]
+    out, (c, h) = lstm_scan(jnp.stack(proj, 1), jnp.stack([w[1] for w in weights]),
+                            jnp.stack([w[2] for w in weights]), lengths)
+    out = jnp.swapaxes(out, 1, 2)  # [L, B, D, H]
+    fwd = jnp.swapaxes(out[:, :, 0], 0, 1)  # [B, L, H]
+    if ndir == 2:
+        bwd = flip_sequences(jnp.swapaxes(out[:, :, 1], 0, 1), lengths, num_batch_dims=1, time_major=False)
+        return jnp.concatenate([fwd, bwd], -1), (jnp.concatenate([c[0], c[1]], -1), jnp.concatenate([h[0], h[1]], -1))
+    return fwd, (c[0], h[0])
+
+
 class InstructionEncoder(nn.Module):
     """Word embedding (token 0 = padding, masked) + LSTM or BiLSTM over the real tokens.
 
@@ -223,27 +250,7 @@ class InstructionEncoder(nn.Module):
         emb = nn.Embed(self.vocab_size, self.embed_dim, name="embed")(tokens).astype(self.dtype)
         emb = emb * mask[..., None].astype(emb.dtype)
         emb = nn.Dropout(self.dropout)(emb, deterministic=not train)
-        hid = self.hidden // 2 if self.bidirectional else self.hidden
-        ndir = 2 if self.bidirectional else 1
-        # the cells' scopes are named as the Flax modules named them (OptimizedLSTMCell_0 forward, _1 backward)
-        weights = [LSTMCell(hid, name=f"OptimizedLSTMCell_{d}").weights(self.embed_dim) for d in range(ndir)]
-        inputs = [emb] + ([flip_sequences(emb, lengths, num_batch_dims=1, time_major=False)] if ndir == 2 else [])
-        # the input projections: one plain 2-D product [L B, E] x [E, 4H] per direction, time-major (XLA:CPU is
-        # several times slower on a batched einsum with this output layout, and on its gradient)
-        b, steps = tokens.shape
-        proj = [jnp.dot(jnp.swapaxes(x, 0, 1).reshape(steps * b, -1), w[0].astype(self.dtype)).reshape(steps, b, -1)
-                for x, w in zip(inputs, weights)]  # D x [L, B, 4H]
-        out, (c, h) = lstm_scan(jnp.stack(proj, 1), jnp.stack([w[1] for w in weights]),
-                                jnp.stack([w[2] for w in weights]), lengths)
-        out = jnp.swapaxes(out, 1, 2)  # [L, B, D, H]
-        fwd = jnp.swapaxes(out[:, :, 0], 0, 1)  # [B, L, H]
-        if ndir == 2:
-            bwd = flip_sequences(jnp.swapaxes(out[:, :, 1], 0, 1), lengths, num_batch_dims=1, time_major=False)
-            out = jnp.concatenate([fwd, bwd], -1)
-            c = jnp.concatenate([c[0], c[1]], -1)
-            h = jnp.concatenate([h[0], h[1]], -1)
-        else:
-            out, c, h = fwd, c[0], h[0]
+        out, (c, h) = bilstm(emb, lengths, self.hidden, self.bidirectional, self.dtype)
         out = out * mask[..., None].astype(out.dtype)
         nonempty = (lengths > 0)[:, None]
         c = jnp.where(nonempty, c, 0.0).astype(self.dtype)

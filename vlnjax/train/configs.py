@@ -46,6 +46,12 @@ num_devices     data parallelism (``vlnjax.train.parallel``): the episode batch 
                 resume. ``batch_size`` must divide by the number of batch shards.
 scan_unroll     env steps per iteration of the rollout's ``lax.scan`` (``unroll``): a speed knob only (fewer, larger
                 kernels per step on a GPU; longer compiles); the same results up to float rounding.
+aug_tasks       extra R2R task files of synthetic (augmented) instructions to train on besides ``train_split``
+                (e.g. ``experiments.augment``'s ``R2R_aug.json``; synthetic or real R2R mode; ``vlnjax.train.augment``).
+                Schedule: the first ``aug_pretrain`` iterations draw every row from the augmented data (the
+                Speaker-Follower's pretraining), later iterations a share ``aug_ratio`` of each batch (0: fine-tune on
+                train only; 0.5: EnvDrop-style mixed batches). Entries with a ``feature_dropout`` field
+                (environmental dropout) are seen through that entry's feature-channel mask.
 eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
                 checkpoints, and evaluates unless eval_every = 0.
 """
@@ -133,6 +139,10 @@ class TrainConfig:
     scan_unroll: int = 1  # lax.scan unroll of the rollout (speed only)
     candidate_table: bool = True  # candidate-major [H, V, K, F] feature table on the device (speed only)
     image_size: int = 16  # pixels mode (model.obs_mode=pixels): rendered views are image_size x image_size RGB-D
+    # augmented training data (vlnjax.train.augment; none by default)
+    aug_tasks: tuple[str, ...] = ()
+    aug_ratio: float = 0.5  # share of each batch from aug_tasks after the first aug_pretrain iterations
+    aug_pretrain: int = 0  # iterations at the start that train on aug_tasks only
 
     def __post_init__(self):
         _validate(self)
@@ -247,6 +257,14 @@ def _validate(c: TrainConfig) -> None:
         raise ConfigError(f"TrainConfig.seeds must be a non-empty list of non-negative ints, got {c.seeds!r}")
     if len(set(c.seeds)) != len(c.seeds):
         raise ConfigError(f"TrainConfig.seeds has duplicates: {c.seeds!r} (duplicate seeds train identical models)")
+    positive("aug_pretrain", allow_zero=True)
+    if not isinstance(c.aug_ratio, (int, float)) or isinstance(c.aug_ratio, bool) or not 0.0 <= c.aug_ratio <= 1.0:
+        raise ConfigError(f"TrainConfig.aug_ratio must be in [0, 1], got {c.aug_ratio!r}")
+    if c.aug_pretrain and not c.aug_tasks:
+        raise ConfigError(f"TrainConfig.aug_pretrain={c.aug_pretrain} needs aug_tasks (the augmented task files)")
+    if c.aug_tasks and c.model == "speaker":
+        raise ConfigError("TrainConfig.aug_tasks: the neural speaker trains on the benchmark's own instructions; "
+                          "augmented instructions are for the follower (drop aug_tasks)")
     if not c.eval_splits:
         raise ConfigError(f"TrainConfig.eval_splits must name at least one split, got {c.eval_splits!r}")
     # data source (the synthetic dataset's name and the decoder's are checked where they are built:
@@ -324,6 +342,9 @@ _NAMED = [
     # controller on the physics, imitation of the continuous teacher with mixed (DAgger-like) forcing.
     _cfg("seq2seq_robot", "seq2seq_lowlevel", env="robot", max_steps=60),
     _cfg("cma_robot", "cma", env="robot", max_steps=60),
+    # The Speaker-Follower's neural speaker (vlnjax.models.neural_speaker): route -> instruction, teacher forcing on
+    # the train instructions; evaluated by BLEU-4 (vlnjax.train.neural_speaker).
+    _cfg("speaker", "speaker", forcing="teacher"),
 ]
 
 

@@ -23,6 +23,8 @@ Add a strategy with::
               ``TL_explored``.
     progress  progress inference: greedy, stepping back when the progress monitor drops, see ``progress``.
               extras: ``backtracks``.
+    pragmatic beam search, the finished routes reranked with a neural speaker (``vlnjax.train.pragmatic``).
+              extras: ``logprob``, ``speaker_logprob``, ``TL_explored``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import math
 import typing
 from typing import Any, Callable, Sequence
 
+import flax.struct as struct
 import jax
 import jax.numpy as jnp
 
@@ -168,6 +171,49 @@ def beam(policy, env, beam_width: int = 4, progress_weight: float = 0.0, keep_gr
     viewpoint. So ``TL_explored >= TL`` of the chosen path (its edges are all walked), with equality for W = 1.
     The returned ``traj`` is the chosen path only (what the metrics and results files score).
     """
+    search = beam_search(policy, env, beam_width, progress_weight, keep_greedy, length_penalty)
+
+    def decode(params, world, episodes, instruction, key):
+        pool = search(params, world, episodes, instruction, key)
+        best = jnp.argmax(pool.rank, 1)
+        traj, traj_len, explored = choose(world, episodes, pool, best)
+        pick = lambda x: jnp.take_along_axis(x, best[:, None], 1)[:, 0]  # noqa: E731
+        extras = {"score": pick(pool.rank), "logprob": pick(pool.logprob), "TL_explored": explored}
+        return traj, traj_len, extras
+
+    return decode
+
+
+@struct.dataclass
+class BeamPool:
+    """The W best finished paths of each of B episodes after beam search (``beam_search``)."""
+
+    traj: Any  # [B, W, T + 1] int32 (rollout convention)
+    traj_len: Any  # [B, W] int32
+    rank: Any  # [B, W] search score (NEG: an empty slot)
+    logprob: Any  # [B, W] summed log-probability of the path's actions (NEG: empty)
+    explored: Any  # [B] metres the search walked (before walking to the chosen path's end)
+    pos: Any  # [B] int32 the viewpoint the search ended at
+
+    @property
+    def valid(self):
+        return self.rank > NEG / 2
+
+
+def choose(world, episodes, pool: BeamPool, index):
+    """(traj [B, T + 1], traj_len [B], TL_explored [B]) of pool entry ``index [B]``: the search's walk plus the walk
+    from where it ended to that path's final viewpoint (``beam``'s TL_explored)."""
+    traj = jnp.take_along_axis(pool.traj, index[:, None, None], 1)[:, 0]
+    traj_len = jnp.take_along_axis(pool.traj_len, index[:, None], 1)[:, 0]
+    final = jnp.take_along_axis(traj, (traj_len - 1)[:, None], 1)[:, 0]
+    explored = pool.explored + world.houses.dist[episodes.house, pool.pos, final]
+    return traj, traj_len, explored
+
+
+def beam_search(policy, env, beam_width: int = 4, progress_weight: float = 0.0, keep_greedy: bool = True,
+                length_penalty: float = 0.0):
+    """The search of the ``beam`` decoder (see there): ``search(params, world, episodes, instruction, key) ->
+    BeamPool``, every episode's W best finished paths (pragmatic inference reranks them). Jittable."""
     _need_panoramic("beam", env)
     if not isinstance(beam_width, int) or isinstance(beam_width, bool) or beam_width < 1:
         raise ValueError(f"beam decoding: beam_width must be a positive int, got {beam_width!r}")
@@ -179,7 +225,7 @@ def beam(policy, env, beam_width: int = 4, progress_weight: float = 0.0, keep_gr
     lam = float(progress_weight)
     alpha = float(length_penalty)
 
-    def decode(params, world, episodes, instruction, key):
+    def search(params, world, episodes, instruction, key):
         houses = world.houses
         b = episodes.house.shape[0]
         t_max = env.max_steps
@@ -280,16 +326,23 @@ def beam(policy, env, beam_width: int = 4, progress_weight: float = 0.0, keep_gr
             return new, None
 
         c, _ = jax.lax.scan(body, init, jnp.arange(t_max))
-        best = jnp.argmax(c["pool_rank"], 1)[:, None]
-        traj = jnp.take_along_axis(c["pool_traj"], best[..., None], 1)[:, 0]
-        traj_len = take(c["pool_len"], best)[:, 0]
-        final = jnp.take_along_axis(traj, (traj_len - 1)[:, None], 1)
-        explored = c["explored"] + dist(c["pos"][:, None], final)[:, 0]
-        extras = {"score": take(c["pool_rank"], best)[:, 0], "logprob": take(c["pool_logp"], best)[:, 0],
-                  "TL_explored": explored}
-        return traj.astype(jnp.int32), traj_len.astype(jnp.int32), extras
+        return BeamPool(traj=c["pool_traj"].astype(jnp.int32), traj_len=c["pool_len"].astype(jnp.int32),
+                        rank=c["pool_rank"], logprob=c["pool_logp"], explored=c["explored"], pos=c["pos"])
 
-    return decode
+    return search
+
+
+@register("pragmatic")
+def pragmatic(policy, env, speaker: str = "", speaker_weight: float = 0.5, beam_width: int = 8,
+              length_penalty: float = 0.0, speaker_seed: int = 0):
+    """Pragmatic inference (Fried et al. 2018, ``vlnjax.train.pragmatic``): beam search (``beam_search``, width
+    ``beam_width``), then the W finished routes reranked by ``speaker_weight * log P_speaker(instruction | route) +
+    (1 - speaker_weight) * log P_follower(route | instruction)`` with the neural speaker of the run ``speaker`` (a
+    workdir or checkpoint of ``--config speaker`` on the same benchmark; seed ``speaker_seed``). extras:
+    ``logprob``, ``speaker_logprob`` and ``TL_explored`` (the beam's walk, then to the chosen route's end)."""
+    from vlnjax.train import pragmatic as pragmatic_lib  # loads the speaker run (imports the trainer)
+
+    return pragmatic_lib.decoder(policy, env, speaker, speaker_weight, beam_width, length_penalty, speaker_seed)
 
 
 # ----------------------------------------------------------------------------- progress inference

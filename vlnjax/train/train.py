@@ -63,9 +63,9 @@ from vlnjax.train import data as data_lib
 from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
-from vlnjax.train import losses, parallel
+from vlnjax.train import augment, losses, neural_speaker, parallel
 
-TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker")
 BEST_SPLIT = "val_unseen"
 
 
@@ -235,13 +235,13 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env = make_env(cfg, agent_cfg)
-    policy = FlaxPolicy(fns, train=True)
+    policy = augment.wrap_policy(cfg, FlaxPolicy(fns, train=True))  # augmented rows: their feature masks
     tx = make_optimizer(cfg)
     il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
     def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
-        instruction = api.Instruction(tokens=tok)
+        instruction = tok if isinstance(tok, api.Instruction) else api.Instruction(tokens=tok)
         ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
         ex, lab = ro.extras, ro.labels
         terms = {"action": losses.action_loss(ex["logits"], ro.teacher, ro.live)}
@@ -269,6 +269,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
 
+    if neural_speaker.is_speaker(cfg):  # the neural speaker: teacher-forced word cross-entropy on the reference routes
+        loss_fn = neural_speaker.make_loss(cfg, fns, env)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def update(state: TrainState, world, arrays):
@@ -276,8 +278,11 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         num_rows = arrays.tokens.shape[0]
         if cfg.batch_size > num_rows:
             raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
-        idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
-        ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
+        if isinstance(arrays, augment.AugArrays):  # train + augmented rows, by the config's schedule
+            ep, tok = augment.draw_batch(cfg, state.key, it, arrays, world.features.shape[-1])
+        else:
+            idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
+            ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
@@ -363,6 +368,14 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 
+def train_arrays(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
+    """The rows a config trains on (device): the train split (the neural speaker's with tokens cut to the longest
+    instruction), plus ``cfg.aug_tasks`` (``augment.AugArrays``)."""
+    if neural_speaker.is_speaker(cfg):
+        return neural_speaker.train_arrays(data, cfg.train_split)
+    return augment.train_arrays(cfg, data)
+
+
 def _host(tree):
     return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
 
@@ -427,9 +440,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
     world = parallel.put_replicated(make_world(cfg, data, agent_cfg), mesh)
-    train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
+    rows = parallel.put_replicated(train_arrays(cfg, data), mesh)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
-    state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
+    state = init_train_state(cfg, data, fns, world, rows, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
@@ -443,6 +456,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     policy, env = policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
     best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
+    speaker = neural_speaker.is_speaker(cfg)  # evaluated by BLEU on the paths of the eval splits
+    best_key = neural_speaker.BEST_METRIC if speaker else "SPL"
 
     def last_ckpt_note():
         s = ck.latest_step("latest")
@@ -451,14 +466,22 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     def evaluate(it, write_files: bool):
         out = {}
         for split in cfg.eval_splits:
-            res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
-                                          cfg.eval_batch_size, cfg.seeds)
+            if speaker:
+                res = neural_speaker.evaluate_split(fns.model, state.params, env, world, data, split,
+                                                    cfg.eval_batch_size, cfg.seeds)
+            else:
+                res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
+                                              cfg.eval_batch_size, cfg.seeds)
             out[split] = res
             per_seed = {k: [d[k] for d in res.per_seed] for k in res.per_seed[0]} if cfg.num_seeds > 1 else None
             log.write(it, f"eval/{split}", res.mean, per_seed)
             if write_files:
                 for si, seed in enumerate(cfg.seeds):
                     suffix = "" if cfg.num_seeds == 1 else f"_seed{seed}"
+                    if speaker:
+                        neural_speaker.write_texts(workdir / "results" / f"{split}_speaker{suffix}.json", data,
+                                                   res.paths, res.texts[si])
+                        continue
                     eval_lib.write_results(workdir / "results" / f"{split}{suffix}.json", data, split,
                                            res.traj[si], res.traj_len[si])
         return out
@@ -468,7 +491,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     bar = tqdm(total=cfg.iterations, initial=start, desc=cfg.name, unit="it", disable=not progress, dynamic_ncols=True)
     try:
         while it < cfg.iterations:
-            state, m = train_step(state, world, train_arrays)
+            state, m = train_step(state, world, rows)
             pending.append(m)
             it += 1
             bar.update(1)
@@ -490,17 +513,18 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 t_last, it_last = now, it
                 log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
                 history.append({"iteration": it, **mean})
-                bar.set_postfix(loss=f"{mean['loss']:.3f}", SR=f"{mean['train_SR']:.2f}")
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", **({"SR": f"{mean['train_SR']:.2f}"} if "train_SR" in mean
+                                                               else {}))
                 pending = []
             if crash:
                 interrupted = True
                 break
             if do_eval:
                 final_eval = evaluate(it, write_files=last)
-                spl = final_eval[best_split].mean["SPL"]
+                spl = final_eval[best_split].mean[best_key]
                 if spl > best_spl:
                     best_spl = spl
-                    ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
+                    ck.save("best", state, {"iteration": it, "best_spl": spl, "metric": best_key, "split": best_split,
                                             "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:

@@ -294,12 +294,15 @@ def write_tasks(
     *,
     path_ids: Sequence[Any] | None = None,
     include_goal: bool | Sequence[bool] = True,
+    extra: Sequence[dict] | None = None,
 ) -> list[dict]:
     """Write episodes as an ``R2R_{split}.json`` task file (returns the written list).
 
     ``instructions[i]``: the instruction strings of episode i (a single string is one instruction).
     Episodes with ``goal == -1`` (or ``include_goal`` False) are written in the test-split form:
-    ``path`` = [start] and no ``distance``. ``path_ids`` default to ``episodes.path_id``.
+    ``path`` = [start] and no ``distance``. ``path_ids`` default to ``episodes.path_id``. ``extra[i]``: more
+    fields for entry i (readers ignore fields they do not know; e.g. ``vlnjax.train.augment``'s
+    ``feature_dropout``); they may not replace the standard ones.
     """
     ep = to_numpy(episodes)
     n = ep.house.shape[0]
@@ -312,6 +315,8 @@ def write_tasks(
         dup = sorted({str(p) for p in pids if pids.count(p) > 1})
         raise ValueError(f"write_tasks: duplicate path_ids {_listing(dup)} (instr_ids would collide)")
     inc = np.broadcast_to(np.asarray(include_goal, bool), (n,))
+    if extra is not None and len(extra) != n:
+        raise ValueError(f"write_tasks: {len(extra)} extra-field dicts for {n} episodes")
     out = []
     for i in range(n):
         h = int(ep.house[i])
@@ -336,6 +341,12 @@ def write_tasks(
             heading=float(ep.heading[i]),
             instructions=ins,
         )
+        if extra is not None and extra[i]:
+            clash = sorted(set(extra[i]) & set(entry))
+            if clash:
+                raise ValueError(f"write_tasks: episode {i} (path_id {pids[i]}): extra fields {clash} would replace "
+                                 f"standard R2R fields")
+            entry.update(extra[i])
         out.append(entry)
     fileio.write_json(path, out, "R2R task file", newline=False)
     return out
