@@ -318,3 +318,38 @@ def landmark_visibility(houses, paths: r2r.R2RTasks, texts_per_path, resolution:
     return {"mentions": mentions, "visible": seen, "in_house": exist, "share_visible": share(seen),
             "share_in_house": share(exist),
             "per_instruction": mentions / max(sum(len(t) for t in texts_per_path), 1)}
+
+
+def report(model, params, env, world, data, splits=("val_seen", "val_unseen"), batch_size: int = 256, seeds=(0,),
+           examples: int = 3, resolution: int = 32) -> dict:
+    """The neural speaker against the benchmark's reference instructions, per split: ``neural`` (greedy, per seed
+    and mean: BLEU-1..4 against all references of the path, words per instruction, vocabulary used, named
+    landmarks per instruction and the share visible on the path / present in the house) and ``reference`` (the same
+    statistics of the references, BLEU of each path's first reference against the others: the agreement between
+    references), and a few ``examples``."""
+    def stats(v):  # mean and sample std over seeds
+        v = np.asarray(v, np.float64)
+        return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
+
+    out = {}
+    for split in splits:
+        ev = evaluate_split(model, params, env, world, data, split, batch_size, seeds)
+        refs = ev.paths.instructions
+        neural = []
+        for texts, sc in zip(ev.texts, ev.per_seed):
+            lm = landmark_visibility(data.houses, ev.paths, [[t] for t in texts], resolution)
+            neural.append(dict(sc, landmarks_per_instruction=lm["per_instruction"], share_visible=lm["share_visible"],
+                               share_in_house=lm["share_in_house"]))
+        multi = [r for r in refs if len(r) > 1]
+        ref = text_scores([r[0] for r in multi], [r[1:] for r in multi]) if multi else {}
+        st = bleu_lib.instruction_stats([t for r in refs for t in r])
+        lm = landmark_visibility(data.houses, ev.paths, refs, resolution)
+        ref.update(words_mean=st["words_mean"], vocabulary=float(st["vocabulary"]),
+                   landmarks_per_instruction=lm["per_instruction"], share_visible=lm["share_visible"],
+                   share_in_house=lm["share_in_house"])
+        mean = {k: {"mean": stats([d[k] for d in neural])[0], "std": stats([d[k] for d in neural])[1],
+                    "per_seed": [d[k] for d in neural]} for k in neural[0]}
+        out[split] = {"paths": ev.paths.size, "neural": mean, "reference": ref,
+                      "examples": [{"path_id": ev.paths.path_ids[i], "neural": ev.texts[0][i], "references": refs[i]}
+                                   for i in range(min(examples, ev.paths.size))]}
+    return out

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vlnjax.env import api
+from vlnjax.env.constants import ANGLE_FEATURE_SIZE
 from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import neural_speaker
@@ -133,7 +134,13 @@ def decoder(policy, env, speaker: str, speaker_weight: float = 0.5, beam_width: 
     senv = speaker_env(env, model)
     search = decode_lib.beam_search(policy, env, beam_width, 0.0, True, length_penalty)
 
+    want = int(sparams["act_proj"]["kernel"].shape[0]) - ANGLE_FEATURE_SIZE  # the speaker's view-feature size
+
     def decode(params, world, episodes, instruction, key):
+        if world.features.shape[-1] != want:
+            raise ValueError(f"pragmatic decoding: the speaker {speaker} reads {want}-channel view features, the "
+                             f"follower's data have {world.features.shape[-1]}: train both on the same benchmark "
+                             f"and features setting")
         pool = search(params, world, episodes, instruction, key)
         sp = route_scores(model, sparams, senv, world, episodes, pool, instruction.tokens)
         idx = rerank_index(sp, pool.logprob, pool.valid, float(speaker_weight))
