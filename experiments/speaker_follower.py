@@ -87,7 +87,8 @@ def study_configs(config="follower", speaker_config="speaker", seeds=5, iteratio
         ov.append(f"iterations={iterations}")
     base = configs.get_config(config, ov)
     if base.model == "speaker":
-        raise configs.ConfigError(f"--config {config}: the followers' config trains a navigation agent, not the speaker")
+        raise configs.ConfigError(f"--config {config}: the followers' config trains a navigation agent, not the "
+                                  f"speaker")
     if base.action_space != "panoramic":
         raise configs.ConfigError(f"--config {config}: beam search and the speaker's routes need the panoramic action "
                                   f"space (model {base.model!r} is {base.action_space})")
@@ -109,7 +110,8 @@ def study_configs(config="follower", speaker_config="speaker", seeds=5, iteratio
         sp.append(f"iterations={speaker_iterations}")
     spk = configs.get_config(speaker_config, sp)
     if spk.model != "speaker":
-        raise configs.ConfigError(f"--speaker-config {speaker_config}: not a neural speaker config (model={spk.model!r})")
+        raise configs.ConfigError(f"--speaker-config {speaker_config}: not a neural speaker config "
+                                  f"(model={spk.model!r})")
     out["speaker"] = configs.apply_overrides(spk, [f"eval_every={spk.iterations}"] if not spk.eval_every or
                                              spk.eval_every > spk.iterations else [])
     for c in out.values():
@@ -173,8 +175,8 @@ def pragmatic_rows(follower_dir: Path, data, speaker, beam_width: int, lambdas, 
             "workdir": str(follower_dir), "beam_width": beam_width, "wall_s": wall}
     rows = {}
     for tag, lam in (("beam", 0.0), ("pragmatic", best)):
-        rows[tag] = dict(base, decode=f"beam {beam_width}" + (f", pragmatic λ = {lam:g}" if tag == "pragmatic" else ""),
-                         lambda_=lam, splits={s: split_numbers(numbers[(s, lam)]) for s in SPLITS})
+        how = f"beam {beam_width}" + (f", pragmatic λ = {lam:g}" if tag == "pragmatic" else "")
+        rows[tag] = dict(base, decode=how, lambda_=lam, splits={s: split_numbers(numbers[(s, lam)]) for s in SPLITS})
     rows["pragmatic"]["sweep"] = sweep
     return rows
 
@@ -370,8 +372,8 @@ def markdown(doc: dict) -> str:
          f"{meta['date']}; wall-clock of this invocation {meta.get('total_s', 0):.0f} s.",
          f"Followers: `{fol['name']}` ({fol['model']}, {fol['model_kwargs'] or 'reference sizes'}), "
          f"{fol['iterations']} iterations at batch {fol['batch_size']}, lr {fol['lr']}, {fol['forcing']} forcing, "
-         f"seeds {list(range(meta['seeds']))} trained together (vmapped). Cells: mean ± sample std over seeds; rates in "
-         f"%. Augmentation: {meta['aug_paths']} paths, schedule `{meta['schedule']}` ("
+         f"seeds {list(range(meta['seeds']))} trained together (vmapped). Cells: mean ± sample std over seeds; rates "
+         f"in %. Augmentation: {meta['aug_paths']} paths, schedule `{meta['schedule']}` ("
          + ("half of every batch from the augmented paths, EnvDrop-style" if meta["schedule"] == "mixed" else
             "the first half of the iterations on augmented paths only, then the train split only (Speaker-Follower)")
          + f"); environmental dropout rate {meta['envdrop']}; beam width {meta['beam_width']}; λ from "
@@ -403,7 +405,7 @@ def markdown(doc: dict) -> str:
         L += ["## Welch's t-test against the follower", "",
               "Difference of means (percentage points), Welch's t, its degrees of freedom and the two-sided p-value "
               "over the seeds.", "",
-              "| row | split | ΔSR | t | df | p | ΔSPL | t | df | p |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| row | split | ΔSR | t | df | p | ΔSPL | t | df | p |", "|---|---|" + "---:|" * 8]
         for k in _keys(rows):
             for split, m in wt.get(k, {}).items():
                 c = []
@@ -452,7 +454,8 @@ def speaker_section(sp) -> list:
             "share_visible", "share_in_house")
     fmt = {"vocabulary": "{:.0f}", "words_mean": "{:.1f}", "landmarks_per_instruction": "{:.2f}"}
     for split, r in sp["report"].items():
-        for who, d in (("neural speaker", {k: v["mean"] for k, v in r["neural"].items()}), ("references", r["reference"])):
+        neural = {k: v["mean"] for k, v in r["neural"].items()}
+        for who, d in (("neural speaker", neural), ("references", r["reference"])):
             cells = []
             for k in keys:
                 v = d.get(k)
@@ -481,14 +484,16 @@ def augment_section(aug) -> list:
          f"{a['hops_mean']:.2f} ({a['hops_min']}-{a['hops_max']}; train {t['hops_mean']:.2f}), metres "
          f"{a['metres_mean']:.2f} ({a['metres_min']:.1f}-{a['metres_max']:.1f}; train {t['metres_mean']:.2f}); hop "
          f"shares {a['hop_share']} (train {t['hop_share']}).", ""]
-    for tag, title in (("aug", "greedy"), ("envdrop", f"greedy through environmental dropout {aug['envdrop']['envdrop']}")):
+    rate = aug["envdrop"]["envdrop"]
+    for tag, title in (("aug", "greedy"), ("envdrop", f"greedy through environmental dropout {rate}")):
         ins = aug[tag]["instructions"]
         chk = aug[tag].get("r2r_check_rc")
         L.append(f"- `{Path(aug[tag]['file']).name}` ({title}): {ins['words_mean']:.1f} words per instruction "
                  f"({ins['words_min']}-{ins['words_max']}), vocabulary {ins['vocabulary']}; "
                  + (f"`r2r_check --strict` exit status {chk} (every id and edge valid, distances = geodesics); "
                     if chk is not None else "")
-                 + f"every path a shortest path: {aug[tag]['path_lengths_are_geodesic']}. E.g. *{aug[tag]['examples'][0]}*")
+                 + f"every path a shortest path: {aug[tag]['path_lengths_are_geodesic']}. "
+                   f"E.g. *{aug[tag]['examples'][0]}*")
     L.append("")
     return L
 

@@ -411,8 +411,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
 
     ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
     iterations are done (no final checkpoint/eval), for testing resume. ``deadline`` (a ``time.time()``): once it
-    has passed, checkpoint the latest state and stop (``interrupted``; rerun to resume). ``mesh``: the device mesh (default
-    ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
+    has passed, checkpoint the latest state and stop (``interrupted``; rerun to resume). ``mesh``: the device mesh
+    (default ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
     """
@@ -527,7 +527,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 if spl > best_spl:
                     best_spl = spl
                     ck.save("best", state, {"iteration": it, "best_spl": spl, "metric": best_key, "split": best_split,
-                                            "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                                            "metrics": tables_lib.metrics_json({k: v.mean
+                                                                                for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
