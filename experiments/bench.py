@@ -2,8 +2,8 @@
 
 Each suite measures the jitted code at several batch sizes and a plain NumPy/Python reference of the
 same thing in the same run; rows go to docs/benchmarks.json and docs/benchmarks.md. ``scaling``
-(``experiments.bench_scaling``) is the data-parallel train step at 1, 2, 4, 8 devices with a fixed per-device batch
-(``--sizes``: that batch); it is not part of ``all``. ``robot`` (``experiments.bench_robot``): MJX robot physics
+(``experiments.benchmarks.scaling``) is the data-parallel train step at 1, 2, 4, 8 devices with a fixed per-device batch
+(``--sizes``: that batch); it is not part of ``all``. ``robot`` (``experiments.benchmarks.robot``): MJX robot physics
 per wall layout vs ``mujoco.rollout`` and ``RobotEnv`` env-steps (``--config``: the houses, default small; ``--impl``
 jax or warp).
 """
@@ -19,7 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import bench_render, bench_robot, bench_scaling, bench_train, benchlib
+from experiments.benchmarks import lib as benchlib
+from experiments.benchmarks import render as bench_render
+from experiments.benchmarks import robot as bench_robot
+from experiments.benchmarks import scaling as bench_scaling
+from experiments.benchmarks import train as bench_train
 from tests.reference.numpy_env import NumpyNavEnv
 from vlnjax import cli, fileio
 from vlnjax.env import api

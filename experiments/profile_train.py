@@ -29,7 +29,7 @@ from collections import defaultdict
 
 import jax
 
-from experiments import bench_train
+from experiments.benchmarks import train as bench_train
 from vlnjax import cli
 from vlnjax.train import configs, train
 

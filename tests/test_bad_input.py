@@ -196,7 +196,7 @@ def test_every_writer_goes_through_fileio():
                "vlnjax/report/maps.py"}  # a usage example in its docstring
     bad = []
     for f in sorted(glob.glob(str(REPO / "vlnjax" / "**" / "*.py"), recursive=True)
-                    + glob.glob(str(REPO / "experiments" / "*.py"))):
+                    + glob.glob(str(REPO / "experiments" / "**" / "*.py"), recursive=True)):
         rel = os.path.relpath(f, REPO)
         if rel in allowed:
             continue

@@ -12,7 +12,7 @@ import pytest
 import test_models as tm
 
 from experiments import profile_train
-from experiments.bench_encoder import FlaxEncoder
+from experiments.benchmarks.encoder import FlaxEncoder
 from vlnjax import models as M
 from vlnjax.models import layers
 

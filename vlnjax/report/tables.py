@@ -6,9 +6,9 @@ import math
 import os
 from typing import Mapping
 
-import numpy as np
 
 from vlnjax import fileio
+from vlnjax.train.evaluate import metrics_json  # noqa: F401  (defined beside the evaluator: training writes it too)
 
 
 def markdown_table(per_split: Mapping[str, Mapping[str, float]], digits: int = 2) -> str:
@@ -40,18 +40,6 @@ def markdown_table(per_split: Mapping[str, Mapping[str, float]], digits: int = 2
                 cells.append(f"{100 * v:.{max(digits - 1, 1)}f}" if rate else f"{v:.{digits}f}")
         lines.append(f"| {split} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def metrics_json(per_split: Mapping[str, Mapping[str, float]]) -> dict:
-    """JSON-safe copy (NaN -> null, ints kept)."""
-
-    def clean(v):
-        if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
-            return int(v)
-        v = float(v)
-        return v if math.isfinite(v) else None
-
-    return {s: {k: clean(v) for k, v in d.items()} for s, d in per_split.items()}
 
 
 def write_metrics_json(path: str | os.PathLike, per_split: Mapping[str, Mapping[str, float]]) -> None:

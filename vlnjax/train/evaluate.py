@@ -19,6 +19,8 @@ search: the chosen path only). Learned policies carry a leading seed axis on ``p
 from __future__ import annotations
 
 import dataclasses
+import math
+from typing import Mapping
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +29,18 @@ import numpy as np
 from vlnjax.env import api, r2r
 from vlnjax.env import metrics as metrics_lib
 from vlnjax.train import decode as decode_lib
+
+def metrics_json(per_split: Mapping[str, Mapping[str, float]]) -> dict:
+    """JSON-safe copy of per-split metrics (NaN -> null, ints kept); ``vlnjax.report.tables`` re-exports it."""
+
+    def clean(v):
+        if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            return int(v)
+        v = float(v)
+        return v if math.isfinite(v) else None
+
+    return {s: {k: clean(v) for k, v in d.items()} for s, d in per_split.items()}
+
 
 _PROGRAMS: dict = {}
 _MAX_PROGRAMS = 32

@@ -56,7 +56,6 @@ from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
-from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import data as data_lib
@@ -501,7 +500,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 if spl > best_spl:
                     best_spl = spl
                     ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
-                                            "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                                            "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
@@ -512,7 +511,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         ck.close()
     if final_eval is not None and not interrupted:
         ckpt_lib.write_json(workdir / "final_metrics.json",
-                            tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
+                            eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
     return {"state": state, "final_eval": final_eval, "best_spl": best_spl, "iterations": it,
             "interrupted": interrupted, "workdir": workdir, "history": history, "data": data}
 

@@ -1,6 +1,6 @@
 """The instruction encoder before and after issue 17, in one process: forward + backward of a batch of instructions.
 
-    python -m experiments.bench_encoder [--batch 64] [--hidden 128 512] [--repeats 20] [--json-out FILE]
+    python -m experiments.benchmarks.encoder [--batch 64] [--hidden 128 512] [--repeats 20] [--json-out FILE]
 
 ``before``: Flax's ``nn.Bidirectional(nn.RNN(nn.OptimizedLSTMCell))`` (what ``layers.InstructionEncoder`` was: two
 scans of L steps, each step two matrix products, and as many again in the backward pass); ``after``:
@@ -94,7 +94,7 @@ def run(batch: int, hidden: int, embed: int, length: int = 80, repeats: int = 20
 
 
 def main(argv=None):
-    ap = cli.ArgumentParser(prog="python -m experiments.bench_encoder", description=__doc__,
+    ap = cli.ArgumentParser(prog="python -m experiments.benchmarks.encoder", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=cli.positive_int, default=64)
     ap.add_argument("--hidden", type=cli.positive_int, nargs="+", default=[128, 512])

@@ -13,7 +13,7 @@ import jax
 
 from vlnjax import fileio
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 def device_label() -> str:

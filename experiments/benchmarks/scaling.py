@@ -1,8 +1,8 @@
 """Data-parallel scaling of the train step: agent-steps/s at 1, 2, 4, 8 devices with a fixed per-device batch.
 
     python -m experiments.bench scaling                  # wired through experiments.bench
-    python -m experiments.bench_scaling [--per-device-batch 16] [--devices 1 2 4]
-    XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m experiments.bench_scaling   # fake CPU devices
+    python -m experiments.benchmarks.scaling [--per-device-batch 16] [--devices 1 2 4]
+    XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m experiments.benchmarks.scaling   # fake CPU devices
 
 ``run(device_label)`` trains, with teacher forcing, the follower's tiny model on the ``tiny`` dataset with random
 8-dim features on CPU, and on accelerators the Self-Monitoring agent at the reference sizes (hidden 512) on the
@@ -19,7 +19,7 @@ import sys
 
 import jax
 
-from experiments import benchlib
+from experiments.benchmarks import lib as benchlib
 from vlnjax import cli
 from vlnjax.train import configs, parallel
 from vlnjax.train import data as data_lib
@@ -74,7 +74,7 @@ def run(device_label: str, per_device_batch: int | None = None, device_counts=(1
 
 
 def main(argv=None):
-    p = cli.ArgumentParser(prog="python -m experiments.bench_scaling", description=__doc__.split("\n\n")[0])
+    p = cli.ArgumentParser(prog="python -m experiments.benchmarks.scaling", description=__doc__.split("\n\n")[0])
     p.add_argument("--per-device-batch", type=cli.positive_int, default=None)
     p.add_argument("--devices", type=cli.positive_int, nargs="*", default=[1, 2, 4, 8])
     p.add_argument("--repeats", type=cli.positive_int, default=5)

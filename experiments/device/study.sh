@@ -3,11 +3,11 @@
 # other results jobs (experiments.results: seq2seq, follower, CMA, the two ablations), 5 seeds each, as two
 # processes sharing the GPU (compilation of one overlaps training of the other). The iteration count N is the
 # largest that fits DEADLINE seconds, from the train benchmark rows of an earlier call on this machine
-# (/tmp/persist/bench_train.json; device_suite.sh leaves them there) or ITERS when given / no rows exist.
+# (/tmp/persist/bench_train.json; experiments/device/suite.sh leaves them there) or ITERS when given / no rows exist.
 # PART=room_aux or PART=results runs one of the two alone (one process, the whole GPU; e.g. one call each);
 # ONLY=job,job,... picks the results jobs (experiments.results JOBS; default: those room_aux does not train).
-# Usage on the device tool: DEADLINE=540 bash experiments/device_study.sh
-#                           PART=room_aux ITERS=2000 DEADLINE=560 bash experiments/device_study.sh
+# Usage on the device tool: DEADLINE=540 bash experiments/device/study.sh
+#                           PART=room_aux ITERS=2000 DEADLINE=560 bash experiments/device/study.sh
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 DEADLINE=${DEADLINE:-540}

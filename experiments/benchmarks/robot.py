@@ -24,7 +24,7 @@ import mujoco
 import mujoco.rollout as mj_rollout
 import numpy as np
 
-from experiments import benchlib
+from experiments.benchmarks import lib as benchlib
 from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav.dynamics import FORWARD, RIGHT

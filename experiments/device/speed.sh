@@ -7,7 +7,7 @@
 # $OUT/sweep_dtype.{md,json}.
 # The before-state (the code before issue 17's changes, git ref BEFORE_REF, default 93c4a41) runs first when this
 # checkout has git history to extract it from; otherwise compare with the earlier device rows (same card only).
-# Usage on the device tool: DEADLINE=560 bash experiments/device_speed.sh      (PART=sr: only the SR comparison)
+# Usage on the device tool: DEADLINE=560 bash experiments/device/speed.sh      (PART=sr: only the SR comparison)
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)
 export PYTHONUNBUFFERED=1
@@ -29,8 +29,8 @@ if [ "$PART" != sr ]; then
   # the before-state: this script's profile_train (it has --hlo) over the old vlnjax package
   if git rev-parse --verify -q "$BEFORE_REF^{commit}" > /dev/null 2>&1; then
     rm -rf /tmp/before && mkdir -p /tmp/before && git archive "$BEFORE_REF" vlnjax | tar -x -C /tmp/before
-    mkdir -p /tmp/before_exp/experiments && cp experiments/__init__.py experiments/profile_train.py experiments/bench_train.py \
-      experiments/benchlib.py /tmp/before_exp/experiments/
+    mkdir -p /tmp/before_exp/experiments/benchmarks && cp experiments/__init__.py experiments/profile_train.py /tmp/before_exp/experiments/ \
+      && cp experiments/benchmarks/__init__.py experiments/benchmarks/train.py experiments/benchmarks/lib.py /tmp/before_exp/experiments/benchmarks/
     # from /tmp/before_exp: `python -m` puts the working directory first on sys.path (it would import this checkout)
     (cd /tmp/before_exp && PYTHONPATH=/tmp/before_exp:/tmp/before run 90 python -m experiments.profile_train \
       --config smna_room_ht --hlo --json-out "$OUT/speed.jsonl" --batches 64 1024 --tag "before_$BEFORE_REF")

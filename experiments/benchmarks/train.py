@@ -12,7 +12,7 @@ import time
 import jax
 import numpy as np
 
-from experiments import benchlib
+from experiments.benchmarks import lib as benchlib
 from vlnjax.train import configs, train
 
 MODELS = ("seq2seq", "follower", "smna", "smna_room_ht", "cma_panoramic")

@@ -2,7 +2,7 @@
 # One GPU call (issue 17): profile the training step before changing it, try the levers that need no code, and (time
 # permitting) the progress-weight sweep of the "why SMNA trails Seq2Seq" question. Parts run in order of value and
 # each only if it can finish before DEADLINE seconds (default 540). Rows -> $OUT/profile.jsonl, log -> profile.log.
-# Usage on the device tool: DEADLINE=540 bash experiments/device_profile.sh
+# Usage on the device tool: DEADLINE=540 bash experiments/device/profile.sh
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1

@@ -1,7 +1,7 @@
 """Renderer throughput: jitted raycaster vs the plain NumPy reference on the same scenes.
 
     python -m experiments.bench render            # wired through experiments.bench
-    python -m experiments.bench_render [--sizes 16 256] [--res 32]
+    python -m experiments.benchmarks.render [--sizes 16 256] [--res 32]
 
 ``run(sizes, device_label)`` renders batches of 32x32 RGB-D-semantic views (random continuous poses
 at the viewpoints of 8 generated houses: R2R panorama elevations, random headings) with
@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import benchlib
+from experiments.benchmarks import lib as benchlib
 from tests.reference import render_ref
 from vlnjax import cli
 from vlnjax.env.perception import render as R
@@ -101,7 +101,7 @@ def run(sizes, device_label: str, res: int = 32, repeats: int = 5, max_chunk: in
 
 
 def main(argv=None):
-    p = cli.ArgumentParser(prog="python -m experiments.bench_render", description=__doc__.split("\n\n")[0])
+    p = cli.ArgumentParser(prog="python -m experiments.benchmarks.render", description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", type=cli.positive_int, nargs="*", default=None)
     p.add_argument("--res", type=cli.positive_int, default=32)
     args = p.parse_args(argv)
