@@ -102,7 +102,8 @@ class Agent(nn.Module):
 
     def setup_common(self, init_carry: bool = True, pixel_encoder: bool = True):
         c, dt = self.cfg, self.cdtype
-        self.encoder = layers.InstructionEncoder(c.vocab_size, c.word_embed, c.hidden, c.bidirectional, c.dropout, dt)
+        self.encoder = layers.InstructionEncoder(c.vocab_size, c.word_embed, c.hidden, c.bidirectional, c.dropout, dt,
+                                                 c.encoder_unroll)
         if init_carry:
             self.init_h = self.dense(c.hidden)
             self.init_c = self.dense(c.hidden)

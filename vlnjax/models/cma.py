@@ -52,7 +52,7 @@ class CMA(Agent):
         words, mask, _ = self.encode_words(tokens, train)
         b, h = tokens.shape[0], self.cfg.hidden
         carry = (jnp.zeros((b, h), self.cdtype), jnp.zeros((b, h), self.cdtype))
-        return Ctx(words, mask, self.s_attn.project_keys(words)), carry
+        return Ctx(words, mask, self.s_attn.project_keys(words) if self.s_attn.needs_projection else None), carry
 
     # pixels mode: separate RGB and depth CNNs
     def _rgbd(self, pixels):
@@ -89,7 +89,7 @@ class CMA(Agent):
         v, d = layers.masked_pool(vp, v_mask), layers.masked_pool(dp, d_mask)
         a = nn.relu(self.act_embed(prev_action_feat))
         h_attn, _ = self.gru1(h_attn, jnp.concatenate([v, d, a], -1))
-        s_hat, alpha = self.s_attn(h_attn, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
+        s_hat, alpha = self.s_attn(h_attn, keys=ctx.words, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
         v_hat, _ = self.v_attn(s_hat, vp, mask=v_mask)
         d_hat, _ = self.d_attn(s_hat, dp, mask=d_mask)
         h2, _ = self.gru2(h2, jnp.concatenate([s_hat, v_hat, d_hat, a, h_attn], -1))

@@ -49,11 +49,12 @@ class AgentConfig:
     # compute dtype: "bfloat16" runs the matrix products and activations in bfloat16 with float32 parameters (master
     # weights, their gradients summed in float32), float32 softmaxes, logits, LSTM cell state and losses
     dtype: str = "float32"
+    encoder_unroll: int = 1  # lax.scan unroll of the instruction encoder's recurrence (speed only)
 
     def __post_init__(self):
         name = type(self).__name__
         for f in ("vocab_size", "max_len", "word_embed", "hidden", "img_proj", "action_embed", "room_hidden",
-                  "num_rooms", "cnn_out"):
+                  "num_rooms", "cnn_out", "encoder_unroll"):
             v = getattr(self, f)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}.{f} must be a positive int, got {v!r}")

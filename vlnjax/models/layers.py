@@ -66,7 +66,12 @@ class Attention(nn.Module):
 
     ``project_keys(keys)`` is the query-independent part (W2 k_j for ``additive``, identity otherwise);
     an agent can compute it once per episode (e.g. over the word states in ``encode``) and pass it as
-    ``projected_keys`` at every step.
+    ``projected_keys`` at every step. ``needs_projection``: only ``additive`` has such a part; for ``general`` /
+    ``dot`` an agent passes the word states themselves as keys (no second [B, L, D] tensor to carry through a
+    scan, read every step and accumulate gradients into).
+
+    ``key_offset [N, Dk]`` (``general`` / ``dot``): a batch-independent term added to every key, e.g. a positional
+    encoding: e_j = (W q)^T (k_j + o_j) is computed as (W q)^T k_j + (W q)^T o_j, so k + o is never materialised.
     """
 
     kind: str = "additive"
@@ -83,14 +88,20 @@ class Attention(nn.Module):
         elif self.kind == "general":
             self.w_query = nn.Dense(self.dim, use_bias=False, dtype=self.dtype)
 
+    @property
+    def needs_projection(self) -> bool:
+        return self.kind == "additive"
+
     def project_keys(self, keys):
         if self.kind == "additive":
             return self.w_key(keys)
         return keys
 
-    def scores(self, query, projected_keys):
-        """Unmasked scores [B, N] of query [B, Dq] against projected keys [B, N, *]."""
+    def scores(self, query, projected_keys, key_offset=None):
+        """Unmasked scores [B, N] of query [B, Dq] against projected keys [B, N, *] (+ ``key_offset`` [N, Dk])."""
         if self.kind == "additive":
+            if key_offset is not None:
+                raise ValueError("additive attention: fold key_offset into the keys before project_keys")
             return self.w_score(jnp.tanh(self.w_query(query)[:, None, :] + projected_keys))[..., 0]
         if self.kind == "general":
             q = self.w_query(query)
@@ -98,16 +109,21 @@ class Attention(nn.Module):
                 raise ValueError(
                     f"general attention: dim={self.dim} must equal the key size {projected_keys.shape[-1]}"
                 )
-            return jnp.einsum("bnd,bd->bn", projected_keys, q)
+            s = jnp.einsum("bnd,bd->bn", projected_keys, q)
+            return s if key_offset is None else s + jnp.einsum("nd,bd->bn", key_offset.astype(q.dtype), q)
         if query.shape[-1] != projected_keys.shape[-1]:
             raise ValueError(
                 f"dot attention needs query size == key size, got {query.shape[-1]} vs "
                 f"{projected_keys.shape[-1]}; use 'general' or 'additive'"
             )
-        return jnp.einsum("bnd,bd->bn", projected_keys, query) / math.sqrt(query.shape[-1])
+        s = jnp.einsum("bnd,bd->bn", projected_keys, query)
+        if key_offset is not None:
+            s = s + jnp.einsum("nd,bd->bn", key_offset.astype(query.dtype), query)
+        return s / math.sqrt(query.shape[-1])
 
-    def __call__(self, query, keys=None, values=None, mask=None, projected_keys=None):
-        """query [B, Dq]; keys [B, N, Dk] (or ``projected_keys``); values [B, N, Dv] (default keys).
+    def __call__(self, query, keys=None, values=None, mask=None, projected_keys=None, key_offset=None):
+        """query [B, Dq]; keys [B, N, Dk] (or ``projected_keys``); values [B, N, Dv] (default keys); ``key_offset``
+        [N, Dk] (``general`` / ``dot``, see the class doc).
 
         Returns (context [B, Dv] in the values' dtype, alpha [B, N] float32); alpha is exactly 0 where mask is False.
         """
@@ -115,7 +131,7 @@ class Attention(nn.Module):
             projected_keys = self.project_keys(keys)
         if values is None:
             values = keys
-        alpha = masked_softmax(self.scores(query, projected_keys), mask)
+        alpha = masked_softmax(self.scores(query, projected_keys, key_offset), mask)
         return jnp.einsum("bn,bnd->bd", alpha.astype(values.dtype), values), alpha
 
 
@@ -215,6 +231,7 @@ class InstructionEncoder(nn.Module):
     bidirectional: bool = True
     dropout: float = 0.0
     dtype: Any = jnp.float32  # compute dtype: of the embeddings, products and outputs (parameters stay float32)
+    unroll: int = 1  # lax.scan unroll of the recurrence (speed only)
 
     @nn.compact
     def __call__(self, tokens, train: bool = False):
@@ -234,7 +251,7 @@ class InstructionEncoder(nn.Module):
         proj = [jnp.dot(jnp.swapaxes(x, 0, 1).reshape(steps * b, -1), w[0].astype(self.dtype)).reshape(steps, b, -1)
                 for x, w in zip(inputs, weights)]  # D x [L, B, 4H]
         out, (c, h) = lstm_scan(jnp.stack(proj, 1), jnp.stack([w[1] for w in weights]),
-                                jnp.stack([w[2] for w in weights]), lengths)
+                                jnp.stack([w[2] for w in weights]), lengths, self.unroll)
         out = jnp.swapaxes(out, 1, 2)  # [L, B, D, H]
         fwd = jnp.swapaxes(out[:, :, 0], 0, 1)  # [B, L, H]
         if ndir == 2:

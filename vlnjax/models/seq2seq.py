@@ -49,13 +49,13 @@ class _AttentionLSTM(Agent):
 
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
-        return Ctx(words, mask, self.word_attn.project_keys(words)), self.initial_lstm_carry(summary)
+        return Ctx(words, mask, self.word_attn.project_keys(words) if self.word_attn.needs_projection else None), self.initial_lstm_carry(summary)
 
     def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
         v = self.visual_feature(carry, obs, train)
         a = jnp.tanh(self.act_embed(prev_action_feat))
         carry, h = self.lstm(carry, jnp.concatenate([a, v], -1))
-        c_t, alpha = self.word_attn(h, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
+        c_t, alpha = self.word_attn(h, keys=ctx.words, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
         h_tilde = self.dropout(jnp.tanh(self.out_proj(jnp.concatenate([c_t, h], -1))), train)
         out = StepOut(
             logits=self.action_logits(h_tilde, obs),

@@ -37,12 +37,16 @@ class SMNA(Agent):
             self.w_h = self.dense(c.hidden)
             self.w_pm = self.dense(1)
 
+    def _word_pe(self, words):
+        """PE [L, H] of the word states (None without ``text_pe``): a constant of the shapes, folded by XLA."""
+        return layers.positional_encoding(words.shape[1], words.shape[2], words.dtype) if self.cfg.text_pe else None
+
     def encode(self, tokens, train: bool = False):
         words, mask, summary = self.encode_words(tokens, train)
-        pe_words = words
-        if self.cfg.text_pe:
-            pe_words = words + layers.positional_encoding(words.shape[1], words.shape[2], words.dtype)[None]
-        keys = self.txt_attn.project_keys(pe_words)
+        keys = None  # general / dot: the keys are words + PE, scored as two terms in step (no second [B, L, H])
+        if self.txt_attn.needs_projection:
+            pe = self._word_pe(words)
+            keys = self.txt_attn.project_keys(words if pe is None else words + pe[None])
         return Ctx(words, mask, keys), self.initial_lstm_carry(summary)
 
     def step(self, carry, ctx: Ctx, obs: Obs, prev_action_feat, train: bool = False):
@@ -52,7 +56,10 @@ class SMNA(Agent):
         g, gmask = self.cand_enc(raw, mask)
         g = self.dropout(g, train)
         v_hat, _ = self.vis_attn(h_prev, g, mask=gmask)
-        x_hat, alpha = self.txt_attn(h_prev, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
+        if ctx.keys is None:
+            x_hat, alpha = self.txt_attn(h_prev, keys=ctx.words, mask=ctx.mask, key_offset=self._word_pe(ctx.words))
+        else:
+            x_hat, alpha = self.txt_attn(h_prev, values=ctx.words, mask=ctx.mask, projected_keys=ctx.keys)
         a_prev = self.cand_enc.embed(prev_action_feat)
         carry, h = self.lstm(carry, jnp.concatenate([v_hat, x_hat, a_prev], -1))
         cell = carry[0]

@@ -12,7 +12,8 @@ Host side (NumPy) until ``tables()`` / ``arrays(split)`` put it on the device:
                                                      ``synthNNNNN_vpMMM``, as ``r2r.export_connectivity``)
     splits[s]    SplitData                           one row per *instruction* (R2R: 3 per path)
 
-``SplitData`` holds the instruction-level ``episodes [M]`` and ``tokens [M, 80]``, their ``instr_ids``
+``SplitData`` holds the instruction-level ``episodes [M]`` and ``tokens [M, 80]`` (the device copies are cut to
+``token_len``, the longest instruction rounded up to 8), their ``instr_ids``
 (``f"{path_id}_{k}"``), ``episode_index [M]`` into the path-level ``tasks.episodes [N]``, ``goal_known [M]``
 and the path-level ``r2r.R2RTasks`` that ``r2r.score_results`` scores a results file against. So a
 trajectory batch turns into a leaderboard file with ``r2r.trajectories_to_results(data.houses, data.scans,
@@ -101,7 +102,16 @@ class NavData:
 
     @property
     def max_len(self) -> int:
+        """The tokenizer's padded length L (80): the models' ``cfg.max_len``."""
         return int(next(iter(self.splits.values())).tokens.shape[1])
+
+    @property
+    def token_len(self) -> int:
+        """The device token width: the longest instruction of any split rounded up to a multiple of 8 (at most
+        ``max_len``). ``arrays`` cuts the all-padding columns beyond it, so the encoder's scan and every word
+        attention run over fewer positions; padding is masked everywhere, so results are unchanged (speed only)."""
+        longest = max(int((s.tokens != 0).sum(1).max(initial=0)) for s in self.splits.values())
+        return min(self.max_len, max(8, -(-longest // 8) * 8))
 
     def split(self, name: str) -> SplitData:
         if name not in self.splits:
@@ -142,6 +152,7 @@ class NavData:
             distance=np.where(known, np.nan_to_num(ep.distance), 0.0).astype(np.float32),
         )
         tokens = blank_tokens(s.tokens) if blank_language else s.tokens
+        tokens = np.asarray(tokens)[:, : self.token_len]
         return SplitArrays(episodes=jax.tree_util.tree_map(jnp.asarray, ep), tokens=jnp.asarray(tokens, jnp.int32),
                            goal_known=jnp.asarray(known))
 
