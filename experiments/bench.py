@@ -30,7 +30,7 @@ from vlnjax.env import api
 from vlnjax.env import constants as C
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.api import CANDIDATE_FIELDS
-from vlnjax.env.graph_nav import GraphNavEnv
+from vlnjax.env.graph_nav import GraphNavEnv, observations
 from vlnjax.env.rollout import RolloutConfig
 from vlnjax.env.world import dataset
 from vlnjax.train import configs
@@ -73,7 +73,16 @@ def _episode_batch(ep, batch, key):
     return jax.tree.map(lambda x: x[idx], ep)
 
 
-def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r", max_obs_batch=1 << 20):
+def copy_bandwidth(nbytes: int = 1 << 30, repeats: int = 5) -> float:
+    """Bytes/s the device moves in a plain copy of an ``nbytes`` buffer (read + write counted), the practical ceiling
+    that the gather rows are compared with."""
+    x = jnp.zeros((nbytes // 4,), jnp.float32)
+    f = jax.jit(lambda a: a + 1.0)
+    return 2 * nbytes / benchlib.time_fn(f, x, repeats=repeats)
+
+
+def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config="r2r", max_obs_batch=1 << 20,
+              rows=None):
     # graphs and episodes only: the observation table below is random, instructions are not used
     ds = dataset.build(dataset.get_config(config, with_language=False, with_features=False), progress=True)
     houses = jax.tree.map(jnp.asarray, ds.houses)
@@ -87,7 +96,10 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
     w = jax.random.normal(jax.random.PRNGKey(1), (feat_dim,), dtype)
     itemsize = jnp.dtype(dtype).itemsize
     k_nbrs = houses.max_neighbours
-    rows = []
+    rows = benchlib.RowLog() if rows is None else rows
+    peak = copy_bandwidth(1 << 30 if dtype == jnp.bfloat16 else 1 << 26)
+    rows.add(benchlib.row("device.copy_bandwidth", dev, None, peak, "bytes/s",
+                          notes="x + 1 over a 1 GiB (GPU) / 64 MiB (CPU) float32 buffer, read + write counted"))
 
     # NumPy reference: the same environment, one episode at a time, with the same policies.
     ref = NumpyNavEnv(ds.houses, np.asarray(table.astype(jnp.float32)), max_steps=steps)
@@ -111,14 +123,18 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
                     a = valid[int(np.argmax(sc))]
                 s = ref.step(s, a)
         ref_rate[mode] = n * steps / (time.perf_counter() - t0)
-        rows.append(benchlib.row(f"env.numpy_reference.{mode}", dev, n, ref_rate[mode], "env-steps/s",
-                                 notes=f"plain Python loop, T={steps}"))
+        rows.add(benchlib.row(f"env.numpy_reference.{mode}", dev, n, ref_rate[mode], "env-steps/s",
+                              notes=f"plain Python loop, T={steps}"))
 
     no_tokens = api.Instruction(tokens=jnp.zeros((1, 1), jnp.int32))
-    for mode in ("none", "candidates"):
-        policy = _RandomWalk(scored=mode == "candidates")
-        env = GraphNavEnv(max_steps=steps, observe=CANDIDATE_FIELDS if mode == "candidates" else ())
-        world = api.World(houses=houses, features=table, room_label=jnp.zeros(houses.vp_mask.shape, jnp.int32))
+    # "candidates": the view gather features[house, node, view(slot)] per neighbour slot; "candidate_table": the
+    # candidate-major [H, V, K, F] table that training uses (one contiguous K x F row per agent and step)
+    cand_table = jax.jit(observations.candidate_table)(houses, table)
+    for mode in ("none", "candidates", "candidate_table"):
+        policy = _RandomWalk(scored=mode != "none")
+        env = GraphNavEnv(max_steps=steps, observe=CANDIDATE_FIELDS if mode != "none" else ())
+        world = api.World(houses=houses, features=table, room_label=jnp.zeros(houses.vp_mask.shape, jnp.int32),
+                          cand_features=cand_table if mode == "candidate_table" else None)
 
         @jax.jit
         def run(key, batch_ep):
@@ -126,21 +142,26 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
             return ro.traj[:, -1].sum() + ro.final.t.sum()  # scalar: no big device->host copy
 
         for b in sizes:
-            if mode == "candidates" and b > max_obs_batch:
+            if mode != "none" and b > max_obs_batch:
                 continue  # the [B, K, F] observation alone would not fit in device memory
             batch_ep = _episode_batch(ep, b, jax.random.PRNGKey(b))
             sec = benchlib.time_fn(run, jax.random.PRNGKey(7), batch_ep, repeats=repeats)
             rate = b * steps / sec
             extra = {}
-            notes = f"T={steps}, random walk (no STOP), r2r houses"
-            if mode == "candidates":
-                gathered = b * steps * k_nbrs * feat_dim * itemsize
-                extra["bytes_gathered_per_s"] = gathered / sec
-                notes += f", K={k_nbrs} x F={feat_dim} {jnp.dtype(dtype).name} ({k_nbrs * feat_dim * itemsize} B/step)"
-            name = "env.transitions_no_obs" if mode == "none" else "env.steps_candidate_obs"
-            rows.append(benchlib.row(name, dev, b, rate, "env-steps/s", rate / ref_rate[mode], notes=notes, **extra))
+            notes = f"T={steps}, random walk (no STOP), {config} houses"
+            if mode != "none":
+                per_step = k_nbrs * feat_dim * itemsize
+                extra["bytes_gathered_per_s"] = b * steps * per_step / sec
+                extra["share_of_copy_bandwidth"] = extra["bytes_gathered_per_s"] / peak
+                notes += (f", K={k_nbrs} x F={feat_dim} {jnp.dtype(dtype).name} ({per_step} B/step), "
+                          + ("view gather" if mode == "candidates" else "candidate-major table"))
+            name = {"none": "env.transitions_no_obs", "candidates": "env.steps_candidate_obs",
+                    "candidate_table": "env.steps_candidate_table"}[mode]
+            ref = ref_rate["none" if mode == "none" else "candidates"]
+            rows.add(benchlib.row(name, dev, b, rate, "env-steps/s", rate / ref, notes=notes, **extra))
             print(f"{name:28s} B={b:>8d}  {rate / 1e6:10.2f} M steps/s  ({sec * 1e3:.2f} ms / rollout)"
-                  + (f"  {extra['bytes_gathered_per_s'] / 1e12:.2f} TB/s gathered" if extra else ""))
+                  + (f"  {extra['bytes_gathered_per_s'] / 1e12:.2f} TB/s gathered "
+                     f"({100 * extra['share_of_copy_bandwidth']:.0f}% of the copy bandwidth)" if extra else ""))
     return rows
 
 
@@ -165,7 +186,7 @@ def main(argv=None):
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
-    rows = []
+    rows = benchlib.RowLog(args.json_out)  # rewritten after every row of the env and robot suites
     if args.suite == "merge":
         for f in args.files:
             got = fileio.read_json(f, "benchmark JSON file")
@@ -178,7 +199,7 @@ def main(argv=None):
         return rows
     if args.suite in ("env", "all"):
         sizes = args.sizes or ([1024, 16384, 65536, 262144, 1048576, 4194304, 16777216] if gpu else [256, 4096, 65536])
-        rows += bench_env(sizes, repeats=args.repeats, config=args.config or "r2r")
+        bench_env(sizes, repeats=args.repeats, config=args.config or "r2r", rows=rows)
     if args.suite in ("render", "all"):
 
         sizes = args.sizes or ([256, 4096, 65536, 262144] if gpu else [16, 256, 1024])
@@ -199,8 +220,9 @@ def main(argv=None):
     if args.suite == "robot":
         sizes = args.sizes or ([1024, 16384, 131072] if gpu else [16, 64, 256])
         env_sizes = ([256, 4096] if gpu else [8, 32]) if args.env_sizes is None else args.env_sizes
-        rows += bench_robot.run(sizes, benchlib.device_label(), config=args.config or "small", env_sizes=env_sizes,
-                                repeats=args.repeats, impl=args.impl, layouts=tuple(args.layouts or bench_robot.M.LAYOUTS))
+        bench_robot.run(sizes, benchlib.device_label(), config=args.config or "small", env_sizes=env_sizes,
+                        repeats=args.repeats, impl=args.impl, layouts=tuple(args.layouts or bench_robot.M.LAYOUTS),
+                        rows=rows)
     if args.suite == "scaling":
 
         rows += bench_scaling.run(benchlib.device_label(), per_device_batch=(args.sizes or [None])[0],

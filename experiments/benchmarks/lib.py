@@ -45,6 +45,24 @@ def row(name, device, batch, value, unit, ratio=None, **extra):
     return r
 
 
+class RowLog(list):
+    """The rows of one run, written to ``path`` (JSON, atomically) after every ``add``: a run stopped at its time limit
+    keeps every row measured before the stop."""
+
+    def __init__(self, path=None, rows=()):
+        super().__init__(rows)
+        self.path = path
+
+    def add(self, r: dict) -> dict:
+        self.append(r)
+        self.save()
+        return r
+
+    def save(self) -> None:
+        if self.path:
+            fileio.write_json(self.path, list(self), "benchmark JSON", indent=1)
+
+
 def record(rows: list[dict], docs: Path = DOCS) -> None:
     """Merge rows into docs/benchmarks.json (replacing same name/device/batch) and rewrite the table."""
     docs.mkdir(parents=True, exist_ok=True)

@@ -83,10 +83,16 @@ def _mujoco_rates(m: mujoco.MjModel, xy, heading, wheels, b: int):
     d = mujoco.MjData(m)
     n_state = mujoco.mj_stateSize(m, state_spec)
     init = np.zeros((b, n_state))
+    t0 = time.perf_counter()
+    # every robot's qpos in one call, on the host: a per-robot jnp call here cost a device round trip each (minutes
+    # at 65,536 robots on a GPU: the B = 131,072 rows of 2026-12-24 never printed)
+    with jax.default_device(jax.devices("cpu")[0]):
+        qpos = np.asarray(P.qpos_of_pose(jnp.asarray(xy[:b, 0]), jnp.asarray(xy[:b, 1]), jnp.asarray(heading[:b])))
+    mujoco.mj_resetData(m, d)  # d is never stepped here: only qpos differs between the robots' initial states
     for i in range(b):
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = np.asarray(P.qpos_of_pose(jnp.asarray(xy[i, 0]), jnp.asarray(xy[i, 1]), jnp.asarray(heading[i])))
+        d.qpos[:] = qpos[i]
         mujoco.mj_getState(m, d, init[i], state_spec)
+    print(f"  mujoco reference: {b} initial states in {time.perf_counter() - t0:.1f} s")
     ctrl = np.repeat(wheels[:, None].astype(np.float64), SUBSTEPS, 1)
     threads = os.cpu_count() or 1
     datas = [mujoco.MjData(m) for _ in range(threads)]
@@ -105,45 +111,55 @@ def _mujoco_rates(m: mujoco.MjModel, xy, heading, wheels, b: int):
     return roll, step, threads
 
 
-def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), repeats: int = 3, impl: str = "jax"):
+def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), repeats: int = 3, impl: str = "jax",
+        rows=None):
+    """The rows (``benchlib.RowLog``: written as each is measured). Each batch size prints its phases' times
+    (inputs, compile + first call, timing, reference) so a stalled size shows where."""
     ds = dataset.build(dataset.get_config(config, with_language=False, with_features=False), progress=True)
     houses = jax.tree_util.tree_map(jnp.asarray, ds.houses)
     n_walls = int(np.asarray(houses.wall_mask).sum(-1).max())
     n_obst = int(np.asarray(M.obstacle_mask(houses)).sum(-1).max())
-    rows = []
+    rows = benchlib.RowLog() if rows is None else rows
     refs = {}
     for layout in layouts:
         cfg = M.ModelConfig(layout=layout, impl=impl, wall_budget=max(n_walls, 1), obstacle_budget=max(n_obst, 1))
         wtype = "hfield" if layout == "heightfield" else cfg.wall_type
         runner = _mjx_runner(cfg, houses)
         for b in sizes:
+            t0 = time.perf_counter()
             house, xy, heading, wheels = _starts(houses, b, b)
             args = (jnp.asarray(house, jnp.int32), jnp.asarray(xy), jnp.asarray(heading), jnp.asarray(wheels))
+            jax.block_until_ready(args)
+            print(f"  {layout} B={b}: inputs {time.perf_counter() - t0:.1f} s", flush=True)
             t0 = time.perf_counter()
             jax.block_until_ready(runner(*args))
             first = time.perf_counter() - t0
+            print(f"  {layout} B={b}: compile + first call {first:.1f} s", flush=True)
             sec = benchlib.time_fn(runner, *args, repeats=repeats)
             rate = b * SUBSTEPS / sec
+            slots = (f"{cfg.hfield_vertices}^2-vertex heightfield window at {cfg.hfield_res} m from the "
+                     f"{cfg.nearby_walls} + {cfg.nearby_obstacles} nearest" if layout == "heightfield"
+                     else f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots")
+            # the row is written before the reference runs (its ratio is filled in after), so nothing measured is lost
+            mjx_row = rows.add(benchlib.row(
+                f"robot.physics.{layout}" + ("" if impl == "jax" else f".{impl}"), dev, b, rate, "physics-steps/s",
+                None, compile_s=round(first - sec, 2),
+                notes=f"MJX {impl}, {slots}, {SUBSTEPS} substeps of 0.02 s, {config} houses, compile {first - sec:.0f} s"))
+            print(f"robot.physics.{layout:8s} B={b:>7d} {rate:12.0f} steps/s  compile {first - sec:6.1f} s", flush=True)
             rb = min(b, REF_MAX_BATCH)  # the reference's rate is flat in B once every thread is busy
             if (wtype, rb) not in refs:
                 m = P.plain_model(cfg, houses, int(house[0]))
                 refs[(wtype, rb)] = _mujoco_rates(m, xy[:rb], heading[:rb], wheels[:rb], rb)
                 roll, step, threads = refs[(wtype, rb)]
-                rows.append(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, rb, roll, "physics-steps/s",
-                                         notes=f"mujoco.rollout, {threads} threads, {n_walls} walls + {n_obst} obstacles"))
+                rows.add(benchlib.row(f"robot.mujoco.rollout.{wtype}", dev, rb, roll, "physics-steps/s",
+                                      notes=f"mujoco.rollout, {threads} threads, {n_walls} walls + {n_obst} obstacles"))
                 if not any(r["name"] == f"robot.mujoco.mj_step.{wtype}" for r in rows):  # B-independent: once
-                    rows.append(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step,
-                                             "physics-steps/s", notes="mj_step loop, 1 thread"))
+                    rows.add(benchlib.row(f"robot.mujoco.mj_step.{wtype}", dev, min(b, 16), step,
+                                          "physics-steps/s", notes="mj_step loop, 1 thread"))
             roll = refs[(wtype, rb)][0]
-            slots = (f"{cfg.hfield_vertices}^2-vertex heightfield window at {cfg.hfield_res} m from the "
-                     f"{cfg.nearby_walls} + {cfg.nearby_obstacles} nearest" if layout == "heightfield"
-                     else f"{cfg.wall_slots} wall + {cfg.obstacle_slots} obstacle slots")
-            rows.append(benchlib.row(f"robot.physics.{layout}" + ("" if impl == "jax" else f".{impl}"), dev, b, rate,
-                                     "physics-steps/s", rate / roll, compile_s=round(first - sec, 2),
-                                     notes=f"MJX {impl}, {slots}, {SUBSTEPS} substeps of 0.02 s, {config} houses, "
-                                           f"compile {first - sec:.0f} s"))
-            print(f"robot.physics.{layout:8s} B={b:>7d} {rate:12.0f} steps/s  compile {first - sec:6.1f} s  "
-                  f"mujoco.rollout {roll:10.0f}/s  ratio {rate / roll:.2f}")
+            mjx_row["ratio_to_reference"] = rate / roll
+            rows.save()
+            print(f"  mujoco.rollout {roll:10.0f}/s  ratio {rate / roll:.2f}", flush=True)
     # the environment: low-level actions on the physics + the view feature at the true pose
     no_tokens = api.Instruction(tokens=jnp.zeros((1, 1), jnp.int32))
     world = api.World(houses=houses, features=jnp.zeros((1, 1, 1, 1)), room_label=jnp.zeros(houses.vp_mask.shape,
@@ -167,7 +183,7 @@ def run(sizes, dev, config: str = "small", layouts=M.LAYOUTS, env_sizes=(8,), re
         first = time.perf_counter() - t0
         sec = benchlib.time_fn(roll_env, jax.random.PRNGKey(1), batch_ep, repeats=repeats)
         rate = b * steps / sec
-        rows.append(benchlib.row("robot.env.lowlevel", dev, b, rate, "env-steps/s", compile_s=round(first - sec, 2),
+        rows.add(benchlib.row("robot.env.lowlevel", dev, b, rate, "env-steps/s", compile_s=round(first - sec, 2),
                                  notes=f"RobotEnv {cfg.layout}, {SUBSTEPS} substeps/action, view_feat 16 px rendered, "
                                        f"T={steps}, {config} houses, compile {first - sec:.0f} s"))
         print(f"robot.env.lowlevel B={b:>5d} {rate:10.1f} env-steps/s  compile {first - sec:.1f} s")
