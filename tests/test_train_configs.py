@@ -104,3 +104,15 @@ def test_train_cli_reports_config_errors(capsys):
     assert "has no field 'hiddden'" in capsys.readouterr().err
     assert train_cli.main(["--list"]) == 0
     assert "smna_room_ht_tiny" in capsys.readouterr().out
+
+
+def test_learning_rate_warmup_and_cosine_by_hand():
+    assert T.learning_rate(configs.get_config("smna_tiny", ["lr=0.002"])) == 0.002  # constant: a plain float
+    s = T.learning_rate(configs.get_config("smna_tiny", ["lr=0.002", "warmup=4", "iterations=14"]))
+    assert [float(s(i)) for i in (0, 2, 4, 13)] == pytest.approx([0.0, 0.001, 0.002, 0.002])
+    s = T.learning_rate(configs.get_config("smna_tiny", ["lr=0.002", "warmup=4", "iterations=14", "lr_schedule=cosine"]))
+    # after the warm-up: lr * (0.1 + 0.9 * (1 + cos(pi * k / 10)) / 2), k = iteration - 4
+    assert float(s(9)) == pytest.approx(0.002 * (0.1 + 0.9 * 0.5))
+    assert float(s(14)) == pytest.approx(0.0002)
+    with pytest.raises(configs.ConfigError, match="lr_schedule"):
+        configs.get_config("smna_tiny", ["lr_schedule=linear"])

@@ -20,6 +20,9 @@ forcing         which action the *training* rollout takes (labels are always the
                 "teacher" (teacher forcing), "student" (sample from the policy), "argmax" (the policy's best
                 action), "mixed" (per step and episode the teacher action with probability ``mixed_ratio``,
                 else a sample).
+lr              Adam's learning rate; ``warmup``: linear warm-up from 0 over that many iterations; ``lr_schedule``
+                "constant" or "cosine" (decays to lr / 10 at the last iteration). The large-batch recipe (issue 23)
+                scales lr with the batch and warms up (docs/results.md, "Large-batch recipe").
 loss            L = weight_action * CE(action) + weight_progress * MSE(progress) + weight_room * CE(room)
                 (+ rl_weight * A2C when ``rl``). A term is skipped when the model does not produce it (no
                 progress monitor / no room head) or its weight is 0; room CE ignores viewpoints of unknown room.
@@ -68,6 +71,7 @@ REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
 RL_ALGOS = ("a2c", "reinforce")
+LR_SCHEDULES = ("constant", "cosine")
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
                "mesh_seed_axis", "scan_unroll", "candidate_table")
@@ -100,6 +104,8 @@ class TrainConfig:
     batch_size: int = 64
     iterations: int = 10000
     lr: float = 1e-4
+    warmup: int = 0  # iterations of linear learning-rate warm-up from 0 (large-batch recipes)
+    lr_schedule: str = "constant"  # after the warm-up: "constant", or "cosine" (to lr / 10 at the last iteration)
     grad_clip: float = 40.0
     weight_action: float = 0.5
     weight_progress: float = 0.5
@@ -223,6 +229,8 @@ def _validate(c: TrainConfig) -> None:
     choice("features", FEATURES)
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
+    choice("lr_schedule", LR_SCHEDULES)
+    positive("warmup", allow_zero=True)
     positive("rl_start", allow_zero=True)
     if not isinstance(c.baseline_decay, (int, float)) or not 0.0 <= c.baseline_decay < 1.0:
         raise ConfigError(f"TrainConfig.baseline_decay must be in [0, 1), got {c.baseline_decay!r}")

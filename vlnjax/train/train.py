@@ -145,8 +145,21 @@ def policy_and_env(cfg: configs_lib.TrainConfig, fns, agent_cfg=None):
     return FlaxPolicy(fns), make_env(cfg, agent_cfg)
 
 
+def learning_rate(cfg: configs_lib.TrainConfig):
+    """The config's learning rate: the constant ``lr``, or a schedule of the iteration (``warmup`` linear steps from
+    0, then constant or a cosine decay to ``lr / 10`` at ``iterations``)."""
+    if cfg.warmup == 0 and cfg.lr_schedule == "constant":
+        return cfg.lr
+    rest = max(cfg.iterations - cfg.warmup, 1)
+    after = (optax.constant_schedule(cfg.lr) if cfg.lr_schedule == "constant"
+             else optax.cosine_decay_schedule(cfg.lr, rest, alpha=0.1))
+    if cfg.warmup == 0:
+        return after
+    return optax.join_schedules([optax.linear_schedule(0.0, cfg.lr, cfg.warmup), after], [cfg.warmup])
+
+
 def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation:
-    adam = optax.adam(cfg.lr)
+    adam = optax.adam(learning_rate(cfg))
     return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
 
 
