@@ -179,6 +179,8 @@ def main(argv=None):
     ap.add_argument("--tag", default="", help="label printed on every row (e.g. the XLA flags of this process)")
     ap.add_argument("--hlo", action="store_true", help="count the compiled program's HLO ops per iteration")
     ap.add_argument("--json-out", default="")
+    ap.add_argument("--full-length", action="store_true",
+                    help="feed the tokenizer's full 80 token columns (no cut to the longest instruction)")
     a = ap.parse_args(argv)
     rows, data = [], None
     tag = a.tag or "plain"
@@ -189,11 +191,12 @@ def main(argv=None):
             t0 = time.perf_counter()
             data = train.build_data(cfg)
             print(f"data {data.name} built in {time.perf_counter() - t0:.1f} s", flush=True)
-        t = bench_train.time_train_step(cfg, data, a.repeats, warmup=2)
+        t = bench_train.time_train_step(cfg, data, a.repeats, warmup=2, trim=not a.full_length)
         state, step, tables, arrays, agent_cfg = t["state"], t["step"], t["world"], t["arrays"], t["agent_cfg"]
         compile_s, ms = t["compile_s"], 1e3 * t["seconds"]
         steps_s = a.seeds * b * cfg.max_steps / (ms / 1e3)
-        row = dict(tag=tag, config=a.config, set=a.set, batch=b, seeds=a.seeds, ms_per_iteration=ms,
+        row = dict(tag=tag, config=a.config, set=a.set, batch=b, seeds=a.seeds, tokens=int(t["arrays"].tokens.shape[1]),
+                   ms_per_iteration=ms,
                    agent_steps_per_s=steps_s, compile_s=compile_s, hidden=agent_cfg.hidden, device=str(jax.devices()[0]))
         if a.hlo:
             counts = hlo_counts(step.lower(state, tables, arrays).compile().as_text())

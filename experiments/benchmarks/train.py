@@ -30,12 +30,13 @@ def _program_memory(step, *args):
         return None
 
 
-def time_train_step(cfg, data, repeats: int = 5, warmup: int = 0) -> dict:
+def time_train_step(cfg, data, repeats: int = 5, warmup: int = 0, trim: bool = True) -> dict:
     """Compile time and median seconds per iteration of a config's jitted train step (after ``warmup`` extra
     iterations); also returns the program and its inputs (``state`` is the state after the timed iterations)."""
     fns, agent_cfg = train.make_agent(cfg, data)
     world = train.make_world(cfg, data, agent_cfg)
-    arrays = data.arrays(cfg.train_split, False)
+    # (the plain call when trimming, so that this file also times older vlnjax checkouts: device/speed.sh)
+    arrays = data.arrays(cfg.train_split, False) if trim else data.arrays(cfg.train_split, False, trim=False)
     state = train.init_train_state(cfg, data, fns, world, arrays, agent_cfg)
     step = train.make_train_step(cfg, data, fns, agent_cfg)
     t0 = time.perf_counter()

@@ -1,53 +1,80 @@
 #!/usr/bin/env bash
-# One GPU call (issue 17, items 1-2): the SMNA + room head train step (hidden 512, T = 15, Adam) in float32 and in
-# bfloat16 (model.dtype=bfloat16) at batch 64 and 1,024, with scan_unroll and with 5 seeds vmapped, each row with its
-# HLO op counts per iteration and (batch 1,024) a Perfetto kernel summary; then, with the time left, the bfloat16 vs
-# float32 val_unseen SR on `small` (5 seeds each, experiments.sweep). Parts run in order of value and each only if it
-# can finish before DEADLINE seconds (default 560). Rows -> $OUT/speed.jsonl, log -> $OUT/speed.log, sweep tables ->
-# $OUT/sweep_dtype.{md,json}.
-# The before-state (the code before issue 17's changes, git ref BEFORE_REF, default 93c4a41) runs first when this
-# checkout has git history to extract it from; otherwise compare with the earlier device rows (same card only).
-# Usage on the device tool: DEADLINE=560 bash experiments/device/speed.sh      (PART=sr: only the SR comparison)
+# One GPU call for the speed targets of issue 23, in order of value, each part only if it can finish before DEADLINE
+# seconds (default 540); everything it measures goes to $OUT as it is measured (at most 8 files):
+#   speed.log            every command with its output (profile_train rows, HLO counts, kernel summaries)
+#   speed.jsonl          profile_train rows: the train step (SMNA + room head ht, hidden 512, T = 15, Adam)
+#   bench_env.json       env rows (random walk on the r2r houses, B >= 65,536; view gather vs candidate-major table)
+#   bench_robot.json     MJX robot rows (nearby / heightfield, B up to 262,144; mujoco.rollout on the host cores)
+#   env.txt              device, driver, versions
+# Parts (PART, default "train env robot"):
+#   train   the before-state (BEFORE_REF, default 81870eb: the code the 2026-12-24 H200 rows measured) and this
+#           checkout in the same run: bfloat16 / float32 at B = 64 and 1,024; this checkout with the full 80 token
+#           columns (no cut to the longest instruction), with encoder_unroll, and with 5 seeds packed in one program
+#   env     python -m experiments.bench env at B = 65,536 / 262,144 / 1,048,576 (+ the device's copy bandwidth)
+#   robot   python -m experiments.bench robot, nearby at 32,768 / 131,072 / 262,144, heightfield at 131,072
+#   probe   the large-batch recipe on r2r (batch 512, lr 3e-3, warm-up 50, bf16, 3 seeds): probe_metrics.jsonl
+# Usage (device tool, wheels in .whl): DEADLINE=540 bash experiments/device/speed.sh
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)
 export PYTHONUNBUFFERED=1
-DEADLINE=${DEADLINE:-560}
-PART=${PART:-all}
-BEFORE_REF=${BEFORE_REF:-93c4a41}
-SR_ITERS=${SR_ITERS:-2000}
+DEADLINE=${DEADLINE:-540}
+PART=${PART:-"train env robot"}
+BEFORE_REF=${BEFORE_REF:-81870eb}
 T0=$(date +%s)
 L=$OUT/speed.log
-{ nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.mem --format=csv; nproc
-  python -c "import jax; print(jax.__version__, jax.devices())"
-  python -m pip list 2>/dev/null | grep -i -E "^jax|flax|optax|numpy"; git log --oneline -1 2>/dev/null; } > "$OUT/env.txt" 2>&1
-P="python -m experiments.profile_train --config smna_room_ht --hlo --json-out $OUT/speed.jsonl"
+{ nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.mem,driver_version --format=csv; nproc
+  python -c "import jax, flax, optax; print('jax', jax.__version__, 'flax', flax.__version__, 'optax', optax.__version__, jax.devices())"
+  python -c "import mujoco; print('mujoco', mujoco.__version__)"; git log --oneline -1 2>/dev/null; } > "$OUT/env.txt" 2>&1
 # run NEED_S CMD...: runs CMD with a timeout of what is left, if at least NEED_S seconds are left
 run() { need=$1; shift; left=$(( DEADLINE - ($(date +%s) - T0) )); if [ "$left" -lt "$need" ]; then
           echo "== skipped (only ${left}s left): $*" | tee -a "$L"; return; fi
-        echo "== [$(( $(date +%s) - T0 ))s] $*" | tee -a "$L"; timeout "$left" "$@" 2>&1 | grep -v -i -E "warning|unknown word" | tee -a "$L" | tail -40; }
-if [ "$PART" != sr ]; then
-  # the before-state: this script's profile_train (it has --hlo) over the old vlnjax package
-  if git rev-parse --verify -q "$BEFORE_REF^{commit}" > /dev/null 2>&1; then
-    rm -rf /tmp/before && mkdir -p /tmp/before && git archive "$BEFORE_REF" vlnjax | tar -x -C /tmp/before
-    mkdir -p /tmp/before_exp/experiments/benchmarks && cp experiments/__init__.py experiments/profile_train.py /tmp/before_exp/experiments/ \
-      && cp experiments/benchmarks/__init__.py experiments/benchmarks/train.py experiments/benchmarks/lib.py /tmp/before_exp/experiments/benchmarks/
-    # from /tmp/before_exp: `python -m` puts the working directory first on sys.path (it would import this checkout)
-    (cd /tmp/before_exp && PYTHONPATH=/tmp/before_exp:/tmp/before run 90 python -m experiments.profile_train \
-      --config smna_room_ht --hlo --json-out "$OUT/speed.jsonl" --batches 64 1024 --tag "before_$BEFORE_REF")
-  else
-    echo "== no git history here: no before-state rows (compare with docs/benchmarks.md rows of the same card)" | tee -a "$L"
-  fi
-  run 90 $P --batches 64 1024 --tag f32 --trace /tmp/tr_f32
-  run 90 $P --batches 64 1024 --tag bf16 --set model.dtype=bfloat16 --trace /tmp/tr_bf16
-  run 60 $P --batches 1024 --tag bf16_unroll3 --set model.dtype=bfloat16 scan_unroll=3
-  run 60 $P --batches 1024 --tag f32_unroll3 --set scan_unroll=3
-  run 60 $P --batches 64 --seeds 5 --tag bf16_seeds5 --set model.dtype=bfloat16
-  run 60 $P --batches 64 --seeds 5 --tag f32_seeds5
-  run 60 $P --batches 1024 --seeds 5 --tag bf16_seeds5 --set model.dtype=bfloat16
-fi
-# bfloat16 vs float32 on `small` (SMNA, reference sizes, the CPU study's forcing): val_unseen SR, 5 seeds each
-run 200 python -m experiments.sweep --config small --grid model.dtype=float32,bfloat16 --seeds 5 --workdir /tmp/sw_dtype \
-  iterations="$SR_ITERS" eval_every="$SR_ITERS" forcing=mixed lr=1e-3 --no-progress
-cp /tmp/sw_dtype/sweep.md "$OUT/sweep_dtype.md" 2>/dev/null; cp /tmp/sw_dtype/sweep.json "$OUT/sweep_dtype.json" 2>/dev/null
+        echo "== [$(( $(date +%s) - T0 ))s] $*" | tee -a "$L"
+        timeout "$left" "$@" 2>&1 | grep -v -i -E "warning|unknown word|Failed to import (warp|mujoco_warp)" | tee -a "$L" | tail -30; }
+P="python -m experiments.profile_train --config smna_room_ht --json-out $OUT/speed.jsonl"
+for part in $PART; do
+  case $part in
+  train)
+    # the before-state: this checkout's profile_train + benchmark helpers over the old vlnjax package
+    if git rev-parse --verify -q "$BEFORE_REF^{commit}" > /dev/null 2>&1; then
+      rm -rf /tmp/before /tmp/before_exp && mkdir -p /tmp/before /tmp/before_exp/experiments/benchmarks
+      git archive "$BEFORE_REF" vlnjax | tar -x -C /tmp/before
+      cp experiments/__init__.py experiments/profile_train.py /tmp/before_exp/experiments/
+      cp experiments/benchmarks/__init__.py experiments/benchmarks/train.py experiments/benchmarks/lib.py \
+        /tmp/before_exp/experiments/benchmarks/
+      # from /tmp/before_exp: `python -m` puts the working directory first on sys.path (it would import this checkout)
+      (cd /tmp/before_exp && export PYTHONPATH=/tmp/before_exp:/tmp/before:${PYTHONPATH:-} && run 80 python -m \
+        experiments.profile_train --config smna_room_ht --json-out "$OUT/speed.jsonl" --batches 64 1024 \
+        --set model.dtype=bfloat16 --tag "before_${BEFORE_REF}_bf16")
+    else
+      echo "== no git history here: no before-state rows" | tee -a "$L"
+    fi
+    run 70 $P --batches 64 1024 --set model.dtype=bfloat16 --tag bf16 --trace /tmp/tr_bf16
+    run 40 $P --batches 64 --seeds 5 --set model.dtype=bfloat16 --tag bf16_seeds5
+    run 40 $P --batches 1024 --seeds 5 --set model.dtype=bfloat16 --tag bf16_seeds5
+    run 40 $P --batches 1024 --set model.dtype=bfloat16 --full-length --tag bf16_full80
+    run 40 $P --batches 1024 --set model.dtype=bfloat16 model.encoder_unroll=4 --tag bf16_encunroll4
+    run 40 $P --batches 1024 --tag f32
+    [ -n "${HLO:-}" ] && run 60 $P --hlo --batches 1024 --set model.dtype=bfloat16 --tag bf16_hlo
+    ;;
+  env)
+    run 90 python -m experiments.bench env --sizes 65536 262144 1048576 --no-record --json-out "$OUT/bench_env.json"
+    ;;
+  robot)
+    run 60 python -m experiments.bench robot --layouts nearby --sizes ${ROBOT_SIZES:-32768 131072 262144} --env-sizes --repeats 3 \
+      --no-record --json-out /tmp/bench_robot_nearby.json
+    run 40 python -m experiments.bench robot --layouts heightfield --sizes 131072 --env-sizes --repeats 3 \
+      --no-record --json-out /tmp/bench_robot_heightfield.json
+    python -c "import json, sys, os; json.dump(sum((json.load(open(f)) for f in sys.argv[2:] if os.path.exists(f)), []), open(sys.argv[1], 'w'), indent=1)" \
+      "$OUT/bench_robot.json" /tmp/bench_robot_nearby.json /tmp/bench_robot_heightfield.json
+    ;;
+  probe)
+    # the large-batch recipe at the reference size (r2r, hidden 512, bf16, 3 seeds): how many iterations to a flat
+    # val_unseen curve at batch 512 (lr 3e-3, 50 warm-up iterations), against the batch-64 curves of 2026-12-24
+    run 120 python -m experiments.train --config smna_room_ht dataset=r2r seeds=0,1,2 batch_size=512 lr=3e-3 warmup=50 \
+      iterations="${PROBE_ITERS:-1200}" eval_every=150 log_every=50 model.dtype=bfloat16 --workdir /tmp/probe --no-progress
+    cp /tmp/probe/metrics.jsonl "$OUT/probe_metrics.jsonl" 2>/dev/null
+    ;;
+  *) echo "unknown PART $part" | tee -a "$L" ;;
+  esac
+done
 echo "total $(( $(date +%s) - T0 )) s" | tee -a "$L"
-cat "$OUT/env.txt"

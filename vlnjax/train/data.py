@@ -142,8 +142,9 @@ class NavData:
         return World(houses=hs, features=feats, room_label=jnp.asarray(self.room_label, jnp.int32),
                      cand_features=cand, pixels=pix)
 
-    def arrays(self, split: str, blank_language: bool = False) -> SplitArrays:
-        """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``."""
+    def arrays(self, split: str, blank_language: bool = False, trim: bool = True) -> SplitArrays:
+        """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``.
+        ``trim``: tokens cut to ``token_len`` (False: the full ``max_len``, e.g. to time the untrimmed program)."""
         s = self.split(split)
         ep = s.episodes
         known = s.goal_known
@@ -152,7 +153,7 @@ class NavData:
             distance=np.where(known, np.nan_to_num(ep.distance), 0.0).astype(np.float32),
         )
         tokens = blank_tokens(s.tokens) if blank_language else s.tokens
-        tokens = np.asarray(tokens)[:, : self.token_len]
+        tokens = np.asarray(tokens)[:, : self.token_len if trim else self.max_len]
         return SplitArrays(episodes=jax.tree_util.tree_map(jnp.asarray, ep), tokens=jnp.asarray(tokens, jnp.int32),
                            goal_known=jnp.asarray(known))
 
