@@ -165,6 +165,26 @@ def bench_env(sizes, steps=15, feat_dim=512, repeats=5, numpy_batch=256, config=
     return rows
 
 
+def profile_rows(rows: list[dict], device: str, source) -> list[dict]:
+    """``experiments.profile_train`` rows -> benchmark rows ``train.<config>@<tag>.agent_steps`` (agent-steps/s over
+    all packed seeds) and ``.ms_per_iteration``."""
+    out = []
+    for i, r in enumerate(rows):
+        missing = {"tag", "config", "batch", "seeds", "ms_per_iteration", "agent_steps_per_s"} - set(r)
+        if missing:
+            raise ValueError(f"{source}: row {i + 1} is not a profile_train row (missing {sorted(missing)})")
+        tokens = f", {r['tokens']} token columns" if "tokens" in r else ""
+        notes = (f"experiments.profile_train, hidden {r.get('hidden', '?')}, T=15, small, {r['seeds']} seed(s) "
+                 f"packed, batch {r['batch']} per seed{tokens}, set {' '.join(r.get('set') or []) or '-'}, "
+                 f"compile {r.get('compile_s', 0):.1f} s")
+        name = f"train.{r['config']}@{r['tag']}"
+        out.append(benchlib.row(f"{name}.agent_steps", device, r["batch"], r["agent_steps_per_s"], "agent-steps/s",
+                                notes=notes, seeds=r["seeds"], ms_per_iteration=r["ms_per_iteration"]))
+        out.append(benchlib.row(f"{name}.ms_per_iteration", device, r["batch"], r["ms_per_iteration"], "ms/iteration",
+                                notes=notes, seeds=r["seeds"]))
+    return out
+
+
 def main(argv=None):
     p = cli.ArgumentParser(prog="python -m experiments.bench", description=__doc__)
     p.add_argument("suite", choices=["env", "render", "train", "robot", "scaling", "all", "merge"])
@@ -184,11 +204,17 @@ def main(argv=None):
     p.add_argument("--models", default=None,
                    help="for train: comma-separated model configs (default: every one in bench_train.MODELS)")
     p.add_argument("--set", nargs="*", default=[], help=argparse.SUPPRESS)  # deprecated spelling
+    p.add_argument("--device", default=None, help="for merge of profile_train .jsonl rows: the device they ran on")
     args = p.parse_args(argv)
     gpu = jax.devices()[0].platform != "cpu"
     rows = benchlib.RowLog(args.json_out)  # rewritten after every row of the env and robot suites
     if args.suite == "merge":
         for f in args.files:
+            if str(f).endswith(".jsonl"):  # experiments.profile_train --json-out rows
+                if not args.device:
+                    p.error(f"{f}: profile_train rows name no device; give --device (e.g. 'NVIDIA H200')")
+                rows += profile_rows(fileio.read_jsonl(f, "profile_train JSONL"), args.device, f)
+                continue
             got = fileio.read_json(f, "benchmark JSON file")
             if not isinstance(got, list) or not all(isinstance(r, dict) and {"name", "device", "batch"} <= set(r)
                                                     for r in got):

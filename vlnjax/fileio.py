@@ -98,6 +98,19 @@ def read_json(path: str | os.PathLike, what: str = "JSON file", error: type[Valu
                     f"this; is it the right file?)") from None
 
 
+def read_jsonl(path: str | os.PathLike, what: str = "JSONL file", error: type[ValueError] = PathError) -> list:
+    """One JSON value per non-empty line; a malformed line is an ``error`` naming the file and the line."""
+    p = require_file(path, what, error)
+    out = []
+    for k, line in enumerate(read_text(p, what, error).splitlines(), 1):
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError as e:
+                raise error(f"{p}: malformed JSON on line {k} ({what}): {e.msg} at column {e.colno}") from None
+    return out
+
+
 # ----------------------------------------------------------------------------- output locations
 
 
