@@ -1,0 +1,368 @@
+"""Slot filling: each clause -> sub-goals (turn phrases, noun phrases under the context of the verb or preposition
+before them, stop clauses) and ``parse``, which orders them and merges the stop clauses into the final stop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from vlnjax.env.language.parsing.chunker import (_NP, _Unit, _clauses, _read_np, _side_at, _text, _units)
+from vlnjax.env.language.parsing.lexicon import (_BARE_GO, _CTX_WORDS, _DET, _EXIT_VERBS, _GO_VERBS, _KEEP_VERBS,
+                                                 _KNOWN, _OUTDOORS, _SLIGHT, _STAIRS, _STRAIGHT, _TAKE_VERBS,
+                                                 _TURN_FILLER, _TURN_VERBS, _VERB_CTX_RESET, STOP_WORDS)
+from vlnjax.env.language.parsing.subgoals import Parse, SubGoal
+from vlnjax.env.language.tokenizer import tokenize
+
+
+@dataclasses.dataclass
+class _SG:
+    action: str
+    direction: str = "none"
+    colour: int = -1
+    obj: int = -1
+    room: int = -1
+    ordinal: int = 0
+    door: bool = False  # a door / generic-room phrase (may still take a room from "to / into / of ROOM")
+    turn: bool = False
+
+    def freeze(self, text: str) -> SubGoal:
+        return SubGoal(self.action, self.direction, self.colour, self.obj, self.room, self.ordinal, text)
+
+
+def _turn_at(c: list[_Unit], i: int) -> tuple[_SG | None, int]:
+    """A turn phrase starting at c[i]: (turn sub-goal, next index) or (None, i)."""
+    n = len(c)
+    w = c[i].word if c[i].kind == "word" else None
+    if w is None:
+        return None, i
+    if w in _TURN_VERBS or w in _TAKE_VERBS or w in _GO_VERBS or w in _KEEP_VERBS:
+        j = i + 1
+        slight = w in ("bear", "veer")
+        ordinal = 0
+        while j < n and ((c[j].kind == "word" and c[j].word in _TURN_FILLER and not (
+                c[j].word == "around" and w in _TURN_VERBS)) or c[j].kind == "ord"):
+            if c[j].kind == "ord":
+                ordinal = c[j].value
+            elif c[j].word in _SLIGHT:
+                slight = True
+            if w in _GO_VERBS and c[j].kind == "word" and c[j].word not in ("slightly", "a", "little", "bit", "to",
+                                                                            "the", "your"):
+                return None, i  # "go all the way", "walk the ...": not a turn
+            j += 1
+        if j < n and c[j].kind == "word":
+            d = c[j].word
+            if d in ("left", "right") and not (j + 1 < n and c[j + 1].word == "of"):
+                if w in _TAKE_VERBS and j == i + 1:
+                    return None, i
+                k = j + 1
+                if k < n and c[k].word in ("turn", "hand", "handed"):
+                    k += 1
+                if w in _KEEP_VERBS:
+                    return _SG("go", direction=d), k
+                return _SG("turn", direction=("slight " + d) if slight else d, ordinal=ordinal, turn=True), k
+            if w in _TURN_VERBS or w in _TAKE_VERBS:
+                if d in ("around", "back") or (d == "u" and j + 1 < n and c[j + 1].word == "turn"):
+                    k = j + (2 if d == "u" else 1)
+                    while k < n and c[k].word in ("all", "the", "way", "around", "completely", "turn"):
+                        k += 1
+                    return _SG("turn", direction="around", turn=True), k
+            if d == "180" and (w in _TURN_VERBS or w in _TAKE_VERBS):
+                k = j + 1
+                while k < n and c[k].word in ("degree", "degrees", "turn"):
+                    k += 1
+                return _SG("turn", direction="around", turn=True), k
+    return None, i
+
+
+def _stop_clause(c: list[_Unit]) -> _SG:
+    sg = _SG("stop")
+    i, n = 0, len(c)
+    got_lm = got_room = False
+    while i < n:
+        side, j = _side_at(c, i)
+        if side is not None:
+            if sg.direction == "none":
+                sg.direction = side
+            i = j
+            continue
+        if c[i].word == "outside" and not (i + 1 < n and (c[i + 1].word in _DET or c[i + 1].kind in (
+                "room", "obj", "door", "generic", "colour", "ord"))):
+            if not got_room:
+                sg.room, got_room = _OUTDOORS, True
+            i += 1
+            continue
+        np_, j = _read_np(c, i)
+        if np_ is None:
+            i += 1
+            continue
+        if np_.ordinal and not sg.ordinal:
+            sg.ordinal = np_.ordinal
+        if np_.kind in ("obj", "colour") and not got_lm:
+            sg.colour, sg.obj, got_lm = np_.colour, np_.obj, True
+        if np_.room >= 0 and not got_room:
+            sg.room, got_room = np_.room, True
+        i = j
+    return sg
+
+
+def _movement_clause(c: list[_Unit]) -> list[_SG]:
+    subs: list[_SG] = []
+    n = len(c)
+    ctx: str | None = None
+    verb_exit = any(u.word in _EXIT_VERBS for u in c)
+    turn_idx: int | None = None
+    has_turn = any(_turn_at(c, k)[0] is not None and _turn_at(c, k)[0].turn for k in range(n))
+    pending_at: _NP | None = None
+    pending_room: int = -1  # "in the kitchen, turn left"
+    pending_side: str | None = None
+    straight = False
+    stairs_dir: str | None = None  # "up" / "down" right before a stairs phrase
+    made_any = False
+    verb_action: str | None = None
+
+    def add(sg: _SG):
+        nonlocal pending_side, pending_room, made_any
+        if pending_side and sg.direction == "none" and not sg.turn:
+            sg.direction, pending_side = pending_side, None
+        if pending_room >= 0 and sg.room < 0:
+            sg.room, pending_room = pending_room, -1
+        # "step outside onto the patio": one transition
+        if subs and subs[-1].action == sg.action and sg.room >= 0 and subs[-1].room == sg.room and not sg.obj >= 0 \
+                and subs[-1].obj < 0:
+            return
+        subs.append(sg)
+        made_any = True
+
+    i = 0
+    while i < n:
+        u = c[i]
+        w = u.word if u.kind == "word" else None
+        sg, j = _turn_at(c, i)
+        if sg is not None:
+            if sg.turn:
+                if pending_at is not None:
+                    sg.colour, sg.obj, sg.room = pending_at.colour, pending_at.obj, pending_at.room
+                    pending_at = None
+                if pending_room >= 0:
+                    sg.room, pending_room = pending_room, -1
+                subs.append(sg)
+                turn_idx = len(subs) - 1
+                made_any = True
+            else:
+                add(sg)
+            ctx = None
+            i = j
+            continue
+        side, j = _side_at(c, i)
+        if side is not None:
+            tgt = next((s for s in reversed(subs) if not s.turn), None)
+            if tgt is not None and tgt.direction == "none":
+                tgt.direction = side
+            elif tgt is None:
+                pending_side = side
+            i = j
+            continue
+        if w in _STRAIGHT:
+            straight = True
+            i += 1
+            continue
+        if w in ("upstairs", "downstairs"):
+            add(_SG("go", direction="up" if w == "upstairs" else "down", room=_STAIRS))
+            i += 1
+            continue
+        if w == "outside" and not (i + 1 < n and (c[i + 1].word in _DET or c[i + 1].kind in (
+                "room", "obj", "door", "generic", "colour", "ord"))):
+            add(_SG("enter", room=_OUTDOORS))
+            i += 1
+            continue
+        if w in ("up", "down") and (i + 1 < n) and any(
+                x.kind == "room" and x.value == _STAIRS for x in c[i + 1: i + 4]):
+            stairs_dir = w
+            ctx = "go"
+            i += 1
+            continue
+        if w in ("climb", "climbing", "ascend"):
+            stairs_dir, ctx = "up", "go"
+            i += 1
+            continue
+        if w in ("descend", "descending"):
+            stairs_dir, ctx = "down", "go"
+            i += 1
+            continue
+        if w in ("up", "down") and subs and subs[-1].room == _STAIRS and subs[-1].direction == "none":
+            subs[-1].direction = w  # "take the stairs up"
+            i += 1
+            continue
+        if w == "end" and i + 1 < n and c[i + 1].word == "of":
+            if ctx != "at":
+                ctx = "go"
+            i += 2
+            continue
+        if w in ("top", "bottom") and i + 1 < n and c[i + 1].word == "of":
+            i += 2  # "at the top of the stairs": keeps the context
+            continue
+        if w == "in" and i + 2 < n and c[i + 1].word == "front" and c[i + 2].word == "of":
+            ctx = "pass"
+            i += 3
+            continue
+        if w == "next" and i + 1 < n and c[i + 1].word == "to":
+            ctx = "pass"
+            i += 2
+            continue
+        if w == "out" and i + 1 < n and c[i + 1].word == "of":
+            ctx = "exit"
+            i += 2
+            continue
+        if w in ("there", "you") and i + 1 < n and c[i + 1].word in ("is", "are", "will", "should", "'ll"):
+            ctx = "pass"  # "there is a red chair on your left", "you will see ..."
+            i += 1
+            continue
+        if w == "of" and subs and subs[-1].door and subs[-1].room < 0:
+            ctx = "of"
+            i += 1
+            continue
+        if w in ("leading", "to", "into") and subs and subs[-1].door and subs[-1].room < 0 \
+                and subs[-1].action == "enter" and ctx != "to":
+            ctx = "of"  # "the door to the kitchen" (an exit door's "to the patio" is a new enter)
+            i += 1
+            continue
+        if w in _CTX_WORDS:
+            new = _CTX_WORDS[w]
+            if w == "out" and i + 1 < n and c[i + 1].word in ("into", "to", "onto"):
+                i += 1  # "out into the hall": the next word decides
+                continue
+            if w in ("inside",) and not subs:
+                new = "enter"
+            if w == "at" and not has_turn:
+                new = "go"
+            if w in _EXIT_VERBS or w == "enter" or w == "pass":
+                verb_action = new if new != "pass" else "pass"
+            ctx = new
+            i += 1
+            continue
+        if w in _VERB_CTX_RESET:
+            if w in _BARE_GO:
+                verb_action = verb_action or "go"
+            ctx = None
+            i += 1
+            continue
+        np_, j = _read_np(c, i)
+        if np_ is None:
+            i += 1
+            continue
+        i = j
+        if np_.kind in ("obj", "colour"):
+            if ctx == "at" and has_turn:
+                if turn_idx is not None and subs[turn_idx].obj < 0 and subs[turn_idx].colour < 0:
+                    subs[turn_idx].colour, subs[turn_idx].obj = np_.colour, np_.obj
+                elif turn_idx is None:
+                    pending_at = np_
+                continue
+            if ctx in ("qual", "ignore", "of"):
+                continue
+            action = "pass" if ctx in ("pass", "go") else "go"
+            add(_SG(action, colour=np_.colour, obj=np_.obj, room=np_.room, ordinal=np_.ordinal))
+            continue
+        if np_.kind == "room":
+            r = np_.room
+            if ctx == "at" and has_turn:
+                if turn_idx is not None and subs[turn_idx].room < 0:
+                    subs[turn_idx].room = r
+                elif turn_idx is None:
+                    pending_at = _NP("room", room=r)
+                continue
+            if ctx == "ignore":
+                continue
+            if ctx == "of" and subs and subs[-1].door and subs[-1].room < 0:
+                subs[-1].room = r
+                continue
+            if ctx == "qual":
+                tgt = subs[-1] if subs else None
+                if tgt is None:
+                    pending_room = r
+                elif tgt.room < 0:
+                    tgt.room = r
+                continue
+            if stairs_dir and r == _STAIRS:
+                add(_SG("go", direction=stairs_dir, room=r, ordinal=np_.ordinal))
+                stairs_dir = None
+                continue
+            action = {"enter": "enter", "to": "enter", "go": "go", "pass": "pass", "exit": "exit", "at": "go"}.get(
+                ctx or "", "enter")
+            if action == "enter" and subs and subs[-1].door and subs[-1].action == "enter" and subs[-1].room < 0:
+                subs[-1].room = r  # "through the door into the kitchen"
+                continue
+            add(_SG(action, room=r, ordinal=np_.ordinal))
+            continue
+        # door / generic room
+        if subs and not subs[-1].turn and subs[-1].action in ("enter", "exit") and not subs[-1].door and ctx in (
+                "go", "pass"):
+            last = subs[-1]  # "leave the bedroom through the door on the left"
+            last.ordinal = last.ordinal or np_.ordinal
+            last.door = False
+            continue
+        if ctx == "at" and has_turn:
+            continue  # "turn left at the door"
+        action = "exit" if (ctx == "exit" or (verb_exit and ctx in (None, "go"))) else "enter"
+        add(_SG(action, room=np_.room, ordinal=np_.ordinal, door=np_.room < 0))
+    if pending_at is not None and turn_idx is None:
+        if pending_at.kind == "room":
+            add(_SG("go", room=pending_at.room))
+        else:
+            add(_SG("go", colour=pending_at.colour, obj=pending_at.obj))
+    if pending_room >= 0 and subs:
+        tgt = subs[-1]
+        if tgt.room < 0:
+            tgt.room = pending_room
+    if not made_any and verb_action in ("exit", "enter", "pass") and not subs:
+        subs.append(_SG(verb_action))
+    if straight:
+        tgt = next((s for s in subs if not s.turn), None)
+        if tgt is None:
+            subs.append(_SG("go", direction="straight"))
+        elif tgt.direction == "none":
+            tgt.direction = "straight"
+    elif not subs and verb_action == "go":
+        subs.append(_SG("go"))
+    return subs
+
+
+def parse(text: str) -> Parse:
+    """Sub-goals of one instruction (see the module doc). Never raises on odd text; an empty or unparseable one gives
+    a single bare stop sub-goal (``Parse.empty``)."""
+    if not isinstance(text, str):
+        raise TypeError(f"parse expects a str, got {type(text).__name__}")
+    tokens = tokenize(text.replace("-", " "))
+    unknown = tuple(dict.fromkeys(t for t in tokens if t[0].isalpha() and t not in _KNOWN))
+    units = _units(tokens)
+    items: list[tuple[bool, _SG, str]] = []  # (from a stop clause, sub-goal, clause text)
+    for c in _clauses(units):
+        txt = _text(c)
+        if any(u.kind == "word" and u.word in STOP_WORDS for u in c):
+            items.append((True, _stop_clause(c), txt))
+        else:
+            items.extend((False, sg, txt) for sg in _movement_clause(c))
+    # the last run of stop clauses is the stop; earlier stops with a target become a "go" there
+    last_move = max((k for k, (is_stop, _, _) in enumerate(items) if not is_stop), default=-1)
+    moves: list[SubGoal] = []
+    for is_stop, sg, txt in items[: last_move + 1]:
+        if is_stop:
+            if sg.obj < 0 and sg.colour < 0 and sg.room < 0:
+                continue
+            sg = dataclasses.replace(sg, action="go")
+        moves.append(sg.freeze(txt))
+    stops = [(sg, txt) for _, sg, txt in items[last_move + 1:]]
+    if stops:
+        final = _SG("stop")
+        for sg, _ in stops:
+            if final.obj < 0 and final.colour < 0 and (sg.obj >= 0 or sg.colour >= 0):
+                final.colour, final.obj = sg.colour, sg.obj
+            if final.room < 0:
+                final.room = sg.room
+            if final.direction == "none":
+                final.direction = sg.direction
+            if not final.ordinal:
+                final.ordinal = sg.ordinal
+        stop = final.freeze(" ".join(t for _, t in stops))
+    else:
+        stop = SubGoal("stop", "none", -1, -1, -1, 0, "")
+    return Parse(tuple(moves) + (stop,), unknown)
