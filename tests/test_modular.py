@@ -236,3 +236,19 @@ def test_ground_truth_variant_succeeds_on_a_hand_checked_tiny_episode():
     traj, tlen = EV.decode_split(eval_fn, stacked, Pol.world_of(one), arrays, batch_size=1)
     m = metrics.batch_metrics(to_device(one), to_device(ep), jnp.asarray(traj[0]), jnp.asarray(tlen[0]))
     assert float(m["SR"][0]) == 1.0, (np.asarray(traj)[0, 0, : int(tlen[0, 0])], ref)
+
+
+def test_open_class_landmark_is_matched_by_no_detector():
+    """An open-class landmark ("the fireplace", "the red pillar": obj = parser.OPEN_OBJECT) gets no detector key, so
+    tier 1 locates its sub-goal by its room alone (and its colour alone does not stand for it)."""
+    red = C.COLOUR_INDEX["red"]
+    assert not np.asarray(Det.key_mask(np.int32(P.OPEN_OBJECT), np.int32(red))).any()
+    assert not np.asarray(Det.key_mask(np.int32(P.OPEN_OBJECT), np.int32(-1))).any()
+    assert np.asarray(Det.key_mask(np.int32(-1), np.int32(red))).sum() == C.NUM_OBJECT_CLASSES  # "the red one"
+    houses = _grid_house()
+    near = np.ones((12, Det.KEYS), np.float32)
+    parse = P.parse("Walk past the red pillar, walk past the statue in the kitchen and stop.")
+    assert [s.obj for s in parse.subgoals] == [P.OPEN_OBJECT, P.OPEN_OBJECT, -1]
+    slots = jax.tree_util.tree_map(lambda x: jnp.asarray(x[0]), P.to_slots([parse], 4))
+    _, located = PL._node_probs(_house_map(houses, near), slots, jnp.zeros((C.NUM_ROOM_TYPES,)))
+    assert np.asarray(located).tolist() == [False, True, False, False]  # the kitchen locates the second one

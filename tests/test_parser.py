@@ -1,4 +1,5 @@
-"""Instruction parser (tier 1): the hand-written R2R-style gold set, the template speaker, properties, bad input."""
+"""Instruction parser (tier 1): the hand-written gold sets (template-like and real-annotator style), open-class
+landmarks, the template speaker, properties, bad input, the scoring command."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ from vlnjax.env.language import speaker
 from vlnjax.env.world import dataset
 
 GOLD = Path(__file__).parent / "data" / "parser_r2r_style.txt"
+ANNOTATOR_DEV = Path(__file__).parent / "data" / "parser_annotator_dev.txt"
+ANNOTATOR_HELDOUT = Path(__file__).parent / "data" / "parser_annotator_heldout.txt"
 
 
 @pytest.fixture(scope="module")
@@ -143,12 +146,18 @@ def test_bad_input_empty_unknown_and_type():
     p = P.parse("")
     assert p.empty and len(p.subgoals) == 1 and p.stop.action == "stop"
     p = P.parse("Saunter past the fireplace and loiter near the banister.")
-    assert p.unknown_words == ("saunter", "fireplace", "loiter", "banister")
-    assert p.stop.action == "stop"
+    assert p.unknown_words == ("saunter", "loiter")  # the landmarks are read (open class), the verbs are not
+    assert [s.landmark for s in p.subgoals] == ["fireplace", "banister", ""] and p.stop.action == "stop"
     with pytest.raises(TypeError, match="str"):
         P.parse(None)
     with pytest.raises(ValueError, match="action"):
         P.SubGoal("fly", "none", -1, -1, -1, 0, "")
+    with pytest.raises(ValueError, match="landmark"):
+        P.SubGoal("go", "none", -1, P.OPEN_OBJECT, -1, 0, "")  # open class without its head noun
+    with pytest.raises(ValueError, match="landmark"):
+        P.SubGoal("go", "none", -1, C.OBJECT_INDEX["chair"], -1, 0, "", "chair")
+    with pytest.raises(ValueError, match="obj"):
+        P.SubGoal("go", "none", -1, -3, -1, 0, "")
 
 
 def test_read_gold_rejects_malformed(tmp_path):
@@ -186,3 +195,130 @@ def test_subgoal_is_frozen():
     sg = P.parse("Stop.").stop
     with pytest.raises(dataclasses.FrozenInstanceError):
         sg.action = "go"
+
+
+# ----------------------------------------------------------------------------- real-annotator language
+
+
+def _labels(text):
+    return [s.labels() for s in P.parse(text).subgoals]
+
+
+O, R, K = C.OBJECT_INDEX, C.ROOM_INDEX, C.COLOUR_INDEX
+OPEN = P.OPEN_OBJECT
+
+
+@pytest.mark.parametrize("text, expected", [
+    # an unknown noun after a determiner is an open-class landmark, kept as its (singular) head noun
+    ("Walk past the two white urns and stop.",
+     [("pass", "none", K["white"], OPEN, -1, 0, "urn"), ("stop", "none", -1, -1, -1, 0, "")]),
+    ("walk passed the fireplace turn left and stop by the chandelier",  # "passed", a run-on, no full stop
+     [("pass", "none", -1, OPEN, -1, 0, "fireplace"), ("turn", "left", -1, -1, -1, 0, ""),
+      ("stop", "none", -1, OPEN, -1, 0, "chandelier")]),
+    # unknown modifiers before a known head: the head decides
+    ("Walk past the leather arm chair and the china cabinet. Stop.",
+     [("pass", "none", -1, O["chair"], -1, 0, ""), ("pass", "none", -1, O["cabinet"], -1, 0, ""),
+      ("stop", "none", -1, -1, -1, 0, "")]),
+    # "go through the doorway" is not an enter; a door into a named room is one enter
+    ("Go through the doorway and turn right. Walk through the door into the kitchen.",
+     [("go", "none", -1, -1, -1, 0, ""), ("turn", "right", -1, -1, -1, 0, ""),
+      ("enter", "none", -1, -1, R["kitchen"], 0, ""), ("stop", "none", -1, -1, -1, 0, "")]),
+    # a description of the goal room is no move: its room goes to the stop
+    ("Go through the door on the left, the room you enter will be a living room. Wait by the piano.",
+     [("go", "left", -1, -1, -1, 0, ""), ("stop", "none", -1, O["piano"], R["living room"], 0, "")]),
+    ("Leave the bedroom and enter the en suite, wait by the tub", [
+        ("exit", "none", -1, -1, R["bedroom"], 0, ""), ("enter", "none", -1, -1, R["bathroom"], 0, ""),
+        ("stop", "none", -1, O["bathtub"], -1, 0, "")]),
+    # typos, words run together, steps of the stairs
+    ("go down three steps into the livingroom and stop at the kitchn counter",
+     [("go", "down", -1, -1, R["stairs"], 0, ""), ("enter", "none", -1, -1, R["living room"], 0, ""),
+      ("stop", "none", -1, O["counter"], R["kitchen"], 0, "")]),
+    ("Go up the stiars Turn left and stop on the third step", [
+        ("go", "up", -1, -1, R["stairs"], 0, ""), ("turn", "left", -1, -1, -1, 0, ""),
+        ("stop", "none", -1, -1, R["stairs"], 3, "")]),
+    # parts and surfaces are not landmarks
+    ("Stop at the foot of the bed on the wooden floor.", [("stop", "none", -1, O["bed"], -1, 0, "")]),
+])
+def test_annotator_phrasings(text, expected):
+    assert _labels(text) == expected
+
+
+def test_open_class_in_slot_arrays_and_stats():
+    """The open-class id reaches the slot arrays (the head noun stays on the host); stats count open landmarks."""
+    parses = [P.parse("Walk past the statue and stop by the red pillar in the kitchen."), P.parse("Stop.")]
+    s = P.to_slots(parses, max_subgoals=4)
+    assert s.obj[0].tolist() == [OPEN, OPEN, -1, -1] and s.colour[0, 1] == K["red"] and s.room[0, 1] == R["kitchen"]
+    assert not parses[0].stop.has_landmark and parses[0].stop.open_landmark
+    st = P.parse_stats(parses)
+    assert st.open_landmarks == Counter({"statue": 1, "pillar": 1}) and st.open_stops == 1
+    assert "2 open-class landmarks" in st.message()
+
+
+def test_mend_typos_and_run_together_words():
+    from vlnjax.env.language.parsing.normalise import mend, tokens
+
+    assert mend("kitchn") == ("kitchen",) and mend("refridgerator") == ("refrigerator",)
+    assert mend("livingroom") == ("living", "room") and mend("infront") == ("in", "front")
+    assert mend("light") == ("light",) and mend("zzzzzz") == ("zzzzzz",)  # no substitution in short words
+    assert tokens("past the sofa Turn left\nthen stop") == ["past", "the", "sofa", ".", "turn", "left", ".", "then",
+                                                            "stop"]
+    assert tokens("the butler\u2019s pantry") == ["the", "butler", "pantry"]
+
+
+@pytest.fixture(scope="module")
+def annotator():
+    return {"dev": P.read_gold(ANNOTATOR_DEV)["all"], "heldout": P.read_gold(ANNOTATOR_HELDOUT)["all"]}
+
+
+def test_annotator_sets_size_and_disjoint(annotator):
+    assert len(annotator["heldout"]) >= 60 and len(annotator["dev"]) >= 60
+    dev = {t.lower() for t, _ in annotator["dev"]}
+    assert not dev & {t.lower() for t, _ in annotator["heldout"]}
+    assert sum(any(g[3] == OPEN for g in gold) for _, gold in annotator["heldout"]) >= 20  # open class is tested
+
+
+def test_annotator_scores(annotator):
+    """The issue's targets on the held-out set (>= 40% exact sequences, every slot F1 >= 85) and the dev set."""
+    for name, pairs in annotator.items():
+        s = P.score_gold(pairs)
+        print(f"\n[{name}]\n" + P.gold_markdown({name: s}))
+        assert s["exact"] >= (0.9 if name == "dev" else 0.4), name
+        for slot in P.SLOT_NAMES + ("stop_landmark",):
+            assert s["f1"][slot] >= 0.85, (name, slot)
+
+
+def test_read_gold_open_class(tmp_path):
+    f = tmp_path / "g.txt"
+    f.write_text("Walk past the urn.\tpass o=open:urn ; stop\n")
+    assert P.read_gold(f)["all"][0][1][0] == ("pass", "none", -1, OPEN, -1, 0, "urn")
+    f.write_text("Walk past the urn.\tpass o=open:Two_Urns ; stop\n")
+    with pytest.raises(ValueError, match="g.txt:1: bad open-class head"):
+        P.read_gold(f)
+    f.write_text("Walk past the urn.\tpass o=urn ; stop\n")
+    with pytest.raises(ValueError, match="bad value 'urn'"):
+        P.read_gold(f)
+
+
+def test_score_gold_open_class_heads_count_by_word():
+    gold = (("pass", "none", -1, OPEN, -1, 0, "fireplace"), ("stop", "none", -1, OPEN, -1, 0, "statue"))
+    s = P.score_gold([("Walk past the chandelier. Stop by the statue.", gold)])
+    assert s["precision"]["obj"] == 0.5 and s["recall"]["obj"] == 0.5 and s["f1"]["stop_landmark"] == 1.0
+
+
+def test_parser_eval_command(tmp_path, capsys):
+    from experiments import parser_eval
+
+    gold = tmp_path / "mine.txt"
+    gold.write_text("Walk past the urn.\tpass o=open:urn ; stop\nTurn left.\tturn d=right ; stop\n")
+    assert parser_eval.main(["--set", str(gold), "--failures"]) == 0
+    out = capsys.readouterr().out
+    assert "| mine.txt | 2 | 50.0 |" in out and "gold: `turn d=right ; stop`" in out
+    tasks = tmp_path / "R2R_x.json"  # a made-up task file in the R2R format
+    tasks.write_text('[{"path_id": 1, "instructions": ["Walk past the urn and stop.", "Turn left."]}]')
+    assert parser_eval.main(["--r2r", str(tasks)]) == 0
+    out = capsys.readouterr().out
+    assert "| instructions | 2 |" in out and "urn 1" in out
+    tasks.write_text('[{"path_id": 7, "instructions": "Walk."}]')
+    assert parser_eval.main(["--r2r", str(tasks)]) == 2
+    assert "entry 0 (path_id 7): field 'instructions'" in capsys.readouterr().err
+    assert parser_eval.main(["--set", str(tmp_path / "none.txt")]) == 2

@@ -65,11 +65,12 @@ RADIUS_JITTER = 0.15  # the generator's radius spread (+-15%)
 
 def key_mask(obj_class, colour):
     """[..., KEYS] bool: the keys a landmark slot (class or -1 = any, colour or -1 = any) matches; all False when
-    both are absent (no landmark)."""
+    both are absent (no landmark) and for an open-class landmark (class ``parser.OPEN_OBJECT`` = -2: "the
+    fireplace", "the white pillar" -- no detector knows the class, and its colour alone is not the landmark)."""
     cls = jnp.arange(KEYS) // C.NUM_COLOURS
     col = jnp.arange(KEYS) % C.NUM_COLOURS
     oc, cc = jnp.asarray(obj_class)[..., None], jnp.asarray(colour)[..., None]
-    ok = ((oc < 0) | (cls == oc)) & ((cc < 0) | (col == cc))
+    ok = ((oc == -1) | (cls == oc)) & ((cc < 0) | (col == cc))
     return ok & ((oc >= 0) | (cc >= 0))
 
 

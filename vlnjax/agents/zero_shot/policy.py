@@ -113,10 +113,12 @@ def _normalise(x):
 
 
 def target_key(sg: P.SubGoal) -> tuple[int, int, int] | None:
-    """What a located sub-goal is matched by: (object class, colour, room) indices (-1 absent); None for a free one."""
+    """What a located sub-goal is matched by: (object class, colour, room) indices (-1 absent); None for a free one.
+    An open-class landmark ("the fireplace") is matched by its room alone: the phrase table has no words for it."""
     if not is_located(sg):
         return None
-    return (sg.obj, sg.colour, sg.room if sg.action != "exit" else -1)
+    obj, colour = (-1, -1) if sg.open_landmark else (sg.obj, sg.colour)
+    return (obj, colour, sg.room if sg.action != "exit" else -1)
 
 
 def phrase_keys(plans: Sequence[Sequence[P.SubGoal]]) -> list[tuple[int, int, int]]:

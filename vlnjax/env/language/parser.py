@@ -35,13 +35,13 @@ This module is the parser's public face; the stages live in ``vlnjax.env.languag
 
 from vlnjax.env.language.parsing.arrays import ParseStats, Slots, parse_stats, to_slots
 from vlnjax.env.language.parsing.fill import parse
-from vlnjax.env.language.parsing.gold import SLOT_NAMES, gold_markdown, read_gold, score_gold
-from vlnjax.env.language.parsing.lexicon import (DOOR_WORDS, GENERIC_ROOM_WORDS, ORDINALS, STOP_WORDS, COLOUR_FORMS,
-                                                 OBJECT_FORMS, ROOM_FORMS, lexicon)
+from vlnjax.env.language.parsing.gold import GOLD_FIELDS, SLOT_NAMES, gold_markdown, read_gold, score_gold
+from vlnjax.env.language.parsing.lexicon import (COLOUR_FORMS, DOOR_WORDS, GENERIC_ROOM_WORDS, OBJECT_FORMS, OPEN_HEADS,
+                                                 ORDINALS, ROOM_FORMS, STOP_WORDS, lexicon)
 from vlnjax.env.language.parsing.subgoals import (ACTION_INDEX, ACTIONS, DIRECTION_INDEX, DIRECTIONS, MAX_SUBGOALS,
-                                                  STOP_ACTION, Parse, SubGoal)
+                                                  OPEN_OBJECT, STOP_ACTION, Parse, SubGoal)
 
-__all__ = ["ACTIONS", "ACTION_INDEX", "COLOUR_FORMS", "DIRECTIONS", "DIRECTION_INDEX", "DOOR_WORDS",
-           "GENERIC_ROOM_WORDS", "MAX_SUBGOALS", "OBJECT_FORMS", "ORDINALS", "ParseStats", "Parse", "ROOM_FORMS",
+__all__ = ["ACTIONS", "ACTION_INDEX", "COLOUR_FORMS", "DIRECTIONS", "DIRECTION_INDEX", "DOOR_WORDS", "GOLD_FIELDS",
+           "GENERIC_ROOM_WORDS", "MAX_SUBGOALS", "OBJECT_FORMS", "OPEN_HEADS", "OPEN_OBJECT", "ORDINALS", "ParseStats", "Parse", "ROOM_FORMS",
            "SLOT_NAMES", "STOP_ACTION", "STOP_WORDS", "Slots", "SubGoal", "gold_markdown", "lexicon", "parse",
            "parse_stats", "read_gold", "score_gold", "to_slots"]

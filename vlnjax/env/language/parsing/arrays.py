@@ -20,7 +20,8 @@ class Slots:
     action: np.ndarray  # [N, G] int32 index into ACTIONS (padding: stop)
     direction: np.ndarray  # [N, G] int32 index into DIRECTIONS
     colour: np.ndarray  # [N, G] int32 (-1 absent)
-    obj: np.ndarray  # [N, G] int32 (-1 absent)
+    obj: np.ndarray  # [N, G] int32 (-1 absent; OPEN_OBJECT = -2: an open-class landmark, its head noun only in the
+    #                  host-side Parse, matched by no detector)
     room: np.ndarray  # [N, G] int32 (-1 absent)
     ordinal: np.ndarray  # [N, G] int32 (0 absent)
     mask: np.ndarray  # [N, G] bool real sub-goals
@@ -64,13 +65,16 @@ def to_slots(parses: Sequence[Parse], max_subgoals: int = MAX_SUBGOALS, report: 
 
 @dataclasses.dataclass
 class ParseStats:
-    """What parsing a set of instructions found: empty parses, truncations, unknown words (for reports)."""
+    """What parsing a set of instructions found: empty parses, truncations, unknown words, open-class landmarks (for
+    reports)."""
 
     count: int
     empty: int  # parsed to nothing but a bare stop (the navigator's fallback applies)
     subgoals_mean: float
     over_max: int  # more sub-goals than the slot arrays hold
     unknown_words: Counter
+    open_landmarks: Counter = dataclasses.field(default_factory=Counter)  # head noun -> sub-goals naming it
+    open_stops: int = 0  # instructions whose stop target is an open-class landmark
 
     def message(self, name: str = "") -> str:
         where = f" ({name})" if name else ""
@@ -80,6 +84,10 @@ class ParseStats:
             parts.append(f"{self.empty} parsed to no sub-goal (stop-only fallback)")
         if self.over_max:
             parts.append(f"{self.over_max} truncated")
+        if self.open_landmarks:
+            top_open = ", ".join(f"{w!r} x{c}" for w, c in self.open_landmarks.most_common(6))
+            parts.append(f"{sum(self.open_landmarks.values())} open-class landmarks no detector matches (e.g. "
+                         f"{top_open}; {self.open_stops} of them the stop target)")
         if self.unknown_words:
             parts.append(f"{sum(self.unknown_words.values())} unknown word occurrences ({len(self.unknown_words)} "
                          f"distinct{', e.g. ' + top if top else ''})")
@@ -88,8 +96,10 @@ class ParseStats:
 
 def parse_stats(parses: Sequence[Parse], max_subgoals: int = MAX_SUBGOALS) -> ParseStats:
     unk: Counter = Counter()
+    opn: Counter = Counter()
     for p in parses:
         unk.update(p.unknown_words)
+        opn.update(s.landmark for s in p.subgoals if s.open_landmark)
     n = len(parses)
     return ParseStats(
         count=n,
@@ -97,4 +107,6 @@ def parse_stats(parses: Sequence[Parse], max_subgoals: int = MAX_SUBGOALS) -> Pa
         subgoals_mean=float(np.mean([len(p.subgoals) for p in parses])) if n else 0.0,
         over_max=sum(len(p.subgoals) > max_subgoals for p in parses),
         unknown_words=unk,
+        open_landmarks=opn,
+        open_stops=sum(p.stop.open_landmark for p in parses),
     )

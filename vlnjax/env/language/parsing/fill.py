@@ -1,16 +1,17 @@
 """Slot filling: each clause -> sub-goals (turn phrases, noun phrases under the context of the verb or preposition
-before them, stop clauses) and ``parse``, which orders them and merges the stop clauses into the final stop."""
+before them, stop clauses, descriptions of the goal room) and ``parse``, which orders them and merges the stop clauses
+into the final stop."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from vlnjax.env.language.parsing.chunker import (_NP, _Unit, _clauses, _read_np, _side_at, _text, _units)
+from vlnjax.env.language.parsing import normalise
+from vlnjax.env.language.parsing.chunker import (_NP, _Unit, _clauses, _read_np, _side_at, _text, _units, singular)
 from vlnjax.env.language.parsing.lexicon import (_BARE_GO, _CTX_WORDS, _DET, _EXIT_VERBS, _GO_VERBS, _KEEP_VERBS,
                                                  _KNOWN, _OUTDOORS, _SLIGHT, _STAIRS, _STRAIGHT, _TAKE_VERBS,
-                                                 _TURN_FILLER, _TURN_VERBS, _VERB_CTX_RESET, STOP_WORDS)
-from vlnjax.env.language.parsing.subgoals import Parse, SubGoal
-from vlnjax.env.language.tokenizer import tokenize
+                                                 _TURN_FILLER, _TURN_VERBS, _VERB_CTX_RESET, PART_WORDS, STOP_WORDS)
+from vlnjax.env.language.parsing.subgoals import OPEN_OBJECT, Parse, SubGoal
 
 
 @dataclasses.dataclass
@@ -23,9 +24,32 @@ class _SG:
     ordinal: int = 0
     door: bool = False  # a door / generic-room phrase (may still take a room from "to / into / of ROOM")
     turn: bool = False
+    landmark: str = ""  # open-class head (obj == OPEN_OBJECT)
 
     def freeze(self, text: str) -> SubGoal:
-        return SubGoal(self.action, self.direction, self.colour, self.obj, self.room, self.ordinal, text)
+        return SubGoal(self.action, self.direction, self.colour, self.obj, self.room, self.ordinal, text,
+                       self.landmark)
+
+    def set_landmark(self, np_: _NP):
+        self.colour, self.obj, self.landmark = _landmark_of(np_)
+
+    @property
+    def has_lm(self) -> bool:
+        return self.obj != -1 or self.colour >= 0
+
+
+# the action a noun phrase gets from the context word before it (rooms; landmarks; doors)
+_ROOM_ACTION = {"enter": "enter", "to": "enter", "go": "go", "pass": "pass", "exit": "exit", "at": "go", "endof": "go",
+                "side": "go"}
+_LM_ACTION = {"pass": "pass", "go": "pass"}  # else "go"
+_COPULA_AFTER = {"will", "'ll", "should", "would", "might", "must", "can"}
+
+
+def _landmark_of(np_: _NP) -> tuple[int, int, str]:
+    """(colour, obj, landmark) of a landmark noun phrase (an open-class one gets OPEN_OBJECT and its head noun)."""
+    if np_.kind == "open":
+        return np_.colour, OPEN_OBJECT, np_.head
+    return np_.colour, np_.obj, ""
 
 
 def _turn_at(c: list[_Unit], i: int) -> tuple[_SG | None, int]:
@@ -50,7 +74,7 @@ def _turn_at(c: list[_Unit], i: int) -> tuple[_SG | None, int]:
             j += 1
         if j < n and c[j].kind == "word":
             d = c[j].word
-            if d in ("left", "right") and not (j + 1 < n and c[j + 1].word == "of"):
+            if d in ("left", "right") and not (j + 1 < n and c[j + 1].word in ("of", "side")):  # "the left side of"
                 if w in _TAKE_VERBS and j == i + 1:
                     return None, i
                 k = j + 1
@@ -78,6 +102,8 @@ def _stop_clause(c: list[_Unit]) -> _SG:
     i, n = 0, len(c)
     got_lm = got_room = False
     while i < n:
+        if c[i].word in ("across", "opposite") and (got_lm or got_room):
+            break  # "wait by the bookcase across from the stairs": the rest are references
         side, j = _side_at(c, i)
         if side is not None:
             if sg.direction == "none":
@@ -96,8 +122,9 @@ def _stop_clause(c: list[_Unit]) -> _SG:
             continue
         if np_.ordinal and not sg.ordinal:
             sg.ordinal = np_.ordinal
-        if np_.kind in ("obj", "colour") and not got_lm:
-            sg.colour, sg.obj, got_lm = np_.colour, np_.obj, True
+        if np_.kind in ("obj", "colour", "open") and not got_lm:
+            sg.set_landmark(np_)
+            got_lm = True
         if np_.room >= 0 and not got_room:
             sg.room, got_room = np_.room, True
         i = j
@@ -109,6 +136,9 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
     n = len(c)
     ctx: str | None = None
     verb_exit = any(u.word in _EXIT_VERBS for u in c)
+    verb_enter = any(u.word in ("enter", "entering") for u in c)
+    ctx_word: str | None = None  # the word that set ctx
+    skip_ref = False  # "the doorway to the right of the plant": the plant is only a reference
     turn_idx: int | None = None
     has_turn = any(_turn_at(c, k)[0] is not None and _turn_at(c, k)[0].turn for k in range(n))
     pending_at: _NP | None = None
@@ -126,8 +156,8 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
         if pending_room >= 0 and sg.room < 0:
             sg.room, pending_room = pending_room, -1
         # "step outside onto the patio": one transition
-        if subs and subs[-1].action == sg.action and sg.room >= 0 and subs[-1].room == sg.room and not sg.obj >= 0 \
-                and subs[-1].obj < 0:
+        if subs and subs[-1].action == sg.action and sg.room >= 0 and subs[-1].room == sg.room and not sg.has_lm \
+                and not subs[-1].has_lm:
             return
         subs.append(sg)
         made_any = True
@@ -140,7 +170,8 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
         if sg is not None:
             if sg.turn:
                 if pending_at is not None:
-                    sg.colour, sg.obj, sg.room = pending_at.colour, pending_at.obj, pending_at.room
+                    sg.set_landmark(pending_at)
+                    sg.room = pending_at.room
                     pending_at = None
                 if pending_room >= 0:
                     sg.room, pending_room = pending_room, -1
@@ -155,11 +186,15 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
         side, j = _side_at(c, i)
         if side is not None:
             tgt = next((s for s in reversed(subs) if not s.turn), None)
+            of = j < n and c[j].word == "of"  # "to the left of X"
             if tgt is not None and tgt.direction == "none":
                 tgt.direction = side
+                skip_ref = of
             elif tgt is None:
                 pending_side = side
-            i = j
+                if of:
+                    ctx, ctx_word = "side", "of"
+            i = j + of
             continue
         if w in _STRAIGHT:
             straight = True
@@ -175,7 +210,7 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             i += 1
             continue
         if w in ("up", "down") and (i + 1 < n) and any(
-                x.kind == "room" and x.value == _STAIRS for x in c[i + 1: i + 4]):
+                x.kind == "room" and x.value == _STAIRS for x in c[i + 1: i + 6]):  # "down two sets of stairs"
             stairs_dir = w
             ctx = "go"
             i += 1
@@ -193,16 +228,28 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             i += 1
             continue
         if w == "end" and i + 1 < n and c[i + 1].word == "of":
-            if ctx != "at":
-                ctx = "go"
+            if ctx not in ("at", "qual"):
+                ctx = "endof"  # "to the end of the hallway": go along it
             i += 2
             continue
-        if w in ("top", "bottom") and i + 1 < n and c[i + 1].word == "of":
-            i += 2  # "at the top of the stairs": keeps the context
+        if w in PART_WORDS and w not in _CTX_WORDS and i + 1 < n and c[i + 1].word == "of":
+            i += 2  # "at the top of the stairs", "the foot of the bed": keeps the context
+            continue
+        if w in ("before", "after"):
+            ctx, ctx_word = ("at" if has_turn else "ignore"), w  # "turn left before the fridge"
+            i += 1
+            continue
+        if w in ("in", "inside") and i + 1 == n and verb_action == "go":
+            add(_SG("enter"))  # "go in", "step inside"
+            i += 1
             continue
         if w == "in" and i + 2 < n and c[i + 1].word == "front" and c[i + 2].word == "of":
             ctx = "pass"
             i += 3
+            continue
+        if w == "across" and i + 1 < n and c[i + 1].word == "from":
+            ctx, ctx_word = "ignore", w  # "the door across from the stairs": where it is
+            i += 2
             continue
         if w == "next" and i + 1 < n and c[i + 1].word == "to":
             ctx = "pass"
@@ -217,12 +264,16 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             i += 1
             continue
         if w == "of" and subs and subs[-1].door and subs[-1].room < 0:
-            ctx = "of"
+            ctx, ctx_word = "of", w
             i += 1
             continue
         if w in ("leading", "to", "into") and subs and subs[-1].door and subs[-1].room < 0 \
-                and subs[-1].action == "enter" and ctx != "to":
-            ctx = "of"  # "the door to the kitchen" (an exit door's "to the patio" is a new enter)
+                and subs[-1].action in ("enter", "go") and ctx != "to":
+            ctx, ctx_word = "of", w  # "the door to the kitchen" (an exit door's "to the patio" is a new enter)
+            i += 1
+            continue
+        if w in ("of", "on") and i and c[i - 1].kind in ("obj", "open") and subs and subs[-1].has_lm:
+            ctx, ctx_word = "ignore", w  # "the wall of pictures", "the mirror on the wall": a qualifier
             i += 1
             continue
         if w in _CTX_WORDS:
@@ -233,10 +284,11 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             if w in ("inside",) and not subs:
                 new = "enter"
             if w == "at" and not has_turn:
-                new = "go"
+                last = subs[-1] if subs else None  # "the bedroom at the end of the hall": where it is
+                new = "qual" if last is not None and not last.turn and (last.room >= 0 or last.has_lm) else "go"
             if w in _EXIT_VERBS or w == "enter" or w == "pass":
                 verb_action = new if new != "pass" else "pass"
-            ctx = new
+            ctx, ctx_word = new, w
             i += 1
             continue
         if w in _VERB_CTX_RESET:
@@ -250,17 +302,22 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             i += 1
             continue
         i = j
-        if np_.kind in ("obj", "colour"):
+        if skip_ref:
+            skip_ref = False
+            continue
+        if np_.kind in ("obj", "colour", "open"):
             if ctx == "at" and has_turn:
-                if turn_idx is not None and subs[turn_idx].obj < 0 and subs[turn_idx].colour < 0:
-                    subs[turn_idx].colour, subs[turn_idx].obj = np_.colour, np_.obj
+                if turn_idx is not None and not subs[turn_idx].has_lm:
+                    subs[turn_idx].set_landmark(np_)
                 elif turn_idx is None:
                     pending_at = np_
                 continue
             if ctx in ("qual", "ignore", "of"):
                 continue
-            action = "pass" if ctx in ("pass", "go") else "go"
-            add(_SG(action, colour=np_.colour, obj=np_.obj, room=np_.room, ordinal=np_.ordinal))
+            action = "exit" if ctx == "exit" and ctx_word in _EXIT_VERBS else _LM_ACTION.get(ctx or "", "go")
+            sg = _SG(action, room=np_.room, ordinal=np_.ordinal)
+            sg.set_landmark(np_)
+            add(sg)
             continue
         if np_.kind == "room":
             r = np_.room
@@ -273,7 +330,9 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             if ctx == "ignore":
                 continue
             if ctx == "of" and subs and subs[-1].door and subs[-1].room < 0:
-                subs[-1].room = r
+                subs[-1].room = r  # "the door of the kitchen"; "the door to / into the kitchen": into it
+                if subs[-1].action == "go":
+                    subs[-1].action = "enter"
                 continue
             if ctx == "qual":
                 tgt = subs[-1] if subs else None
@@ -286,33 +345,48 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
                 add(_SG("go", direction=stairs_dir, room=r, ordinal=np_.ordinal))
                 stairs_dir = None
                 continue
-            action = {"enter": "enter", "to": "enter", "go": "go", "pass": "pass", "exit": "exit", "at": "go"}.get(
-                ctx or "", "enter")
-            if action == "enter" and subs and subs[-1].door and subs[-1].action == "enter" and subs[-1].room < 0:
-                subs[-1].room = r  # "through the door into the kitchen"
+            action = _ROOM_ACTION.get(ctx or "", "enter")
+            if action == "enter" and subs and subs[-1].door and subs[-1].action in ("enter", "go") \
+                    and subs[-1].room < 0:
+                subs[-1].room, subs[-1].action = r, "enter"  # "through the door into the kitchen"
                 continue
             add(_SG(action, room=r, ordinal=np_.ordinal))
             continue
         # door / generic room
-        if subs and not subs[-1].turn and subs[-1].action in ("enter", "exit") and not subs[-1].door and ctx in (
-                "go", "pass"):
+        if subs and not subs[-1].turn and subs[-1].action in ("enter", "exit") and (
+                not subs[-1].door or np_.kind == "door") and (ctx in (None, "go", "pass") or (
+                ctx == subs[-1].action and np_.kind == "door")):
             last = subs[-1]  # "leave the bedroom through the door on the left"
             last.ordinal = last.ordinal or np_.ordinal
             last.door = False
             continue
         if ctx == "at" and has_turn:
             continue  # "turn left at the door"
-        action = "exit" if (ctx == "exit" or (verb_exit and ctx in (None, "go"))) else "enter"
+        if np_.kind == "generic" and ctx in ("go", "endof", "ignore") and not np_.ordinal:
+            continue  # "walk across the room": no sub-goal of its own
+        if ctx == "exit" or (verb_exit and ctx in (None, "go")):
+            action = "exit"
+        elif ctx in ("enter", "qual") or ctx_word == "take" or np_.kind == "generic" or (
+                verb_enter and ctx in (None, "go")):
+            action = "enter"  # "into the door", "take the second door", "the next room"
+        elif ctx == "pass":
+            action = "pass"
+        else:
+            action = "go"  # "through / to / towards the door": not a room of its own
         add(_SG(action, room=np_.room, ordinal=np_.ordinal, door=np_.room < 0))
     if pending_at is not None and turn_idx is None:
-        if pending_at.kind == "room":
-            add(_SG("go", room=pending_at.room))
-        else:
-            add(_SG("go", colour=pending_at.colour, obj=pending_at.obj))
+        sg = _SG("go", room=pending_at.room)
+        if pending_at.kind != "room":
+            sg.set_landmark(pending_at)
+        add(sg)
     if pending_room >= 0 and subs:
         tgt = subs[-1]
         if tgt.room < 0:
             tgt.room = pending_room
+    elif pending_room >= 0 and verb_action == "go":
+        subs.append(_SG("enter", room=pending_room))  # "go in the bedroom on the left"
+        if pending_side:
+            subs[-1].direction = pending_side
     if not made_any and verb_action in ("exit", "enter", "pass") and not subs:
         subs.append(_SG(verb_action))
     if straight:
@@ -326,19 +400,39 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
     return subs
 
 
+def _description(c: list[_Unit]) -> int:
+    """The room of a clause that describes where you will be ("the room you enter will be a living room", "you will
+    be in the kitchen", "this is the office"): its room index, or -1 for any other clause."""
+    if c[0].kind != "word" or c[0].word in STOP_WORDS or c[0].word == "there" or (
+            c[0].word in _GO_VERBS | _TURN_VERBS | _EXIT_VERBS | {"enter", "take", "make", "continue", "pass"}):
+        return -1
+    for k, u in enumerate(c):
+        if u.word in ("is", "are") or (u.word == "be" and _COPULA_AFTER & {x.word for x in c[max(0, k - 2): k]}):
+            m = k + 1
+            while m < len(c) and c[m].word in ("now", "in", "inside", "entering", "standing", "at", "then"):
+                m += 1
+            np_, _ = _read_np(c, m) if m < len(c) else (None, m)
+            if np_ is not None and np_.kind == "room":
+                return np_.room
+            return -1
+    return -1
+
+
 def parse(text: str) -> Parse:
     """Sub-goals of one instruction (see the module doc). Never raises on odd text; an empty or unparseable one gives
     a single bare stop sub-goal (``Parse.empty``)."""
     if not isinstance(text, str):
         raise TypeError(f"parse expects a str, got {type(text).__name__}")
-    tokens = tokenize(text.replace("-", " "))
-    unknown = tuple(dict.fromkeys(t for t in tokens if t[0].isalpha() and t not in _KNOWN))
+    tokens = normalise.tokens(text)
     units = _units(tokens)
     items: list[tuple[bool, _SG, str]] = []  # (from a stop clause, sub-goal, clause text)
+    described = -1  # the goal room a description names
     for c in _clauses(units):
         txt = _text(c)
         if any(u.kind == "word" and u.word in STOP_WORDS for u in c):
             items.append((True, _stop_clause(c), txt))
+        elif (r := _description(c)) >= 0:
+            described = r
         else:
             items.extend((False, sg, txt) for sg in _movement_clause(c))
     # the last run of stop clauses is the stop; earlier stops with a target become a "go" there
@@ -346,23 +440,24 @@ def parse(text: str) -> Parse:
     moves: list[SubGoal] = []
     for is_stop, sg, txt in items[: last_move + 1]:
         if is_stop:
-            if sg.obj < 0 and sg.colour < 0 and sg.room < 0:
+            if not sg.has_lm and sg.room < 0:
                 continue
             sg = dataclasses.replace(sg, action="go")
         moves.append(sg.freeze(txt))
     stops = [(sg, txt) for _, sg, txt in items[last_move + 1:]]
-    if stops:
-        final = _SG("stop")
-        for sg, _ in stops:
-            if final.obj < 0 and final.colour < 0 and (sg.obj >= 0 or sg.colour >= 0):
-                final.colour, final.obj = sg.colour, sg.obj
-            if final.room < 0:
-                final.room = sg.room
-            if final.direction == "none":
-                final.direction = sg.direction
-            if not final.ordinal:
-                final.ordinal = sg.ordinal
-        stop = final.freeze(" ".join(t for _, t in stops))
-    else:
-        stop = SubGoal("stop", "none", -1, -1, -1, 0, "")
+    final = _SG("stop")
+    for sg, _ in stops:
+        if not final.has_lm and sg.has_lm:
+            final.colour, final.obj, final.landmark = sg.colour, sg.obj, sg.landmark
+        if final.room < 0:
+            final.room = sg.room
+        if final.direction == "none":
+            final.direction = sg.direction
+        if not final.ordinal:
+            final.ordinal = sg.ordinal
+    if final.room < 0:
+        final.room = described
+    stop = final.freeze(" ".join(t for _, t in stops))
+    heads = {s.landmark for s in moves} | {stop.landmark}
+    unknown = tuple(dict.fromkeys(t for t in tokens if t[0].isalpha() and t not in _KNOWN and singular(t) not in heads))
     return Parse(tuple(moves) + (stop,), unknown)

@@ -1,0 +1,62 @@
+"""Text -> tokens the lexicon can match, mending what real annotators type: line breaks and a capitalised verb after
+a lower-case word are sentence ends ("...the sofa Turn left"), hyphens and slashes split ("u-turn", "chairs/stool"),
+possessives drop their "'s" ("the butler's pantry"), words run together are split when the parts are a lexicon phrase
+or two known words ("livingroom", "infront"), and a word outside the lexicon one edit away from exactly one known
+word of five letters or more is read as that word ("kitchn", "stiars", "untill", "refridgerator"). Host-side."""
+
+from __future__ import annotations
+
+import functools
+import re
+
+from vlnjax.env.language.parsing.lexicon import _KNOWN, _PHRASES, RUN_ON_VERBS, STOP_WORDS
+from vlnjax.env.language.tokenizer import tokenize
+
+_CLAUSE_START = sorted({w.capitalize() for w in RUN_ON_VERBS | set(STOP_WORDS) | {"then", "once", "at", "with"}})
+_CAPITAL_VERB = re.compile(r"(?<=[a-z0-9])[ \t]+(?=(?:" + "|".join(_CLAUSE_START) + r")\b)")
+_MIN_FUZZY = 5  # shorter words are left alone: too many real words lie one edit from a short lexicon word
+_VOCAB = frozenset(w for w in _KNOWN if w.isalpha() and len(w) >= 4)
+
+
+def _one_edit(a: str, b: str) -> bool:
+    """Damerau distance exactly 1 (one insertion, deletion, substitution or swap of neighbours)."""
+    la, lb = len(a), len(b)
+    if abs(la - lb) > 1 or a == b:
+        return False
+    if la == lb:
+        diff = [k for k in range(la) if a[k] != b[k]]
+        if len(diff) == 1:
+            return la >= 6  # a substitution only in longer words ("light" is not "right")
+        return len(diff) == 2 and diff[1] == diff[0] + 1 and a[diff[0]] == b[diff[1]] and a[diff[1]] == b[diff[0]]
+    s, t = (a, b) if la < lb else (b, a)
+    k = next((k for k in range(len(s)) if s[k] != t[k]), len(s))
+    return s[k:] == t[k + 1:]
+
+
+@functools.lru_cache(maxsize=8192)
+def mend(word: str) -> tuple[str, ...]:
+    """The tokens an unknown word stands for: itself when nothing fits (see the module doc)."""
+    if word in _KNOWN or not word.isalpha():
+        return (word,)
+    for k in range(2, len(word) - 1):
+        a, b = word[:k], word[k:]
+        if (a, b) in _PHRASES or (len(word) >= 6 and max(len(a), len(b)) >= 4 and a in _KNOWN and b in _KNOWN):
+            return (a, b)
+    if len(word) >= _MIN_FUZZY:
+        near = [w for w in _VOCAB if _one_edit(word, w)]
+        if len(near) == 1:
+            return (near[0],)
+    return (word,)
+
+
+def tokens(text: str) -> list[str]:
+    """Lower-case tokens of ``text`` with the repairs of the module doc applied."""
+    text = text.replace("\u2019", "'").replace("\u2018", "'").replace("\r", "\n")
+    text = _CAPITAL_VERB.sub(" . ", text)
+    text = re.sub(r"\n+", " . ", text).replace("-", " ").replace("/", " or ")
+    out: list[str] = []
+    for t in tokenize(text):
+        if t.endswith("'s") and t not in _KNOWN:
+            t = t[:-2]
+        out.extend(mend(t))
+    return out
