@@ -75,7 +75,7 @@ railing banister bannister handrail vase urn clock fountain pool washer dryer ma
 barbecue bbq car elevator computer printer rack towel fan light ottoman trunk basket bin sign crib treadmill bike
 bicycle easel doll globe candle hamper locker switch thermostat speaker stereo pot jar aquarium fence bush hedge
 planter heater radiator vent frame lantern sconce toaster kettle umbrella cart coat hanger hook tapestry armor armour
-cushion pillow blanket bookend
+cushion pillow blanket bookend chart bead
 """.split())
 OPEN_PHRASES = {"fire place": "fireplace", "fish tank": "aquarium", "washing machine": "machine",
                 "light switch": "switch", "grandfather clock": "clock", "coat rack": "rack", "towel rack": "rack"}
@@ -92,7 +92,7 @@ metal metallic leather marble stone brick tiled carpeted circular oval rectangul
 patterned mirrored cushioned wicker antique old new modern dark pale bright beige pink purple orange teal tan arched
 beaded hanging covered padded upholstered ornate decorative built curved spiral winding empty roped gated lit
 circled colorful colourful floral plaid checkered painted carved framed glass wood oak granite concrete plush fancy
-formal informal giant massive huge enormous tiny little cozy comfy lone lonely solitary sole matching twin
+formal informal giant massive huge enormous tiny little cozy comfy lone lonely solitary sole matching twin outdoor
 """.split())
 NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "twelve", "few",
                 "several", "couple")
@@ -232,7 +232,8 @@ front back glass sliding floor floors ceiling stairs level levels leading leads 
 whole entire full please finally quickly slowly carefully really too than if its their my them turned walked entered
 exited went came kept something anything everything ninety forty five hundred left-hand right-hand lefthand righthand
 using looking off either against upwards downwards made visible staying parallel clockwise counterclockwise
-diagonally adjacent even underneath leftmost rightmost finish located placed sitting hanging seen shown
+diagonally adjacent even underneath leftmost rightmost finish located placed sitting hanging seen shown indoors
+indoor upright nearby halfway midway closer locked stands stoop burst pants diving works loves cases
 """.split())
 _KNOWN = (_FUNCTION_WORDS | {w for p in _PHRASES for w in p} | set(STOP_WORDS) | set(_MOVE_VERBS) | set(_CTX_WORDS)
           | set(_DET) | set(PART_WORDS) | set(QUANTITY_WORDS) | NON_LANDMARK_NOUNS | set(RUN_ON_VERBS) | ADJECTIVES)

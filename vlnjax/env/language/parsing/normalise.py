@@ -1,28 +1,37 @@
 """Text -> tokens the lexicon can match, mending what real annotators type: line breaks and a capitalised verb after
 a lower-case word are sentence ends ("...the sofa Turn left"), hyphens and slashes split ("u-turn", "chairs/stool"),
 possessives drop their "'s" ("the butler's pantry"), words run together are split when the parts are a lexicon phrase
-or two known words ("livingroom", "infront"), and a word outside the lexicon one edit away from exactly one known
-word of five letters or more is read as that word ("kitchn", "stiars", "untill", "refridgerator"). Host-side."""
+("livingroom", "hottub") or a word and "the" ("tothe"), and a word outside the lexicon one edit away from exactly one
+target word is read as that word ("kitchn", "stiars", "untill", "refridgerator"). Targets are the landmark, room and
+door words and a few direction / motion words (not every known word: "massage" is not "passage", "circle" not
+"circled"), the first letter must agree (typos rarely hit it: "lower" is not "flower") and substitutions only count in
+words of six letters or more. Host-side."""
 
 from __future__ import annotations
 
 import functools
 import re
 
-from vlnjax.env.language.parsing.lexicon import _KNOWN, _PHRASES, RUN_ON_VERBS, STOP_WORDS
+from vlnjax.env.language.parsing.lexicon import _KNOWN, _PHRASES, ADJECTIVES, RUN_ON_VERBS, STOP_WORDS
 from vlnjax.env.language.tokenizer import tokenize
 
 _CLAUSE_START = sorted({w.capitalize() for w in RUN_ON_VERBS | set(STOP_WORDS) | {"then", "once", "at", "with"}})
 _CAPITAL_VERB = re.compile(r"(?<=[a-z0-9])[ \t]+(?=(?:" + "|".join(_CLAUSE_START) + r")\b)")
 _MIN_FUZZY = 5  # shorter words are left alone: too many real words lie one edit from a short lexicon word
-_VOCAB = frozenset(w for w in _KNOWN if w.isalpha() and len(w) >= 4)
+_MOTION_WORDS = {"through", "straight", "immediately", "until", "towards", "toward", "directly", "continue", "front",
+                 "forward", "right", "left", "around", "across", "between", "behind", "beside", "inside", "outside",
+                 "walk", "turn", "enter", "exit", "wait", "stop", "again", "first", "second", "third", "next", "past",
+                 "passed", "slightly", "upstairs", "downstairs"}
+_VOCAB = frozenset(w for p, (kind, _) in _PHRASES.items() if kind in ("room", "obj", "colour", "door", "open", "ord")
+                   for w in p if w.isalpha() and len(w) >= 4 and w not in ADJECTIVES and w not in STOP_WORDS
+                   ) | _MOTION_WORDS
 
 
 def _one_edit(a: str, b: str) -> bool:
     """Damerau distance exactly 1 (one insertion, deletion, substitution or swap of neighbours)."""
     la, lb = len(a), len(b)
-    if abs(la - lb) > 1 or a == b:
-        return False
+    if abs(la - lb) > 1 or a == b or (a[0] != b[0] and a[:2] != b[1::-1]):
+        return False  # (the first letter agrees, or the first two are swapped)
     if la == lb:
         diff = [k for k in range(la) if a[k] != b[k]]
         if len(diff) == 1:
@@ -40,7 +49,7 @@ def mend(word: str) -> tuple[str, ...]:
         return (word,)
     for k in range(2, len(word) - 1):
         a, b = word[:k], word[k:]
-        if (a, b) in _PHRASES or (len(word) >= 6 and max(len(a), len(b)) >= 4 and a in _KNOWN and b in _KNOWN):
+        if (a, b) in _PHRASES or (b in ("the", "a") and a in _KNOWN and len(a) >= 2) or (a, b) == ("in", "front"):
             return (a, b)
     if len(word) >= _MIN_FUZZY:
         near = [w for w in _VOCAB if _one_edit(word, w)]
