@@ -15,8 +15,8 @@ scored with the official metrics (``vlnjax.env.metrics``; SR is NE < 3 m). Failu
 to the parser (no located sub-goal; stop clause without a target), the detector (the stop target is detected at no
 viewpoint within 3 m of the goal; the agent stopped where the detector puts the target but >= 3 m from the goal),
 or the planner (passed within 3 m of the goal but stopped elsewhere; other). The Markdown report (``out``, plus
-``<out>.json`` and PNG maps beside it) also holds the parser's score on the hand-written R2R-style set
-(``tests/data/parser_r2r_style.txt``) and the rows for docs/results.md.
+``<out>.json`` and PNG maps beside it) also holds the parser's scores on the hand-labelled sets
+(``experiments.parser_eval``: the sets in ``tests/data/``) and the rows for docs/results.md.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments import parser_eval
 from experiments.report import cell, stats
 from vlnjax import cli, fileio
 from vlnjax.agents.modular import detectors as Det
@@ -43,7 +44,6 @@ from vlnjax.report import maps as maps_lib
 from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as EV
 
-GOLD = Path(__file__).resolve().parent.parent / "tests" / "data" / "parser_r2r_style.txt"
 DET_LABEL = {"ground_truth": "ground truth (upper bound)", "classical": "classical (colour + depth)",
              "learned": "learned (view features)"}
 KNOW_LABEL = {"map": "pre-explored map", "visited": "visited only"}
@@ -138,7 +138,8 @@ def stop_probability(maps: Det.DetectionMaps, houses, sd: SplitData):
 
 def attribute(sd: SplitData, houses, per_ep: dict, traj, tlen, p_stop, p_true) -> list[str | None]:
     """The cause of each failure (None for a success), the first that applies in the order of CAUSES: no located
-    sub-goal; a stop clause without landmark or room; the variant's detector puts the stop target (likelihood >= 0.5)
+    sub-goal; a stop clause without landmark or room (an open-class landmark, "the fireplace", counts as none: no
+    detector knows it); the variant's detector puts the stop target (likelihood >= 0.5)
     at no viewpoint within 3 m of the goal; it stopped where its detector puts the target but the ground-truth
     detector does not; it stopped at a viewpoint that truly matches the target (ground truth) >= 3 m from the goal
     (a duplicate landmark or a wide match: the planner chose the wrong match); it passed within 3 m of the goal;
@@ -260,8 +261,7 @@ def study(cfg: StudyConfig) -> dict:
     t0 = time.time()
     out_path = Path(cfg.out)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    gold = P.read_gold(GOLD)
-    gold_scores = {k: P.score_gold(v) for k, v in gold.items()}
+    gold_scores = parser_eval.score_sets(list(parser_eval.SETS))
     report = {"config": dataclasses.asdict(cfg), "parser_gold": {k: {kk: vv for kk, vv in v.items() if kk != "failures"}
                                                                 for k, v in gold_scores.items()}, "datasets": {}}
     lines = ["# Tier 1: the modular navigator (parse -> detect -> plan)", ""]
@@ -275,13 +275,14 @@ def study(cfg: StudyConfig) -> dict:
         "toward each neighbour (unvisited viewpoints count as a 50% match: frontier exploration). It never sees the "
         "goal, the reference path or navigation data; nothing is trained on navigation. Greedy (argmax of the "
         "planner's scores), panoramic actions, 15 steps, official metrics (SR: NE < 3 m).", "",
-        "## Parser: the hand-written R2R-style set", "",
-        f"{sum(len(v) for v in gold.values())} instructions ({sum(t.count('.') for v in gold.values() for t, _ in v)} "
-        "sentences) written for this project in the R2R style, with gold slots (`tests/data/parser_r2r_style.txt`). "
-        "*dev* was used while writing the parser, *held-out* was written before it and not looked at while tuning; "
-        "both were labelled by the parser's author with the parser's conventions, so these numbers measure coverage "
+        "## Parser: the hand-labelled sets", "",
+        "Instructions written for this project with gold slots (`tests/data/`, `python -m experiments.parser_eval`): "
+        "*dev* and *heldout* in the style of real R2R annotators (typos, run-ons, open-class landmarks; the parser "
+        "was tuned on *dev*, *heldout* was written before that and not tuned on), *style* the older template-like "
+        "set. All were labelled by the parser's author in the parser's conventions, so these numbers measure coverage "
         "of the phrasings and conventions, not agreement with independent annotators. Exact = the whole sub-goal "
-        "sequence; per-slot precision / recall over each instruction's multiset of slot values (%).", "",
+        "sequence; per-slot precision / recall / F1 over each instruction's multiset of slot values (%); stop "
+        "landmark = the stop sub-goal's (colour, object).", "",
         P.gold_markdown(gold_scores), ""]
     for dname in cfg.datasets:
         dres = {}

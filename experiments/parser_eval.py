@@ -4,6 +4,7 @@
     python -m experiments.parser_eval --set heldout         # one set (dev | heldout | style | a gold FILE)
     python -m experiments.parser_eval --set dev --failures  # and each wrongly parsed instruction, gold vs parse
     python -m experiments.parser_eval --r2r R2R_val_unseen.json   # coverage of an R2R task file (no labels needed)
+    python -m experiments.parser_eval --json docs/results_parser.json  # also write the numbers as JSON
 
 Prints a Markdown table per set: exact-sequence accuracy, the stop sub-goal and sub-goal count exactly right, and
 precision / recall / F1 (%) of each slot (action, direction, colour, object -- open-class heads count by their word --,
@@ -23,6 +24,9 @@ that are open-class landmarks or absent, and the commonest open-class heads and 
 
 from __future__ import annotations
 
+import math
+import sys
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -135,20 +139,42 @@ def parse_args(argv=None):
                    help=f"a gold set ({' | '.join(SETS)}) or gold file; repeatable (default: every set)")
     p.add_argument("--failures", action="store_true", help="list every wrongly parsed instruction")
     p.add_argument("--r2r", nargs="+", metavar="FILE", default=(), help="R2R task files: report coverage")
+    p.add_argument("--json", type=cli.output_file, metavar="FILE", help="also write the scores / coverage as JSON")
     return p.parse_args(argv)
+
+
+def _plain(x):
+    """JSON-ready: NaN -> None, Counters -> their 30 commonest entries, tuples -> lists."""
+    if isinstance(x, float):
+        return None if math.isnan(x) else round(x, 4)
+    if isinstance(x, Counter):
+        return dict(x.most_common(30))
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
 
 
 def run(args) -> int:
     names = args.sets or ([] if args.r2r else list(SETS))
+    report = {"command": "python -m experiments.parser_eval " + " ".join(sys.argv[1:]),
+              "date": time.strftime("%Y-%m-%d %H:%M"), "sets": {}, "r2r": {}}
     if names:
         scores = score_sets(names)
         print(P.gold_markdown(scores))
         if args.failures:
             print()
             print(failures_markdown(scores))
+        report["sets"] = {k: _plain({kk: vv for kk, vv in v.items() if kk != "failures"} | {
+            "failures": len(v["failures"])}) for k, v in scores.items()}
     for f in args.r2r:
+        cov = coverage(read_instructions(f))
         print()
-        print(coverage_markdown(Path(f).name, coverage(read_instructions(f))))
+        print(coverage_markdown(Path(f).name, cov))
+        report["r2r"][Path(f).name] = _plain(cov)
+    if args.json:
+        fileio.write_json(args.json, report, indent=1)
     return 0
 
 

@@ -97,6 +97,12 @@ def _turn_at(c: list[_Unit], i: int) -> tuple[_SG | None, int]:
     return None, i
 
 
+def _bare_outside(c: list[_Unit], i: int) -> bool:
+    """"outside" used as a place ("stop outside", "walk outside"), not as a preposition ("outside the kitchen")."""
+    return c[i].word == "outside" and not (i + 1 < len(c) and (c[i + 1].word in _DET or c[i + 1].kind in (
+        "room", "obj", "door", "generic", "colour", "ord")))
+
+
 def _stop_clause(c: list[_Unit]) -> _SG:
     sg = _SG("stop")
     i, n = 0, len(c)
@@ -110,8 +116,7 @@ def _stop_clause(c: list[_Unit]) -> _SG:
                 sg.direction = side
             i = j
             continue
-        if c[i].word == "outside" and not (i + 1 < n and (c[i + 1].word in _DET or c[i + 1].kind in (
-                "room", "obj", "door", "generic", "colour", "ord"))):
+        if _bare_outside(c, i):
             if not got_room:
                 sg.room, got_room = _OUTDOORS, True
             i += 1
@@ -204,8 +209,7 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             add(_SG("go", direction="up" if w == "upstairs" else "down", room=_STAIRS))
             i += 1
             continue
-        if w == "outside" and not (i + 1 < n and (c[i + 1].word in _DET or c[i + 1].kind in (
-                "room", "obj", "door", "generic", "colour", "ord"))):
+        if _bare_outside(c, i):
             add(_SG("enter", room=_OUTDOORS))
             i += 1
             continue
