@@ -255,3 +255,11 @@ def test_bad_input_is_named(scene, capsys):
         N.NavigatorConfig(here_rows=(3,))
     assert tiers.main(["bogus=1"]) == 2 and "unknown key 'bogus'" in capsys.readouterr().err
     assert tiers.main(["splits=val_unseen"]) == 2 and "tuned on it" in capsys.readouterr().err
+
+
+def test_open_class_landmark_is_matched_by_its_room_only():
+    """"the statue in the kitchen": no phrase for a statue, so the target is the kitchen; "the statue" alone is free."""
+    in_kitchen, alone, stop = P.parse("Walk past the white statue in the kitchen, walk past the statue and stop.").subgoals
+    assert in_kitchen.open_landmark and in_kitchen.landmark == "statue"
+    assert Z.target_key(in_kitchen) == (-1, -1, C.ROOM_INDEX["kitchen"]) and Z.target_key(alone) is None
+    assert Z.subgoal_query(in_kitchen) == Z.subgoal_query(P.parse("Walk into the kitchen.").subgoals[0])
