@@ -62,6 +62,11 @@ def evaluate(args) -> int:
         raise ValueError(f"--out {args.out}: with several splits ({' '.join(args.split)}) the name must contain "
                          f"{{split}} (e.g. results_{{split}}.json), or each split would overwrite the last")
     cfg, data, fns, agent_cfg, state, meta = train.load_run(args.checkpoint)
+    if cfg.model == "speaker":
+        raise ValueError(f"--checkpoint {args.checkpoint}: a neural speaker run (it describes routes, it does not "
+                         f"navigate): its BLEU evaluations are in its metrics.jsonl / final_metrics.json and "
+                         f"results/<split>_speaker.json; use it with --decode pragmatic speaker=<run> or "
+                         f"python -m experiments.augment --speaker <run>")
     workdir = ckpt_lib.locate(args.checkpoint)[0]
     s = args.seed_index
     if not 0 <= s < cfg.num_seeds:

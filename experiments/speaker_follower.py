@@ -48,11 +48,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from experiments import r2r_check
-from experiments.report import cell, seed_numbers, welch_t
+from experiments.report import cell, seed_numbers
 from experiments.results import COLUMNS
 from vlnjax import cli, fileio
 from vlnjax.env import r2r
-from vlnjax.env.language import bleu
+from vlnjax.report import stats as stats_lib
 from vlnjax.train import augment, pragmatic
 from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
@@ -152,8 +152,7 @@ def pragmatic_rows(follower_dir: Path, data, speaker, beam_width: int, lambdas, 
     model, sparams = speaker
     policy, env = T.policy_and_env(cfg, fns, agent_cfg)
     world = T.make_world(cfg, data, agent_cfg)
-    longest = max(int((np.asarray(data.split(s).tokens) != 0).sum(1).max()) for s in SPLITS)
-    fn = pragmatic.make_candidates_fn(policy, env, model, beam_width, max_tokens=longest)
+    fn = pragmatic.make_candidates_fn(policy, env, model, beam_width)
     sweep, numbers = {}, {}
     for split in SPLITS:
         arrays = data.arrays(split, cfg.blank_language)
@@ -218,13 +217,20 @@ def shortest_path_check(path, data) -> bool:
 
 
 def welch(rows: dict, base: str = "follower") -> dict:
-    """{row: {split: {metric: welch_t(row, base)}}} for SR and SPL."""
+    """{row: {split: {metric: Welch's t-test (``stats.welch``) of the row's seeds against the base row's}}} for SR
+    and SPL; None where a side has fewer than 2 seeds."""
     out = {}
     for k, r in rows.items():
         if k == base or base not in rows:
             continue
-        out[k] = {s: {m: welch_t(r["splits"][s][m]["per_seed"], rows[base]["splits"][s][m]["per_seed"])
-                      for m in ("SR", "SPL")} for s in SPLITS if s in r["splits"]}
+        out[k] = {}
+        for s in SPLITS:
+            if s not in r["splits"]:
+                continue
+            out[k][s] = {}
+            for m in ("SR", "SPL"):
+                a, b = r["splits"][s][m]["per_seed"], rows[base]["splits"][s][m]["per_seed"]
+                out[k][s][m] = stats_lib.welch(a, b) if min(len(a), len(b)) >= 2 else None
     return out
 
 
@@ -405,15 +411,14 @@ def markdown(doc: dict) -> str:
         L += ["## Welch's t-test against the follower", "",
               "Difference of means (percentage points), Welch's t, its degrees of freedom and the two-sided p-value "
               "over the seeds.", "",
-              "| row | split | ΔSR | t | df | p | ΔSPL | t | df | p |", "|---|---|" + "---:|" * 8]
+              "| row | split | ΔSR | t | dof | p | ΔSPL | t | dof | p |", "|---|---|" + "---:|" * 8]
         for k in _keys(rows):
             for split, m in wt.get(k, {}).items():
                 c = []
                 for name in ("SR", "SPL"):
                     w = m[name]
-                    c += [f"{100 * w['diff']:+.1f}" if math.isfinite(w["diff"]) else "-"] + [
-                        f"{w[x]:.2f}" if math.isfinite(w[x]) else "-" for x in ("t", "df")] + [
-                        f"{w['p']:.3f}" if math.isfinite(w["p"]) else "-"]
+                    c += ["-"] * 4 if w is None else [f"{100 * w['diff']:+.1f}", f"{w['t']:.2f}", f"{w['dof']:.1f}",
+                                                      f"{w['p']:.3f}"]
                 L.append(f"| {_label(k, rows[k])} | {split} | " + " | ".join(c) + " |")
         L.append("")
     for k in ("pragmatic", "both"):

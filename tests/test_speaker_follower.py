@@ -1,29 +1,14 @@
-"""The Speaker-Follower study (experiments.speaker_follower): Welch's t, its configs, and stopping at a deadline."""
+"""The Speaker-Follower study (experiments.speaker_follower): its configs, Welch's t rows, stopping at a deadline."""
 
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 import trainlib
 
 from experiments import speaker_follower as SF
-from experiments.report import t_two_sided_p, welch_t
 from vlnjax.train import configs
-
-
-def test_welch_t_hand_computed():
-    # means 2.5 and 5, variances 5/3 and 20/3 over 4 values each: se^2 = 5/12 + 20/12 = 25/12, t = -2.5 / sqrt(25/12)
-    # = -sqrt(3); df = (25/12)^2 / ((5/12)^2 / 3 + (20/12)^2 / 3) = 75/17
-    w = welch_t([1, 2, 3, 4], [2, 4, 6, 8])
-    assert w["t"] == pytest.approx(-math.sqrt(3)) and w["df"] == pytest.approx(75 / 17) and w["diff"] == -2.5
-    assert w["p"] == pytest.approx(0.15158050484530375, rel=1e-9)  # Student's t, two-sided (scipy's value)
-    # closed forms: df = 1 is Cauchy, p = 1 - 2 atan(|t|) / pi; df = 2: p = 1 - |t| / sqrt(2 + t^2)
-    assert t_two_sided_p(1.0, 1) == pytest.approx(0.5, abs=1e-12)
-    assert t_two_sided_p(-1.0, 2) == pytest.approx(1 - 1 / math.sqrt(3), abs=1e-12)
-    assert t_two_sided_p(0.0, 7.5) == pytest.approx(1.0)
-    assert math.isnan(welch_t([1.0], [2.0, 3.0])["t"]) and math.isnan(welch_t([1, 1], [1, 1])["p"])
 
 
 def test_study_configs():
@@ -50,3 +35,30 @@ def test_study_stops_at_the_deadline_and_says_so(tmp_path):
     assert "**Incomplete**" in out.read_text()
     saved = json.loads(out.with_suffix(".json").read_text())
     assert saved["meta"]["configs"]["aug"]["aug_tasks"] == [str(tmp_path / "runs" / "aug_data" / "R2R_aug.json")]
+
+
+def test_welch_rows_against_the_follower():
+    row = lambda sr: {"splits": {s: {"SR": {"per_seed": sr}, "SPL": {"per_seed": sr}} for s in SF.SPLITS}}  # noqa
+    w = SF.welch({"follower": row([0.4, 0.5, 0.45]), "aug": row([0.5, 0.6, 0.55]), "one": row([0.3])})
+    assert set(w) == {"aug", "one"} and w["one"]["val_unseen"]["SR"] is None
+    assert w["aug"]["val_unseen"]["SR"]["diff"] == pytest.approx(0.1) and 0.05 < w["aug"]["val_seen"]["SPL"]["p"] < 0.1
+
+
+@pytest.mark.parametrize("tool, argv, match", [
+    ("augment", ["--speaker", "x", "--out", "a.json", "--paths", "0"], "argument --paths: must be an integer >= 1"),
+    ("augment", ["--speaker", "x", "--out", "a.json", "--envdrop", "1"], "argument --envdrop: .*got '1'"),
+    ("augment", ["--speaker", "/nonexistent/run", "--out", "/tmp/sf_a.json"], "nonexistent/run"),
+    ("speaker_follower", ["--lambdas", "0,2"], "argument --lambdas: expected comma-separated numbers in \\[0, 1\\]"),
+    ("speaker_follower", ["--envdrop", "0"], "argument --envdrop: .*got '0'"),
+    ("speaker_follower", ["--schedule", "both"], "argument --schedule: invalid choice"),
+    ("speaker_follower", ["--config", "cma_tiny"], "panoramic action space"),
+])
+def test_bad_options_are_one_error_line(capsys, tool, argv, match):
+    import importlib
+    import re
+
+    rc = importlib.import_module(f"experiments.{tool}").main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and "Traceback" not in err and len(lines) == 1, err
+    assert re.search(match, lines[0]), lines[0]

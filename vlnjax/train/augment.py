@@ -282,7 +282,12 @@ def train_arrays(cfg, data: data_lib.NavData):
     aug_tok = np.concatenate([r.tokens for r in rows])
     if cfg.blank_language:
         aug_tok = data_lib.blank_tokens(aug_tok)
-    tokens = np.concatenate([np.asarray(base.tokens), aug_tok], 0)
+    # one token width: the train rows' (data.token_len) or, if longer, the augmented rows' longest rounded up to 8
+    longest = int((aug_tok != 0).sum(1).max(initial=0))
+    width = min(data.max_len, max(int(base.tokens.shape[1]), -(-longest // 8) * 8))
+    base_tok = np.asarray(data.split(cfg.train_split).tokens)
+    base_tok = data_lib.blank_tokens(base_tok) if cfg.blank_language else base_tok
+    tokens = np.concatenate([base_tok[:, :width], aug_tok[:, :width]], 0)
     m0 = base.size
     seed = np.concatenate([np.full(m0, -1, np.int32)] + [r.feature_seed for r in rows])
     rate = np.concatenate([np.zeros(m0, np.float32)] + [r.feature_rate for r in rows])

@@ -168,13 +168,6 @@ def generate(model, params, route: RouteObs, key, sample: bool = False, temperat
 # ----------------------------------------------------------------------------- training
 
 
-def train_arrays(data, split: str):
-    """The split's rows with the tokens cut to its longest instruction (fewer decoder steps, same loss)."""
-    arrays = data.arrays(split)
-    longest = int((np.asarray(arrays.tokens) != tok_lib.PAD_ID).sum(1).max())
-    return arrays.replace(tokens=arrays.tokens[:, :max(longest, 1)])
-
-
 def make_loss(cfg, fns, env):
     """``loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline) -> (loss, (terms, aux))`` as the trainer's:
     the mean cross-entropy of the reference instruction's real tokens given its reference route."""

@@ -54,11 +54,9 @@ def rerank_index(speaker_logp, follower_logp, valid, lam: float):
     return jnp.argmax(jnp.where(valid, score, -jnp.inf), -1)
 
 
-def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_penalty: float = 0.0,
-                       max_tokens: int | None = None):
+def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_penalty: float = 0.0):
     """Jitted ``(params [S], speaker_params, world, episodes [B], instruction [B], keys [S]) -> (BeamPool [S, ...],
-    speaker logp [S, B, W])`` (memoised). ``max_tokens``: score only the first tokens (a split's longest
-    instruction: the rest is padding)."""
+    speaker logp [S, B, W])`` (memoised)."""
     senv = speaker_env(env, speaker_model)
 
     def build():
@@ -66,13 +64,12 @@ def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_p
 
         def one(params, sparams, world, episodes, instruction, key):
             pool = search(params, world, episodes, instruction, key)
-            toks = instruction.tokens if max_tokens is None else instruction.tokens[:, :max_tokens]
-            return pool, route_scores(speaker_model, sparams, senv, world, episodes, pool, toks)
+            return pool, route_scores(speaker_model, sparams, senv, world, episodes, pool, instruction.tokens)
 
         return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, 0)))
 
     return eval_lib.memo(("pragmatic", repr(policy), repr(env), repr(speaker_model.cfg), beam_width,
-                          float(length_penalty), max_tokens), build)
+                          float(length_penalty)), build)
 
 
 def decode_candidates(fn, params, speaker_params, world, arrays, batch_size: int, seeds=(0,)) -> dict:
