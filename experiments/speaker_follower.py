@@ -47,6 +47,7 @@ import jax
 import numpy as np
 from matplotlib.figure import Figure
 
+from experiments import augment as augment_cli
 from experiments import r2r_check
 from experiments.report import cell, seed_numbers
 from experiments.results import COLUMNS
@@ -145,14 +146,15 @@ def load_latest(workdir: Path, data):
     return cfg, fns, agent_cfg, state.params
 
 
-def pragmatic_rows(follower_dir: Path, data, speaker, beam_width: int, lambdas, batch_size: int) -> dict:
+def pragmatic_rows(follower_dir: Path, data, speaker, beam_width: int, lambdas, batch_size: int = 32,
+                   length_penalty: float = 0.5) -> dict:
     """{"beam": row at lambda = 0, "pragmatic": row at the lambda best on val_seen} of a trained follower."""
     t = time.time()
     cfg, fns, agent_cfg, params = load_latest(follower_dir, data)
     model, sparams = speaker
     policy, env = T.policy_and_env(cfg, fns, agent_cfg)
     world = T.make_world(cfg, data, agent_cfg)
-    fn = pragmatic.make_candidates_fn(policy, env, model, beam_width)
+    fn = pragmatic.make_candidates_fn(policy, env, model, beam_width, length_penalty)
     sweep, numbers = {}, {}
     for split in SPLITS:
         arrays = data.arrays(split, cfg.blank_language)
@@ -171,10 +173,10 @@ def pragmatic_rows(follower_dir: Path, data, speaker, beam_width: int, lambdas, 
                                          -lam))
     wall = time.time() - t
     base = {"config": cfg.to_dict(), "iterations": cfg.iterations, "seeds": list(cfg.seeds),
-            "workdir": str(follower_dir), "beam_width": beam_width, "wall_s": wall}
+            "workdir": str(follower_dir), "beam_width": beam_width, "length_penalty": length_penalty, "wall_s": wall}
     rows = {}
     for tag, lam in (("beam", 0.0), ("pragmatic", best)):
-        how = f"beam {beam_width}" + (f", pragmatic λ = {lam:g}" if tag == "pragmatic" else "")
+        how = f"beam {beam_width}, α {length_penalty:g}" + (f", pragmatic λ = {lam:g}" if tag == "pragmatic" else "")
         rows[tag] = dict(base, decode=how, lambda_=lam, splits={s: split_numbers(numbers[(s, lam)]) for s in SPLITS})
     rows["pragmatic"]["sweep"] = sweep
     return rows
@@ -184,8 +186,6 @@ def make_aug_files(speaker_dir: Path, outdir: Path, data, n: int, envdrop: float
                    progress: bool) -> dict:
     """The two augmented task files (the same paths; greedy instructions, without / with environmental dropout)
     and their check against exported connectivity (``r2r_check --strict``)."""
-    from experiments import augment as augment_cli
-
     info = {}
     for tag, rate in (("aug", 0.0), ("envdrop", envdrop)):
         f = outdir / ("R2R_aug.json" if tag == "aug" else "R2R_aug_envdrop.json")
@@ -240,7 +240,7 @@ def welch(rows: dict, base: str = "follower") -> dict:
 def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=None, speaker_iterations=None,
               overrides=(), speaker_overrides=None, schedule="mixed", aug_paths=12000, envdrop=0.4, beam_width=8,
               lambdas=LAMBDAS, workdir=None, out=None, deadline=None, quick=False, progress=True, note="",
-              data=None, batch_size=256) -> dict:
+              data=None, batch_size=256, pragmatic_batch=32, length_penalty=0.5) -> dict:
     t0 = time.time()
     stop_at = None if deadline is None else t0 + float(deadline)
     workdir = Path(workdir or ("runs/speaker_follower_quick" if quick else "runs/speaker_follower"))
@@ -261,7 +261,8 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
     device = jax.devices()[0]
     doc["meta"] = dict(
         configs={k: c.to_dict() for k, c in cfgs.items()}, seeds=seeds, schedule=schedule, aug_paths=aug_paths,
-        envdrop=envdrop, beam_width=beam_width, lambdas=list(lambdas), data=data.summary(), quick=quick, note=note,
+        envdrop=envdrop, beam_width=beam_width, length_penalty=length_penalty, lambdas=list(lambdas),
+        data=data.summary(), quick=quick, note=note,
         device=f"{device.platform} ({device.device_kind}, {jax.device_count()} device(s), {os.cpu_count()} CPU cores)",
         date=time.strftime("%Y-%m-%d %H:%M"), commit=_commit(), workdir=str(workdir),
         command=" ".join(["python -m experiments.speaker_follower"] + sys.argv[1:]) if __name__ == "__main__" else "")
@@ -308,7 +309,8 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
         for tag, src in (("pragmatic", "follower"), ("both", "follower_aug")):
             if tag not in doc["rows"]:
                 check_time(LABELS[tag])
-                got = pragmatic_rows(workdir / src, data, speaker, beam_width, lambdas, batch_size)
+                got = pragmatic_rows(workdir / src, data, speaker, beam_width, lambdas, pragmatic_batch,
+                                     length_penalty)
                 if tag == "pragmatic":
                     doc["rows"]["beam"] = got["beam"]
                 else:
@@ -382,7 +384,9 @@ def markdown(doc: dict) -> str:
          f"in %. Augmentation: {meta['aug_paths']} paths, schedule `{meta['schedule']}` ("
          + ("half of every batch from the augmented paths, EnvDrop-style" if meta["schedule"] == "mixed" else
             "the first half of the iterations on augmented paths only, then the train split only (Speaker-Follower)")
-         + f"); environmental dropout rate {meta['envdrop']}; beam width {meta['beam_width']}; λ from "
+         + f"); environmental dropout rate {meta['envdrop']}; beam width {meta['beam_width']}, length penalty α "
+         f"{meta.get('length_penalty', 0)} (finished routes ranked by log P_F / n_actions^α, which is also the "
+         f"follower's term of the reranking); λ from "
          f"{meta['lambdas']} chosen on val_seen (best mean SR).", ""]
     if meta.get("command"):
         L += [f"Command: `{meta['command']}`", ""]
@@ -544,6 +548,10 @@ def parse_args(argv=None):
     p.add_argument("--speaker-set", nargs="*", default=[], metavar="key=value", help="overrides of the speaker config")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="overrides of the followers' config")
     p.add_argument("--batch-size", type=cli.positive_int, default=256, help="episodes per decoding batch")
+    p.add_argument("--length-penalty", type=cli.nonneg_float, default=0.5,
+                   help="beam search: rank finished routes by log P / n_actions ** this (default 0.5; 0 = summed)")
+    p.add_argument("--pragmatic-batch", type=cli.positive_int, default=32,
+                   help="episodes per beam-search + speaker-scoring batch (each holds beam-width routes' panoramas)")
     p.add_argument("--note", default="", help="a paragraph for the top of the report")
     p.add_argument("--quick", action="store_true", help="tiny smoke run")
     p.add_argument("--no-progress", action="store_true")
@@ -568,7 +576,8 @@ def _main(argv) -> int:
               a.speaker_iterations or (QUICK["speaker_iterations"] if q else None), overrides, speaker_overrides,
               a.schedule, a.aug_paths or (QUICK["aug_paths"] if q else 12000), a.envdrop,
               a.beam_width or (QUICK["beam_width"] if q else 8), a.lambdas or (QUICK["lambdas"] if q else LAMBDAS),
-              a.workdir, a.out, a.deadline, q, not a.no_progress, a.note, batch_size=a.batch_size)
+              a.workdir, a.out, a.deadline, q, not a.no_progress, a.note, batch_size=a.batch_size,
+              pragmatic_batch=a.pragmatic_batch, length_penalty=a.length_penalty)
     return 0
 
 

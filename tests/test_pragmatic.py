@@ -91,7 +91,7 @@ def test_the_speaker_changes_the_chosen_route(tiny):
     own = jax.jit(lambda: NS.token_logprobs(t["smodel"], t["sparams"], NS.walk(
         senv, t["world"], jax.tree_util.tree_map(rep, t["ep"]), routes, lens)[0], rep(t["ins"].tokens)).sum(-1))()
     np.testing.assert_allclose(np.asarray(sp[0])[valid], np.asarray(own).reshape(B, W)[valid], rtol=1e-4, atol=1e-3)
-    cands = jax.device_get(dict(traj=pool.traj, traj_len=pool.traj_len, follower=pool.logprob, speaker=sp,
+    cands = jax.device_get(dict(traj=pool.traj, traj_len=pool.traj_len, follower=pool.rank, speaker=sp,
                                 valid=pool.valid, explored=pool.explored, pos=pool.pos))
     t0, _, e0 = P.rerank(cands, 0.0, t["world"], t["ep"])
     t1, l1, e1 = P.rerank(cands, 1.0, t["world"], t["ep"])

@@ -336,10 +336,12 @@ def beam_search(policy, env, beam_width: int = 4, progress_weight: float = 0.0, 
 def pragmatic(policy, env, speaker: str = "", speaker_weight: float = 0.5, beam_width: int = 8,
               length_penalty: float = 0.0, speaker_seed: int = 0):
     """Pragmatic inference (Fried et al. 2018, ``vlnjax.train.pragmatic``): beam search (``beam_search``, width
-    ``beam_width``), then the W finished routes reranked by ``speaker_weight * log P_speaker(instruction | route) +
-    (1 - speaker_weight) * log P_follower(route | instruction)`` with the neural speaker of the run ``speaker`` (a
-    workdir or checkpoint of ``--config speaker`` on the same benchmark; seed ``speaker_seed``). extras:
-    ``logprob``, ``speaker_logprob`` and ``TL_explored`` (the beam's walk, then to the chosen route's end)."""
+    ``beam_width``, ``length_penalty``), then the W finished routes reranked by
+    ``speaker_weight * log P_speaker(instruction | route) + (1 - speaker_weight) * log P_follower(route | instruction)``
+    (the follower's term: the beam's score, log pi / n ** length_penalty; speaker_weight 0 = ``beam``) with the neural
+    speaker of the run ``speaker`` (a workdir or checkpoint of ``--config speaker`` on the same benchmark; seed
+    ``speaker_seed``). extras: ``logprob``, ``speaker_logprob`` and ``TL_explored`` (the beam's walk, then to the
+    chosen route's end)."""
     from vlnjax.train import pragmatic as pragmatic_lib  # loads the speaker run (imports the trainer)
 
     return pragmatic_lib.decoder(policy, env, speaker, speaker_weight, beam_width, length_penalty, speaker_seed)

@@ -1,16 +1,18 @@
 """Pragmatic inference (Fried et al. 2018): the neural speaker reranks the follower's beam-search routes.
 
 For every episode, beam search with the follower (``decode.beam_search``) leaves the W best finished routes r_w
-with their follower log-probability log P_F(r_w | instruction) (the summed log pi of the route's actions, as
-``beam`` reports ``logprob``); the neural speaker scores log P_S(instruction | r_w) (``neural_speaker``: the route
-walked in the environment, the instruction's tokens teacher-forced); the chosen route maximises
+with their follower score log P_F(r_w | instruction): the search's own ranking score, the summed log pi of the
+route's actions divided by n_actions ** length_penalty (``beam``'s ``score``; the plain sum with length_penalty 0:
+without a penalty a summed log-probability prefers routes that stop early). The neural speaker scores
+log P_S(instruction | r_w) (``neural_speaker``: the route walked in the environment, the instruction's tokens
+teacher-forced, summed); the chosen route maximises
 
     lambda * log P_S(instruction | r_w) + (1 - lambda) * log P_F(r_w | instruction)      over the valid w
 
-(lambda = 0: the beam's own best by log-probability, i.e. beam search without a length penalty).
+(lambda = 0: exactly the ``beam`` decoder's choice with the same width and length penalty).
 ``TL_explored`` is the beam's: the search's walk, then to the chosen route's end.
 
-    fn = make_candidates_fn(policy, env, speaker_model, beam_width=8)       jitted, vmapped over follower seeds
+    fn = make_candidates_fn(policy, env, speaker_model, beam_width=8)       jitted, the follower seeds in turn
     cands = decode_candidates(fn, params, speaker_params, world, arrays, 256, seeds)   host arrays of a split
     traj, traj_len, explored = rerank(cands, lam, world, arrays.episodes)   any lambda, no new search
 
@@ -56,7 +58,8 @@ def rerank_index(speaker_logp, follower_logp, valid, lam: float):
 
 def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_penalty: float = 0.0):
     """Jitted ``(params [S], speaker_params, world, episodes [B], instruction [B], keys [S]) -> (BeamPool [S, ...],
-    speaker logp [S, B, W])`` (memoised)."""
+    speaker logp [S, B, W])`` (memoised). The seeds run one after another (``lax.map``): the speaker's inputs for
+    B W routes are large (every step's 36-view panorama), so a vmap over seeds would multiply the memory by S."""
     senv = speaker_env(env, speaker_model)
 
     def build():
@@ -66,7 +69,10 @@ def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_p
             pool = search(params, world, episodes, instruction, key)
             return pool, route_scores(speaker_model, sparams, senv, world, episodes, pool, instruction.tokens)
 
-        return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, 0)))
+        def run(params, sparams, world, episodes, instruction, keys):
+            return jax.lax.map(lambda pk: one(pk[0], sparams, world, episodes, instruction, pk[1]), (params, keys))
+
+        return jax.jit(run)
 
     return eval_lib.memo(("pragmatic", repr(policy), repr(env), repr(speaker_model.cfg), beam_width,
                           float(length_penalty)), build)
@@ -74,7 +80,8 @@ def make_candidates_fn(policy, env, speaker_model, beam_width: int = 8, length_p
 
 def decode_candidates(fn, params, speaker_params, world, arrays, batch_size: int, seeds=(0,)) -> dict:
     """Every row of a split through ``fn`` in padded batches: host arrays {traj [S, M, W, T + 1], traj_len,
-    follower [S, M, W] (log P_F), speaker [S, M, W] (log P_S), valid [S, M, W], explored [S, M], pos [S, M]}."""
+    follower [S, M, W] (log P_F: the beam's score), speaker [S, M, W] (log P_S), valid [S, M, W], explored [S, M],
+    pos [S, M]}."""
     m = arrays.size
     b = min(batch_size, m)
     keys = eval_lib.seed_keys(seeds)
@@ -84,7 +91,7 @@ def decode_candidates(fn, params, speaker_params, world, arrays, batch_size: int
         ep = jax.tree_util.tree_map(lambda x: x[idx], arrays.episodes)
         pool, sp = fn(params, speaker_params, world, ep, api.Instruction(tokens=arrays.tokens[idx]),
                       jax.vmap(lambda k: jax.random.fold_in(k, i))(keys))
-        parts.append(jax.device_get(dict(traj=pool.traj, traj_len=pool.traj_len, follower=pool.logprob, speaker=sp,
+        parts.append(jax.device_get(dict(traj=pool.traj, traj_len=pool.traj_len, follower=pool.rank, speaker=sp,
                                          valid=pool.valid, explored=pool.explored, pos=pool.pos)))
     return {k: np.concatenate([p[k] for p in parts], 1)[:, :m] for k in parts[0]}
 
@@ -140,7 +147,7 @@ def decoder(policy, env, speaker: str, speaker_weight: float = 0.5, beam_width: 
                              f"and features setting")
         pool = search(params, world, episodes, instruction, key)
         sp = route_scores(model, sparams, senv, world, episodes, pool, instruction.tokens)
-        idx = rerank_index(sp, pool.logprob, pool.valid, float(speaker_weight))
+        idx = rerank_index(sp, pool.rank, pool.valid, float(speaker_weight))
         traj, traj_len, explored = decode_lib.choose(world, episodes, pool, idx)
         pick = lambda x: jnp.take_along_axis(x, idx[:, None], 1)[:, 0]  # noqa: E731
         return traj, traj_len, {"logprob": pick(pool.logprob), "speaker_logprob": pick(sp), "TL_explored": explored}
