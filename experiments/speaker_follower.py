@@ -265,7 +265,7 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
         data=data.summary(), quick=quick, note=note,
         device=f"{device.platform} ({device.device_kind}, {jax.device_count()} device(s), {os.cpu_count()} CPU cores)",
         date=time.strftime("%Y-%m-%d %H:%M"), commit=_commit(), workdir=str(workdir),
-        command=" ".join(["python -m experiments.speaker_follower"] + sys.argv[1:]) if __name__ == "__main__" else "")
+        command=_command(sys.argv[1:]) if __name__ == "__main__" else "")
     timing = doc["meta"].setdefault("timing", {})
 
     def save():
@@ -328,6 +328,19 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
     doc["meta"]["lambda_png"] = png.name if png else None
     save()
     return doc
+
+
+def _command(argv) -> str:
+    """The command line, without the --note paragraph (it is on the page already)."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--note":
+            skip = True
+        elif not a.startswith("--note="):
+            out.append(a)
+    return " ".join(["python -m experiments.speaker_follower"] + out)
 
 
 def _commit() -> str:

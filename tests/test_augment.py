@@ -157,3 +157,23 @@ def test_schedule_and_a_follower_step_on_train_plus_augmented(data, aug):
     for _ in range(3):
         state, m = step(state, world, rows)
     assert int(np.asarray(state.step)[0]) == 3 and np.isfinite(np.asarray(m["loss"])).all()
+
+
+def test_real_r2r_mode_reads_augmented_files_too(tmp_path):
+    """R2R-format files (the tiny benchmark exported): augmented paths sampled on the loaded graphs, written with the
+    real scan / viewpoint names, train next to R2R_train.json (aug_tasks in real R2R mode)."""
+    from experiments import export_r2r
+    from vlnjax.env.world import dataset
+
+    export_r2r.export(dataset.build("tiny"), tmp_path, with_features=False)
+    tasks = [str(tmp_path / f"R2R_{s}.json") for s in ("train", "val_seen", "val_unseen")]
+    real = T.build_data(configs.get_config("follower_tiny", [f"r2r_connectivity={tmp_path / 'connectivity'}",
+                                                              "r2r_tasks=" + ",".join(tasks)]))
+    eps = A.sample_paths(real, 12, np.random.default_rng(2))
+    A.write_aug(tmp_path / "R2R_aug.json", real, eps, [f"walk to viewpoint {i}." for i in range(12)])
+    assert json.loads((tmp_path / "R2R_aug.json").read_text())[0]["scan"].startswith("tiny_train_")
+    cfg = configs.get_config("follower_tiny", [f"r2r_connectivity={tmp_path / 'connectivity'}",
+                                               "r2r_tasks=" + ",".join(tasks), f"aug_tasks={tmp_path / 'R2R_aug.json'}"])
+    rows = A.train_arrays(cfg, real)
+    assert rows.num_base == real.split("train").size and rows.size == rows.num_base + 12 and not rows.has_dropout
+    np.testing.assert_array_equal(np.asarray(rows.episodes.path_id)[rows.num_base:], eps.path_id)
