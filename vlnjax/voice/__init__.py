@@ -1,0 +1,1 @@
+"""Voice to action: speech recognition, intents and task plans, execution with a safety monitor (issue 27)."""
