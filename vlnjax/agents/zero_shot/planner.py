@@ -134,6 +134,22 @@ def validate_reply(content: str) -> tuple[P.SubGoal, ...]:
     return tuple(out)
 
 
+def chat_content(url: str, body: dict, timeout_s: float, api_key: str | None = None) -> str:
+    """POST a chat-completions request body to ``url``; the reply's ``choices[0].message.content``. Raises
+    ``PlanReplyError`` (not a chat-completions reply) or ``OSError`` / ``urllib.error.URLError`` (HTTP, network)."""
+    headers = {"Content-Type": "application/json"}
+    if api_key:
+        headers["Authorization"] = f"Bearer {api_key}"
+    req = urllib.request.Request(url, data=json.dumps(body).encode(), headers=headers, method="POST")
+    with urllib.request.urlopen(req, timeout=timeout_s) as r:
+        raw = r.read()
+    try:
+        reply = json.loads(raw)
+        return reply["choices"][0]["message"]["content"]
+    except (json.JSONDecodeError, KeyError, IndexError, TypeError) as e:
+        raise PlanReplyError(f"planner reply: not a chat-completions response ({type(e).__name__}: {e})") from None
+
+
 @dataclasses.dataclass
 class PlannerStats:
     requests: int = 0
@@ -168,19 +184,7 @@ class ChatPlanner:
 
     def ask(self, text: str) -> tuple[P.SubGoal, ...]:
         """One request; raises ``PlanReplyError`` (bad reply) or ``OSError`` (HTTP / network)."""
-        headers = {"Content-Type": "application/json"}
-        if self.api_key:
-            headers["Authorization"] = f"Bearer {self.api_key}"
-        req = urllib.request.Request(self.url, data=json.dumps(self.request_body(text)).encode(), headers=headers,
-                                     method="POST")
-        with urllib.request.urlopen(req, timeout=self.timeout_s) as r:
-            raw = r.read()
-        try:
-            reply = json.loads(raw)
-            content = reply["choices"][0]["message"]["content"]
-        except (json.JSONDecodeError, KeyError, IndexError, TypeError) as e:
-            raise PlanReplyError(f"planner reply: not a chat-completions response ({type(e).__name__}: {e})") from None
-        return validate_reply(content)
+        return validate_reply(chat_content(self.url, self.request_body(text), self.timeout_s, self.api_key))
 
     def plan(self, text: str) -> tuple[P.SubGoal, ...]:
         self.stats.requests += 1
