@@ -41,6 +41,7 @@ from vlnjax.voice import audio as A
 from vlnjax.voice import lexicon as L
 
 FILLERS = ("<s>", "</s>", "<sil>")
+LM_VERSION = "2"  # part of the model cache key: bump when lexicon.arpa_lm / the dictionary selection change
 
 
 class ASRError(RuntimeError):
@@ -99,7 +100,8 @@ class LexiconModel:
         vocab = {w for s in sentences for w in s}
         dict_text, missing = L.pronunciations(vocab, cmu)
         keep = [s for s in sentences if not set(s) & set(missing)]  # a word without pronunciation: drop the sentence
-        key = hashlib.sha256(json.dumps([kind, order, sorted(" ".join(s) for s in keep)]).encode()).hexdigest()[:16]
+        key = hashlib.sha256(json.dumps([LM_VERSION, kind, order, sorted(" ".join(s) for s in keep)]).encode()
+                             ).hexdigest()[:16]
         sub = Path(folder) / f"{kind}{order if kind == 'lm' else ''}-{key}"
         paths = {"dict": sub / "lexicon.dict", "lm": sub / "lexicon.arpa", "jsgf": sub / "commands.gram"}
         need = paths["lm"] if kind == "lm" else paths["jsgf"]

@@ -146,7 +146,8 @@ def arpa_lm(sentences: Iterable[Sequence[str]], order: int = 3, vocab: Iterable[
         seen = defaultdict(list)
         for g in prob[k + 1]:
             seen[g[:-1]].append(g)
-        for h in prob[k]:
+        hists = list(prob[k]) + ([("<s>",)] if k == 1 else [])  # <s> is a history, never a prediction
+        for h in hists:
             if h not in seen:
                 continue
             num = 1.0 - sum(prob[k + 1][g] for g in seen[h])
@@ -179,35 +180,40 @@ def _p(prob, backoff, g: tuple) -> float:
     return backoff[k - 1].get(g[:-1], 1.0) * _p(prob, backoff, g[1:])
 
 
-def read_arpa_prob(arpa: str, sequence: Sequence[str]) -> float:
-    """log10 p of a word sequence (with <s> / </s>) under ARPA text, by the standard back-off rule. For tests."""
-    prob: dict[tuple, float] = {}
-    bo: dict[tuple, float] = {}
-    order = 0
-    section = 0
-    for line in arpa.splitlines():
-        line = line.strip()
-        if line.startswith("\\") and line.endswith("-grams:"):
-            section = int(line[1:line.index("-")])
-            order = max(order, section)
-            continue
-        if not line or line.startswith("\\") or line.startswith("ngram") or section == 0:
-            continue
-        parts = line.split()
-        g = tuple(parts[1:1 + section])
-        prob[g] = float(parts[0])
-        if len(parts) > 1 + section:
-            bo[g] = float(parts[1 + section])
+class ArpaModel:
+    """An ARPA back-off LM read back (for tests and scoring): ``logp(history, word)`` in log10."""
 
-    def lp(g):
-        if g in prob:
-            return prob[g]
+    def __init__(self, arpa: str):
+        self.prob: dict[tuple, float] = {}
+        self.bo: dict[tuple, float] = {}
+        self.order = section = 0
+        for line in arpa.splitlines():
+            line = line.strip()
+            if line.startswith("\\") and line.endswith("-grams:"):
+                section = int(line[1:line.index("-")])
+                self.order = max(self.order, section)
+                continue
+            if not line or line.startswith("\\") or line.startswith("ngram") or section == 0:
+                continue
+            parts = line.split()
+            g = tuple(parts[1:1 + section])
+            self.prob[g] = float(parts[0])
+            if len(parts) > 1 + section:
+                self.bo[g] = float(parts[1 + section])
+
+    def logp(self, history: Sequence[str], word: str) -> float:
+        g = tuple(history)[-(self.order - 1):] + (word,) if self.order > 1 else (word,)
+        return self._lp(g)
+
+    def _lp(self, g: tuple) -> float:
+        if g in self.prob:
+            return self.prob[g]
         if len(g) == 1:
             return -99.0
-        return bo.get(g[:-1], 0.0) + lp(g[1:])
+        return self.bo.get(g[:-1], 0.0) + self._lp(g[1:])
 
-    seq = ("<s>",) + tuple(sequence) + ("</s>",)
-    return sum(lp(seq[max(0, i - order + 1):i + 1]) for i in range(1, len(seq)))
+    def vocab(self) -> list[str]:
+        return sorted(g[0] for g in self.prob if len(g) == 1 and g[0] != "<s>")
 
 
 # ----------------------------------------------------------------------------- grammar, keywords, dictionary
