@@ -23,13 +23,11 @@ driven track).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from vlnjax import cli, fileio
-from vlnjax.env import constants as C
 from vlnjax.env import metrics as GM
 from vlnjax.env.world import types
 from vlnjax.report import maps as maps_lib

@@ -42,10 +42,8 @@ from tqdm import tqdm
 
 from vlnjax import cli, fileio
 from vlnjax.agents.modular import policy as ModPol
-from vlnjax.env import constants as C
 from vlnjax.env import metrics as GM
 from vlnjax.env.language import parser as P
-from vlnjax.env.language import speaker as S
 from vlnjax.env.world import dataset as D
 from vlnjax.env.world import types
 from vlnjax.train import data as data_lib
