@@ -350,3 +350,24 @@ def test_stepwise_execution_equals_the_one_rollout(graph):
         traj, tlen = ModPol.run_episodes(agent.policy, agent.params, agent.world,
                                          jax.tree_util.tree_map(np.asarray, ep), instr, jax.random.PRNGKey(0))
         assert res.nodes == [int(n) for n in np.asarray(traj)[0, : int(tlen[0])]]
+
+
+def test_voice_cli_writes_its_outputs_and_refuses_bad_audio(tmp_path, capsys, graph):
+    from experiments import voice as V
+
+    out = tmp_path / "demo"
+    nd, houses, agent, h, rooms = graph
+    rc = V.main(["--dataset", "tiny", "--text", f"go to the {rooms[0]} and then to the {rooms[1]}", "stop",
+                 "--interrupt", "--house", str(h), "--out", str(out)])
+    assert rc == 0
+    for f in ("transcript.json", "plan.json", "trajectory.json", "metrics.json", "feedback.txt", "map.png"):
+        assert (out / f).stat().st_size > 0, f
+    fb = (out / "feedback.txt").read_text().splitlines()
+    assert fb[0].startswith("[plan]") and any(x.startswith("[cancelled]") for x in fb)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["aborted"] == ["cancelled"] and len(m["subtasks"]) == 1
+    bad = tmp_path / "cmd.wav"
+    bad.write_text("not audio")
+    assert V.main(["--dataset", "tiny", "--wav", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and str(bad) in err and "not a WAV or FLAC file (found text)" in err
