@@ -104,21 +104,22 @@ def parse_wav(data: bytes, name: str = "<bytes>") -> tuple[np.ndarray, int]:
     return x, rate
 
 
-def _read_flac(p: Path) -> tuple[np.ndarray, int]:
+def _read_flac(source, name) -> tuple[np.ndarray, int]:
+    """FLAC (a path or a file object) -> (int16 [N, C], rate) by soundfile; 16-bit PCM only."""
     try:
         import soundfile as sf
     except ImportError:
-        raise AudioFormatError(f"{p}: FLAC needs the 'soundfile' package (pip install 'vlnjax[voice]'); or convert "
+        raise AudioFormatError(f"{name}: FLAC needs the 'soundfile' package (pip install 'vlnjax[voice]'); or convert "
                                "it to a 16-bit WAV (`sox IN.flac -b 16 OUT.wav`)") from None
     try:
-        info = sf.info(str(p))
+        with sf.SoundFile(source) as f:
+            if f.subtype != "PCM_16":
+                raise AudioFormatError(f"{name}: FLAC sample format is {f.subtype}; only 16-bit PCM is supported")
+            x, rate = f.read(dtype="int16", always_2d=True), f.samplerate
     except RuntimeError as e:
-        raise AudioFormatError(f"{p}: not a readable FLAC file ({e})") from None
-    if info.subtype != "PCM_16":
-        raise AudioFormatError(f"{p}: FLAC sample format is {info.subtype}; only 16-bit PCM is supported")
-    x, rate = sf.read(str(p), dtype="int16", always_2d=True)
+        raise AudioFormatError(f"{name}: not a readable FLAC file ({e})") from None
     if x.shape[0] == 0:
-        raise AudioFormatError(f"{p}: FLAC file has no samples")
+        raise AudioFormatError(f"{name}: FLAC file has no samples")
     return x, int(rate)
 
 
@@ -131,7 +132,7 @@ def read_audio(path) -> tuple[np.ndarray, int]:
     if kind == "wav":
         x, rate = parse_wav(p.read_bytes(), str(p))
     elif kind == "flac":
-        x, rate = _read_flac(p)
+        x, rate = _read_flac(str(p), p)
     else:
         raise AudioFormatError(f"{p}: not a WAV or FLAC file (found {kind}); give 16-bit PCM WAV or FLAC")
     return to_mono(x), rate
@@ -230,13 +231,6 @@ def decode_bytes(data: bytes, name: str = "<upload>") -> tuple[np.ndarray, int]:
         x, rate = parse_wav(data, name)
         return to_mono(x), rate
     if kind == "flac":
-        try:
-            import soundfile as sf
-        except ImportError:
-            raise AudioFormatError(f"{name}: FLAC needs the 'soundfile' package") from None
-        try:
-            x, rate = sf.read(io.BytesIO(data), dtype="int16", always_2d=True)
-        except RuntimeError as e:
-            raise AudioFormatError(f"{name}: not a readable FLAC file ({e})") from None
-        return to_mono(x), int(rate)
+        x, rate = _read_flac(io.BytesIO(data), name)
+        return to_mono(x), rate
     raise AudioFormatError(f"{name}: not a WAV or FLAC file (found {kind})")
