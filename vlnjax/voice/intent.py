@@ -56,7 +56,8 @@ GO_VERBS = (("go", "to"), ("go", "into"), ("go", "back", "to"), ("go", "over", "
             ("walk", "into"), ("move", "to"), ("drive", "to"), ("come", "to"), ("return", "to"), ("get", "to"),
             ("proceed", "to"), ("go",), ("head",), ("enter",))
 FIND_VERBS = (("find",), ("look", "for"), ("search", "for"), ("locate",), ("where", "is"), ("where's",),
-              ("show", "me"), ("seek",), ("spot",), ("find", "me"))
+              ("show", "me"), ("seek",), ("spot",), ("find", "me"), ("i", "am", "looking", "for"),
+              ("i'm", "looking", "for"), ("looking", "for"))
 ROUTE_WORDS = {"left", "right", "straight", "past", "around", "forward", "forwards", "ahead", "through", "turn",
                "exit", "leave", "out", "up", "down", "upstairs", "downstairs", "across", "along", "by", "between",
                "first", "second", "third", "fourth", "last", "next", "behind", "beyond", "until", "stairs", "door",
