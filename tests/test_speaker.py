@@ -262,3 +262,17 @@ def test_config_validation():
         speaker.SpeakerConfig(min_words=50, max_words=40)
     easy, hard = speaker.SpeakerConfig(difficulty=0.0), speaker.SpeakerConfig(difficulty=1.0)
     assert easy.variety < hard.variety and easy.omit < hard.omit and easy.distract < hard.distract
+
+
+# sha256 of json.dumps({split: instructions}, sort_keys=True) of the tiny benchmark's v1 instructions, taken before the
+# speaker became a package (commit 81870eb): v1 must keep reproducing them.
+V1_TINY_SHA256 = "2201932683a7b8a2830393f36efe4e6d5da6859df6be46a7180dd67890a3e522"
+
+
+def test_v1_reproduces_the_earlier_instructions(tiny):
+    import hashlib
+    import json
+
+    out = {s: speaker.generate_instructions(tiny.houses, ep, speaker.SpeakerConfig(version="v1"))
+           for s, ep in tiny.splits.items()}
+    assert hashlib.sha256(json.dumps(out, sort_keys=True).encode()).hexdigest() == V1_TINY_SHA256

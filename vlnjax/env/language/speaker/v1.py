@@ -1,4 +1,5 @@
-"""Template speaker: R2R-style English instructions from reference paths (DESIGN 3.4).
+"""The v1 template speaker (``SpeakerConfig.version = "v1"``): R2R-style English instructions from reference paths
+(DESIGN 3.4). Frozen: it reproduces the instructions of every earlier result for the same seed.
 
 Host-side NumPy/Python. For every episode the reference path is cut into segments at room changes
 and at significant turns; each segment becomes a clause with
@@ -31,330 +32,16 @@ random stream depends only on (seed, path_id, house, start, goal, k), not on the
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import random
-import re
-from collections import Counter
 
 import numpy as np
 
 from vlnjax.env import constants as C
-from vlnjax.env.language.tokenizer import tokenize
-
-# Bump when the wording or the choices change: it is a SpeakerConfig field, so dataset cache keys
-# built from ``dataclasses.asdict(config)`` change with it and stale stored instructions are not reused.
-SPEAKER_VERSION = "1"
-
-# ----------------------------------------------------------------------------- lexicon
-
-# Surface forms per room category; the first is canonical. Used both to speak and to parse.
-ROOM_WORDS: dict[str, tuple[str, ...]] = {
-    "bathroom": ("bathroom", "restroom", "washroom"),
-    "bedroom": ("bedroom",),
-    "dining room": ("dining room", "dining area"),
-    "hallway": ("hallway", "hall", "corridor"),
-    "kitchen": ("kitchen",),
-    "living room": ("living room", "lounge", "family room"),
-    "lobby": ("lobby", "foyer", "entryway"),
-    "office": ("office", "study"),
-    "outdoors": ("patio", "garden", "yard"),
-    "stairs": ("stairs", "staircase", "stairway"),
-    "other room": ("spare room", "utility room"),
-}
-# Extra single words that name a room category (not used with an article).
-ROOM_EXTRA = {"outside": "outdoors"}
-
-OBJECT_WORDS: dict[str, tuple[str, ...]] = {c: (c,) for c in C.OBJECT_CLASSES}
-OBJECT_WORDS.update({
-    "sofa": ("sofa", "couch"),
-    "bathtub": ("bathtub", "tub"),
-    "fridge": ("fridge", "refrigerator"),
-    "stove": ("stove", "oven"),
-    "tv": ("tv", "television"),
-    "bookshelf": ("bookshelf", "bookcase"),
-    "painting": ("painting", "picture"),
-    "rug": ("rug", "carpet"),
-    "cabinet": ("cabinet", "cupboard"),
-})
-COLOUR_WORDS: dict[str, tuple[str, ...]] = {c: (c,) for c in C.COLOURS}
-COLOUR_WORDS["gray"] = ("gray", "grey")
-
-STOP_WORDS = ("stop", "wait", "halt")
-_CONTRACT = ("into", "down", "through", "past", "towards", "toward", "out", "across")
-MOVE_VERBS = ("walk", "go", "head", "proceed", "move")
-
-# parse tables: tuple of tokens -> category index
-_ROOM_PHRASES: dict[tuple[str, ...], int] = {}
-for _t, _forms in ROOM_WORDS.items():
-    for _f in _forms:
-        _ROOM_PHRASES[tuple(_f.split())] = C.ROOM_INDEX[_t]
-for _w, _t in ROOM_EXTRA.items():
-    _ROOM_PHRASES[(_w,)] = C.ROOM_INDEX[_t]
-_OBJECT_WORD = {f: C.OBJECT_INDEX[c] for c, forms in OBJECT_WORDS.items() for f in forms}
-_COLOUR_WORD = {f: C.COLOUR_INDEX[c] for c, forms in COLOUR_WORDS.items() for f in forms}
-
-_WORD_RE = re.compile(r"[A-Za-z0-9]+(?:'[A-Za-z]+)?")
-
-
-def word_count(text: str) -> int:
-    """Words as R2R counts them (punctuation excluded)."""
-    return len(_WORD_RE.findall(text))
-
-
-# ----------------------------------------------------------------------------- config
-
-
-@dataclasses.dataclass(frozen=True)
-class SpeakerConfig:
-    """Knobs of the template speaker.
-
-    ``difficulty`` in [0, 1] sets the three probabilities below unless they are given explicitly:
-    paraphrase variety (chance that any wording choice departs from the canonical template),
-    omission (chance to leave out an optional detail: a room name, a slight turn, a landmark) and
-    distractor (chance of an extra, true but unneeded, detail about an object along the way).
-    """
-
-    seed: int = 0
-    difficulty: float = 0.5
-    paraphrase: float | None = None  # default 0.3 + 0.7 * difficulty
-    p_omit: float | None = None  # default 0.3 * difficulty
-    p_distractor: float | None = None  # default 0.4 * difficulty
-    p_landmark: float = 0.4  # chance a segment with a candidate landmark mentions one
-    num_instructions: int = 3
-    min_words: int = 15
-    max_words: int = 40
-    target_words: float = 29.5  # mean of the per-instruction length target (R2R: ~29 words)
-    target_spread: float = 6.0
-    turn_deg: float = 40.0  # a change of direction at least this large starts a new segment
-    landmark_radius: float = 1.6  # metres between the path and an object's surface
-    goal_radius: float = 2.2  # metres between the goal and a stop landmark's surface
-    version: str = SPEAKER_VERSION  # part of the config so caches keyed on it follow speaker changes
-
-    def __post_init__(self):
-        def unit(name, v):
-            if v is not None and not (0.0 <= v <= 1.0):
-                raise ValueError(f"SpeakerConfig.{name} must be in [0, 1], got {v}")
-
-        for name in ("difficulty", "paraphrase", "p_omit", "p_distractor", "p_landmark"):
-            unit(name, getattr(self, name))
-        if self.num_instructions < 1:
-            raise ValueError(f"SpeakerConfig.num_instructions must be >= 1, got {self.num_instructions}")
-        if not (1 <= self.min_words <= self.max_words):
-            raise ValueError(f"SpeakerConfig needs 1 <= min_words <= max_words, got {self.min_words}, {self.max_words}")
-        if not (0.0 < self.turn_deg < 180.0):
-            raise ValueError(f"SpeakerConfig.turn_deg must be in (0, 180), got {self.turn_deg}")
-
-    @property
-    def variety(self) -> float:
-        return self.paraphrase if self.paraphrase is not None else 0.3 + 0.7 * self.difficulty
-
-    @property
-    def omit(self) -> float:
-        return self.p_omit if self.p_omit is not None else 0.3 * self.difficulty
-
-    @property
-    def distract(self) -> float:
-        return self.p_distractor if self.p_distractor is not None else 0.4 * self.difficulty
-
-
-@dataclasses.dataclass
-class InstructionInfo:
-    """What one generated instruction says, recorded while speaking (see also ``annotate``)."""
-
-    text: str
-    words: int
-    rooms: list[int]  # room indices (into the house's rooms) named, in order
-    landmarks: list[int]  # object indices mentioned (landmarks, stop landmark and distractors)
-    coloured: list[bool]  # per mentioned object: said with its colour
-    names_room: bool
-    names_landmark: bool  # names a coloured landmark
-    final_names_goal_room: bool  # the stop clause names the goal viewpoint's room category
-
-
-# ----------------------------------------------------------------------------- house / path geometry
-
-
-class _House:
-    """Per-house lookup tables (NumPy, unpadded)."""
-
-    def __init__(self, houses, h: int):
-        vm = np.asarray(houses.vp_mask[h])
-        self.xy = np.asarray(houses.vp_pos[h])[:, :2].astype(np.float64)
-        self.vp_room = np.asarray(houses.vp_room[h]).astype(np.int64)
-        rm = np.asarray(houses.room_mask[h])
-        self.room_box = np.where(rm[:, None], np.asarray(houses.room_box[h]), np.nan).astype(np.float64)
-        self.room_type = np.where(rm, np.asarray(houses.room_type[h]), -1).astype(np.int64)
-        valid = vm & (self.vp_room >= 0) & (self.vp_room < len(rm))
-        valid[valid] &= rm[self.vp_room[valid]]
-        self.vp_room = np.where(valid, self.vp_room, -1)
-        dm = np.asarray(houses.door_mask[h])
-        dpos = np.asarray(houses.door_pos[h])[dm].astype(np.float64)
-        self.door_rooms = np.asarray(houses.door_rooms[h])[dm].astype(np.int64)
-        self.vp_door = np.full(len(self.xy), -1, np.int64)
-        if len(dpos):
-            d = np.linalg.norm(self.xy[:, None] - dpos[None], axis=-1)
-            near = d.min(1) < 0.05
-            self.vp_door[near & vm] = d.argmin(1)[near & vm]
-        om = np.asarray(houses.obj_mask[h])
-        self.obj_idx = np.nonzero(om)[0]
-        self.obj_xy = np.asarray(houses.obj_pos[h])[om].astype(np.float64)
-        self.obj_r = np.asarray(houses.obj_radius[h])[om].astype(np.float64)
-        self.obj_cls = np.asarray(houses.obj_class[h])[om].astype(np.int64)
-        self.obj_col = np.asarray(houses.obj_colour[h])[om].astype(np.int64)
-        self.obj_room = np.asarray(houses.obj_room[h])[om].astype(np.int64)
-        key = Counter(zip(self.obj_cls.tolist(), self.obj_col.tolist()))
-        cls = Counter(self.obj_cls.tolist())
-        self.key_count = np.array([key[(a, b)] for a, b in zip(self.obj_cls.tolist(), self.obj_col.tolist())], np.int64)
-        self.cls_count = np.array([cls[a] for a in self.obj_cls.tolist()], np.int64)
-
-    def rtype(self, room: int) -> int:
-        return int(self.room_type[room]) if room >= 0 else -1
-
-    def rooms_at(self, p: np.ndarray, eps: float = 1e-4) -> set[int]:
-        """Rooms whose rectangle contains point p (both rooms on a shared boundary)."""
-        b = self.room_box
-        inside = (b[:, 0] - eps <= p[0]) & (p[0] <= b[:, 2] + eps) & (b[:, 1] - eps <= p[1]) & (p[1] <= b[:, 3] + eps)
-        return set(np.nonzero(inside)[0].tolist())
-
-
-def _wrap(deg):
-    return (deg + 180.0) % 360.0 - 180.0
-
-
-def _effective_rooms(hs: _House, nodes: list[int]) -> list[int]:
-    """Room per path node; door viewpoints take whichever of their two rooms minimises room changes.
-
-    An edge whose midpoint lies in neither room of its two ends (e.g. between two doorways of the
-    same kitchen) costs 2, so the kitchen such an edge crosses is not silently skipped.
-    """
-    mids = [hs.rooms_at(0.5 * (hs.xy[a] + hs.xy[b])) for a, b in zip(nodes[:-1], nodes[1:])]
-    cands = []
-    for v in nodes:
-        d = hs.vp_door[v]
-        own = int(hs.vp_room[v])
-        if d >= 0:
-            pair = [int(r) for r in hs.door_rooms[d] if r >= 0]
-            opts = [own] + [r for r in pair if r != own]
-            cands.append([(r, 0.0 if r == own else 0.01) for r in opts])
-        else:
-            cands.append([(own, 0.0)])
-    # Viterbi over candidates: cost = changes + small penalty for leaving a door's own label.
-    cost = [c for _, c in cands[0]]
-    back = []
-    for i in range(1, len(nodes)):
-        new, bp = [], []
-        for r, pen in cands[i]:
-            best, arg = math.inf, 0
-            for j, (rp, _) in enumerate(cands[i - 1]):
-                c = cost[j] + (0.0 if rp == r else 1.0)
-                if mids[i - 1] and rp not in mids[i - 1] and r not in mids[i - 1]:
-                    c += 2.0
-                if c < best:
-                    best, arg = c, j
-            new.append(best + pen)
-            bp.append(arg)
-        cost = new
-        back.append(bp)
-    k = int(np.argmin(cost))
-    out = [cands[-1][k][0]]
-    for i in range(len(nodes) - 1, 0, -1):
-        k = back[i - 1][k]
-        out.append(cands[i - 1][k][0])
-    return out[::-1]
-
-
-@dataclasses.dataclass
-class _Seg:
-    s: int  # first path position
-    e: int  # last path position
-    turn: float  # degrees at s: >0 right, <0 left (relative to heading on arrival / start heading)
-    room_a: int  # effective room of s..e-1
-    room_b: int  # effective room of e
-    length: float
-    via: int | None = None  # a room passed straight through between room_a and room_b
-
-    @property
-    def crossing(self) -> bool:
-        return self.room_a != self.room_b or self.via is not None
-
-
-class _Path:
-    """Geometry of one reference path: segments, objects near each part of it."""
-
-    def __init__(self, hs: _House, nodes: list[int], heading: float, cfg: SpeakerConfig):
-        self.hs = hs
-        self.nodes = nodes
-        xy = hs.xy[nodes]
-        self.xy = xy
-        d = np.diff(xy, axis=0)
-        self.edge_len = np.hypot(d[:, 0], d[:, 1])
-        self.edge_dir = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
-        n_e = len(d)
-        turns = [_wrap(self.edge_dir[0] - math.degrees(heading))]
-        turns += [_wrap(self.edge_dir[i] - self.edge_dir[i - 1]) for i in range(1, n_e)]
-        self.turns = turns
-        self.rooms = _effective_rooms(hs, nodes)
-        self.goal_door = int(hs.vp_door[nodes[-1]])
-        # segments
-        segs = []
-        s = 0
-        for i in range(1, n_e):
-            if abs(turns[i]) >= cfg.turn_deg or self.rooms[i] != self.rooms[i - 1]:
-                segs.append(self._seg(s, i))
-                s = i
-        segs.append(self._seg(s, n_e))
-        # "enter the bathroom. exit the bathroom into the office" -> "go through the bathroom into the office"
-        merged = [segs[0]]
-        for seg in segs[1:]:
-            prev = merged[-1]
-            if prev.crossing and prev.via is None and seg.crossing and seg.via is None and abs(seg.turn) < 25.0:
-                merged[-1] = _Seg(prev.s, seg.e, prev.turn, prev.room_a, seg.room_b, prev.length + seg.length, via=prev.room_b)
-            else:
-                merged.append(seg)
-        self.segs = merged
-        # object-to-edge distances [O, E] (surface distance), along-edge parameter and side
-        if len(hs.obj_xy):
-            p1 = xy[:-1][None]  # [1, E, 2]
-            dd = d[None]
-            rel = hs.obj_xy[:, None, :] - p1  # [O, E, 2]
-            t = np.clip((rel * dd).sum(-1) / np.maximum((dd * dd).sum(-1), 1e-9), 0.0, 1.0)
-            proj = p1 + t[..., None] * dd
-            self.obj_edge_dist = np.linalg.norm(hs.obj_xy[:, None, :] - proj, axis=-1) - hs.obj_r[:, None]
-            cross = dd[..., 1] * rel[..., 0] - dd[..., 0] * rel[..., 1]  # >0: object on the right
-            self.obj_side = np.sign(cross)
-            self.obj_t = t
-            self.obj_node_dist = np.linalg.norm(hs.obj_xy[:, None, :] - xy[None], axis=-1) - hs.obj_r[:, None]
-        else:
-            self.obj_edge_dist = np.zeros((0, n_e))
-            self.obj_side = np.zeros((0, n_e))
-            self.obj_t = np.zeros((0, n_e))
-            self.obj_node_dist = np.zeros((0, n_e + 1))
-
-    def _seg(self, s, e):
-        return _Seg(s, e, self.turns[s], self.rooms[s], self.rooms[e], float(self.edge_len[s:e].sum()))
-
-    def seg_candidates(self, seg: _Seg, radius: float) -> list[tuple[int, int, str]]:
-        """(local object index, nearest edge, where) for objects along ``seg``; where in {past, towards}."""
-        out = []
-        if not len(self.hs.obj_xy):
-            return out
-        rooms = set(self.rooms[seg.s: seg.e + 1])
-        sub = self.obj_edge_dist[:, seg.s: seg.e]
-        for o in np.nonzero(sub.min(1) <= radius)[0]:
-            if int(self.hs.obj_room[o]) not in rooms:
-                continue
-            k = seg.s + int(sub[o].argmin())
-            ahead = k == seg.e - 1 and self.obj_t[o, k] >= 0.999 and self.obj_node_dist[o, seg.e] <= radius
-            out.append((int(o), k, "towards" if ahead else "past"))
-        return out
-
-    def node_candidates(self, pos: int, radius: float, rooms: set) -> list[int]:
-        if not len(self.hs.obj_xy):
-            return []
-        ok = (self.obj_node_dist[:, pos] <= radius) & np.isin(self.hs.obj_room, list(rooms))
-        return [int(o) for o in np.nonzero(ok)[0]]
-
+from vlnjax.env.language.speaker.config import InstructionInfo, SpeakerConfig
+from vlnjax.env.language.speaker.geometry import House, Path, Seg, path_nodes
+from vlnjax.env.language.speaker.text import (_CONTRACT, COLOUR_WORDS, MOVE_VERBS, OBJECT_WORDS, ROOM_WORDS, STOP_WORDS,
+                                              word_count)
 
 # ----------------------------------------------------------------------------- speaking
 
@@ -389,13 +76,13 @@ class _Voice:
         return self.pick(MOVE_VERBS)
 
 
-def _room_np(v: _Voice, hs: _House, room: int, article: bool = True) -> str:
+def _room_np(v: _Voice, hs: House, room: int, article: bool = True) -> str:
     v.rooms.append(room)
     name = v.pick(ROOM_WORDS[C.ROOM_TYPES[hs.rtype(room)]])
     return f"the {name}" if article else name
 
 
-def _object_np(v: _Voice, hs: _House, o: int, definite: bool = True) -> str:
+def _object_np(v: _Voice, hs: House, o: int, definite: bool = True) -> str:
     """'the red chair' (or 'the piano' when the class is unique in the house, sometimes)."""
     cls = C.OBJECT_CLASSES[int(hs.obj_cls[o])]
     col = C.COLOURS[int(hs.obj_col[o])]
@@ -411,7 +98,7 @@ def _object_np(v: _Voice, hs: _House, o: int, definite: bool = True) -> str:
     return ("an " if phrase[0] in "aeiou" else "a ") + phrase
 
 
-def _choose_object(v: _Voice, hs: _House, cands: list[int]) -> int | None:
+def _choose_object(v: _Voice, hs: House, cands: list[int]) -> int | None:
     """Weighted choice preferring class+colour unique in the house; never reuse one."""
     cands = [o for o in cands if o not in v.used]
     if not cands:
@@ -447,14 +134,14 @@ def _turn_phrase(v: _Voice, deg: float, first: bool) -> str | None:
     return v.pick(("turn around", "turn back", "turn all the way around", "turn around completely"))
 
 
-def _named(v: _Voice, hs: _House, room: int, p_keep: float = 1.0) -> bool:
+def _named(v: _Voice, hs: House, room: int, p_keep: float = 1.0) -> bool:
     """Whether to name ``room`` (known category, not omitted)."""
     if room < 0 or hs.rtype(room) < 0:
         return False
     return not v.chance(v.cfg.omit) and v.chance(p_keep)
 
 
-def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: int) -> str:
+def _landmark_phrase(v: _Voice, path: Path, seg: Seg, where: str, o: int, k: int) -> str:
     hs = path.hs
     np_ = _object_np(v, hs, o)
     if hs.obj_cls[o] == C.OBJECT_INDEX["rug"] and where == "past" and path.obj_edge_dist[o, k] <= 0.0:
@@ -467,14 +154,14 @@ def _landmark_phrase(v: _Voice, path: _Path, seg: _Seg, where: str, o: int, k: i
     return v.pick((f"past {np_}", f"by {np_}", f"past {np_}", f"alongside {np_}"))
 
 
-def _move_phrase(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> tuple[str, bool]:
+def _move_phrase(v: _Voice, path: Path, j: int, seg: Seg, last_into_goal_door: bool) -> tuple[str, bool]:
     """(movement part of segment j: room transition / room / landmark, whether it is a bare filler)."""
     phrase = _move_words(v, path, j, seg, last_into_goal_door)
     generic = not seg.crossing and phrase.split()[-1] in ("forward", "ahead", "straight", "steps")
     return phrase, generic
 
 
-def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: bool) -> str:
+def _move_words(v: _Voice, path: Path, j: int, seg: Seg, last_into_goal_door: bool) -> str:
     hs = path.hs
     verb = v.verb()
     p_lm = v.cfg.p_landmark * {-3: 0.0, -2: 0.25, -1: 0.5, 0: 1.0, 1: 1.6, 2: 2.0}[max(-3, min(2, v.verbosity))]
@@ -553,7 +240,7 @@ def _move_words(v: _Voice, path: _Path, j: int, seg: _Seg, last_into_goal_door: 
     return v.pick((f"{verb} forward", f"{verb} straight ahead", f"{verb} straight", f"{verb} ahead", "continue forward"))
 
 
-def _stop_clause(v: _Voice, path: _Path) -> tuple[str, bool]:
+def _stop_clause(v: _Voice, path: Path) -> tuple[str, bool]:
     """(clause, names the goal viewpoint's room category)."""
     hs = path.hs
     goal = path.nodes[-1]
@@ -594,7 +281,7 @@ def _stop_clause(v: _Voice, path: _Path) -> tuple[str, bool]:
     return v.pick((f"{stop} there", f"{stop}", f"{stop} right there")), False
 
 
-def _distractor(v: _Voice, path: _Path) -> tuple[int, str] | None:
+def _distractor(v: _Voice, path: Path) -> tuple[int, str] | None:
     """A true but unneeded detail about an object along the path: (segment index, sentence)."""
     hs = path.hs
     options = []
@@ -622,7 +309,7 @@ def _render(sentences: list[list[str]], v: _Voice) -> str:
     return " ".join(out)
 
 
-def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
+def _speak(path: Path, v: _Voice) -> tuple[str, bool]:
     segs = path.segs
     clauses: list[tuple[int, str]] = []  # (segment, clause)
     into_goal_door = path.goal_door >= 0
@@ -682,7 +369,7 @@ def _speak(path: _Path, v: _Voice) -> tuple[str, bool]:
     return _render(sentences, v), names_goal
 
 
-def _one(path: _Path, cfg: SpeakerConfig, rng_key: str) -> InstructionInfo:
+def _one(path: Path, cfg: SpeakerConfig, rng_key: str) -> InstructionInfo:
     """One instruction within [min_words, max_words], near a length target drawn per instruction.
 
     The target ~ N(target_words, target_spread) clipped to the bounds; the speaker tries detail
@@ -725,21 +412,16 @@ def _one(path: _Path, cfg: SpeakerConfig, rng_key: str) -> InstructionInfo:
     return best
 
 
-def _path_nodes(episodes, i: int) -> list[int]:
-    n = int(episodes.path_len[i])
-    return [int(x) for x in np.asarray(episodes.path[i])[:n]]
-
-
 def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(), _cache: dict | None = None) -> list[InstructionInfo]:
     """``cfg.num_instructions`` distinct instructions (with annotations) for episode ``i``."""
     cache = {} if _cache is None else _cache
     h = int(episodes.house[i])
     if h not in cache:
-        cache[h] = _House(houses, h)
-    nodes = _path_nodes(episodes, i)
+        cache[h] = House(houses, h)
+    nodes = path_nodes(episodes, i)
     if len(nodes) < 2:
         raise ValueError(f"episode {i}: the reference path has {len(nodes)} node(s); the speaker needs at least 2")
-    path = _Path(cache[h], nodes, float(episodes.heading[i]), cfg)
+    path = Path(cache[h], nodes, float(episodes.heading[i]), cfg)
     base = f"{cfg.seed}/{int(episodes.path_id[i])}/{h}/{nodes[0]}/{nodes[-1]}"
     out: list[InstructionInfo] = []
     seen = set()
@@ -751,97 +433,4 @@ def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(), _ca
             continue
         seen.add(info.text)
         out.append(info)
-    return out
-
-
-def generate_instructions(houses, episodes, cfg: SpeakerConfig = SpeakerConfig(), return_info: bool = False):
-    """Instructions for every episode: ``list[list[str]]`` of shape N x ``cfg.num_instructions``.
-
-    With ``return_info=True`` returns ``(instructions, infos)`` where ``infos[i][k]`` is the
-    ``InstructionInfo`` of instruction k of episode i.
-    """
-    cache: dict = {}
-    texts, infos = [], []
-    for i in range(int(np.asarray(episodes.house).shape[0])):
-        got = describe(houses, episodes, i, cfg, cache)
-        texts.append([g.text for g in got])
-        infos.append(got)
-    return (texts, infos) if return_info else texts
-
-
-# ----------------------------------------------------------------------------- annotation from text
-
-
-tokens = tokenize  # the tokenizer's word and punctuation split (one definition, in tokenizer.py)
-
-
-@dataclasses.dataclass
-class Parsed:
-    """Mentions found in an instruction's text (token positions into ``tokens(text)``)."""
-
-    tokens: list[str]
-    rooms: list[tuple[int, int]]  # (room category, token position)
-    objects: list[tuple[int, int, int]]  # (object class, colour or -1, token position of the noun)
-    final_start: int  # first token of the final (stop) clause
-
-    def final_rooms(self) -> list[int]:
-        return [r for r, p in self.rooms if p >= self.final_start]
-
-
-def parse(text: str) -> Parsed:
-    """Room names, (coloured) object mentions and the start of the final clause in ``text``."""
-    tok = tokens(text)
-    rooms, objs = [], []
-    i = 0
-    while i < len(tok):
-        two = tuple(tok[i: i + 2])
-        if len(two) == 2 and two in _ROOM_PHRASES:
-            rooms.append((_ROOM_PHRASES[two], i))
-            i += 2
-            continue
-        if (tok[i],) in _ROOM_PHRASES:
-            rooms.append((_ROOM_PHRASES[(tok[i],)], i))
-        elif tok[i] in _OBJECT_WORD:
-            col = _COLOUR_WORD.get(tok[i - 1], -1) if i > 0 else -1
-            objs.append((_OBJECT_WORD[tok[i]], col, i))
-        i += 1
-    final = 0
-    for i in range(len(tok) - 1, -1, -1):
-        if tok[i] in STOP_WORDS:
-            final = i
-            break
-    else:
-        for i in range(len(tok) - 2, -1, -1):
-            if tok[i] == ".":
-                final = i + 1
-                break
-    return Parsed(tok, rooms, objs, final)
-
-
-def annotate(instructions, houses, episodes) -> dict[str, np.ndarray]:
-    """Per-instruction flags computed from the text alone plus the episode, arrays [N, k] bool:
-
-    - ``names_room``: mentions any room category by name;
-    - ``names_landmark``: mentions a coloured object ("the red chair");
-    - ``final_names_goal_room``: the final clause (from the last stop/wait/halt) names the
-      category of the goal viewpoint's room;
-    - ``words``: [N, k] int word counts.
-    Works for any English instruction (e.g. real R2R ones; rooms unknown there give False).
-    """
-    n = len(instructions)
-    k = max((len(x) for x in instructions), default=0)
-    out = {key: np.zeros((n, k), bool) for key in ("names_room", "names_landmark", "final_names_goal_room")}
-    out["words"] = np.zeros((n, k), np.int32)
-    vp_room = np.asarray(houses.vp_room)
-    room_type = np.asarray(houses.room_type)
-    for i, instrs in enumerate(instructions):
-        h, g = int(episodes.house[i]), int(episodes.goal[i])
-        gr = int(vp_room[h, g])
-        gtype = int(room_type[h, gr]) if gr >= 0 else -1
-        for j, text in enumerate(instrs):
-            p = parse(text)
-            out["names_room"][i, j] = bool(p.rooms)
-            out["names_landmark"][i, j] = any(c >= 0 for _, c, _ in p.objects)
-            out["final_names_goal_room"][i, j] = gtype >= 0 and gtype in p.final_rooms()
-            out["words"][i, j] = word_count(text)
     return out
