@@ -9,10 +9,15 @@ piano on your left") and the goal's description come and go with the annotator's
 
 from __future__ import annotations
 
+import re
+
+import numpy as np
+
 from vlnjax.env import constants as C
 from vlnjax.env.language.speaker import lexicon as L
 from vlnjax.env.language.speaker.realise import HALL, OUT, STAIRS, Clause, Voice
 
+STAIRS_PASS = ("walk past", "go past", "pass", "walk around", "go around", "walk by")  # the stairs are not crossed
 _CONTRACT = ("into", "down", "through", "past", "towards", "toward", "out", "across", "along", "by", "between", "up")
 
 
@@ -36,7 +41,7 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
     move = v.pick(L.MOVE)
     if seg.via is not None and sc.rtype(seg.via) >= 0:
         through = v.room_np(seg.via)
-        verb = v.pick(L.CROSS)
+        verb = v.pick(L.CROSS) if sc.rtype(seg.via) != STAIRS else v.pick(STAIRS_PASS)
         if last_to_goal_door or tb < 0 or v.chance(0.25):
             return verb, through
         return verb, f"{through} {v.pick(('into', 'and into', 'to', 'and enter'))} {v.room_np(seg.room_b)}"
@@ -45,7 +50,7 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
         if dt is not None and dt.ordinal and ta == HALL and v.chance(v.level(0.35, 0.9)):
             word, s, noisy = v.side(dt.side)
             v.claim("door", node=dt.start, edge=dt.edge, side=s, count=dt.ordinal, room=dt.room, noisy=noisy)
-            door = v.pick(("door", "doorway", "door", "opening", "entrance", "doorway"))
+            door = v.door_np(dt.door, zipf=2.0)
             sp = v.side_phrase(word)
             verb = v.pick(("take", "go through", "enter", "walk through", "use", "go into", "head through", "turn into"))
             into = f" {v.pick(('into', 'to enter', 'leading into', 'to get into', 'into'))} {v.room_np(dt.room)}" if tb >= 0 and v.chance(0.6) else ""
@@ -60,14 +65,17 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
             return v.pick(L.FOLLOW), f"{v.room_np(seg.room_a)} {v.pick(('into', 'and into', 'and enter', 'to', 'until you reach'))} {v.room_np(seg.room_b)}"
         if tb < 0:
             return move, v.pick(("through the doorway", "through the door", "into the next room", "through the opening"))
+        if ta == OUT and tb >= 0 and v.chance(0.3):
+            return move, f"{v.pick(('back indoors', 'back inside', 'indoors', 'inside'))} {v.pick(('into', 'to'))} " \
+                         f"{v.room_np(seg.room_b)}"
         b = v.room_np(seg.room_b)
         if tb == OUT and b == "outside":
-            return move, "outside"
+            return move, v.pick(("outside", "outdoors", "out the door", "out of the house", "out into the open"))
         if tb == STAIRS:
             return move, f"{v.pick(('to', 'over to', 'towards'))} {b}"
         if v.chance(0.5):
             return v.pick(L.ENTER), b
-        return move, f"{v.pick(('into', 'through the door into', 'through the doorway into', 'in to', 'inside'))} {b}"
+        return move, f"{v.pick(('into', 'through the door into', 'through the doorway into', 'on into', 'inside'))} {b}"
     room = seg.room_a
     if room >= 0 and sc.rtype(room) >= 0 and room not in walked:
         t = sc.rtype(room)
@@ -80,7 +88,7 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
             return v.pick(L.FOLLOW), v.room_np(room)
         if t != HALL and v.chance(v.level(0.1, 0.4)):
             walked.add(room)
-            return v.pick(L.CROSS), v.room_np(room)
+            return v.pick(L.CROSS) if t != STAIRS else v.pick(STAIRS_PASS), v.room_np(room)
     return move, v.pick(L.DIRECTLY, zipf=1.6) if v.chance(0.6) else ""
 
 
@@ -89,7 +97,7 @@ def move_clause(v: Voice, plan, step, last: bool, walked: set) -> Clause:
     verb, rest = _room_part(v, plan, step, last, walked)
     filler = rest in L.DIRECTLY or not rest
     pps = []
-    n = (1 if v.chance(v.level(0.5, 0.95)) else 0) + (1 if v.chance(v.level(-0.2, 0.4)) else 0)
+    n = (1 if v.chance(v.level(0.6, 0.95) * (1.0 - 0.5 * v.terse)) else 0) + (1 if v.chance(v.level(-0.1, 0.4)) else 0)
     for lm in _choose(v, step.landmarks, n):
         pp = v.landmark_pp(lm, step.index)
         if pp:
@@ -100,16 +108,16 @@ def move_clause(v: Voice, plan, step, last: bool, walked: set) -> Clause:
     dist = ""
     if step.seg.length >= 1.0 and ((filler and not pps and v.chance(v.level(-0.1, 0.5))) or v.chance(v.level(-0.2, 0.2))):
         dist = v.distance(step.seg.length, step.seg.s, step.seg.e)
-    parts = []
-    if rest and (filler or not rest.startswith(("into", "to ", "through", "down", "along", "over", "towards", "inside",
-                                                  "in to", "until"))):
-        parts.append(rest)  # the verb's object, or "straight", comes first
-        rest = ""
-    parts += pps
-    if rest:
-        parts.insert(len(parts) if not pps or v.chance(0.6) else 0, rest)
+    parts = [rest] if rest else []  # the room part (the verb's object, "into the kitchen", "straight") comes first
+    if (pps and rest and not filler and pps[0].startswith(("past", "by", "beside", "alongside"))
+            and rest.startswith(("into", "to ", "through", "down", "along", "over", "towards", "inside")) and v.chance(0.3)):
+        parts = pps[:1] + parts + pps[1:]  # "walk past the sofa into the kitchen"
+    else:
+        parts += pps
     if dist:
         parts.append(dist)
+    if filler and len(pps) == 1 and not dist and pps[0].startswith("past ") and v.chance(0.5):
+        verb, parts = v.pick(L.PASS), [pps[0][5:]]  # "walk past the piano", "pass the piano on your left"
     joined = parts[0] if parts else ""
     for p in parts[1:]:
         joined += v.pick((" ", ", ", " ")) + p
@@ -124,7 +132,7 @@ def turn_move(v: Voice, plan, j: int, walked: set) -> list[Clause]:
     """The clauses of step j: its turn (maybe at a landmark) and its move."""
     step = plan.steps[j]
     last = j == len(plan.steps) - 1
-    turn = v.turn_words(step.seg.turn, j == 0, step.seg.s)
+    turn = None if (step.seg.crossing and v.chance(0.6 * v.terse)) else v.turn_words(step.seg.turn, j == 0, step.seg.s)
     move = move_clause(v, plan, step, last, walked)
     if turn is None:
         if move.filler and j > 0 and v.chance(v.level(0.8, 0.1)):
@@ -140,9 +148,10 @@ def turn_move(v: Voice, plan, j: int, walked: set) -> list[Clause]:
             v.claim("turn_at", objects=(int(v.sc.obj_idx[lm[0].obj]),), node=lm[0].node, noisy=noisy)
             at = np_
     if at:
-        form = v.pick(("{t} at {a}", "at {a}, {t}", "when you reach {a}, {t}", "{t} when you get to {a}",
-                       "once you reach {a}, {t}", "{t} just after {a}", "{t} by {a}", "{t} next to {a}"))
-        turn = form.format(t=turn, a=at)
+        form = v.pick(("{t} at {a}", "at {a}, {t}", "when you {r} {a}, {t}", "{t} when you {r} {a}",
+                       "once you {r} {a}, {t}", "{t} just after {a}", "{t} by {a}", "{t} next to {a}",
+                       "as soon as you {r} {a}, {t}", "upon reaching {a}, {t}", "on reaching {a}, {t}"))
+        turn = form.format(t=turn, a=at, r=v.pick(L.ARRIVE, zipf=1.1))
     if move is None:
         return [Clause(turn.split()[0], " ".join(turn.split()[1:]), j, subordinate_ok=False)]
     words = move.imp().split()
@@ -206,11 +215,11 @@ def stop_clause(v: Voice, plan) -> str:
         if r >= 0 and sc.rtype(r) >= 0:
             v.claim("goal_door", node=len(plan.nodes) - 1, room=r)
             rn = v.room_np(r, brief=True)
-            door = v.pick(L.DOOR_WORDS, zipf=1.5)
+            door = v.door_np(g.door, words=("doorway", "doorway", "entrance", "opening", "entryway", "threshold"))
             options.append(v.pick((f"{stop} in the {door} of {rn}", f"{stop} at the {door} to {rn}", f"{stop} at the entrance to {rn}",
                                    f"{stop} in the {door} leading to {rn}", f"{stop} at the threshold of {rn}",
                                    f"{stop} just at the {door} of {rn}")))
-    if not options and rels and v.chance(v.level(0.6, 0.95)):
+    if not options and rels and v.chance(v.level(0.75, 0.95)):
         rel, objs = rels[0]
         nps = []
         noisy = False
@@ -231,7 +240,10 @@ def stop_clause(v: Voice, plan) -> str:
             options.append(v.pick((f"{stop} with {x} {sp}", f"{stop} when {x} is {sp}", f"{stop} once {x} is {sp}",
                                    f"{stop} so that {x} is {sp}")))
         else:
-            words = {"next to": L.NEAR[:9], "near": ("near", "close to", "by", "in the vicinity of", "not far from"),
+            words = {"next to": L.NEAR[:9] + ("level with", "in line with", "up against", "flush with", "at the side of",
+                                               "immediately next to", "directly beside", "very close to"),
+                     "near": ("near", "close to", "by", "in the vicinity of", "not far from", "fairly close to",
+                              "quite near", "pretty close to", "somewhere near", "a short way from", "around"),
                      "in front of": L.FRONT, "before": ("just before", "before you reach", "before you get to",
                                                         "just short of", "shortly before"),
                      "past": ("just past", "once you have passed", "just after", "after passing", "shortly after"),
@@ -263,7 +275,7 @@ def stop_clause(v: Voice, plan) -> str:
 def asides(v: Voice, plan) -> list[tuple[int, str]]:
     """(step, sentence) of true remarks the route does not need: 'You will see a piano on your left.'"""
     out = []
-    if v.chance(v.level(-0.3, 0.5)):
+    if v.chance(v.level(-0.1, 0.5)):
         cands = [(j, lm) for j, st in enumerate(plan.steps) for lm in st.landmarks
                  if lm.kind == "past" and lm.obj not in v.used]
         if cands:
@@ -272,7 +284,27 @@ def asides(v: Voice, plan) -> list[tuple[int, str]]:
             word, s, ns = v.side(lm.side)
             v.claim("past", objects=(int(v.sc.obj_idx[lm.obj]),), edge=lm.edge, side=s, noisy=noisy or ns)
             sp = v.side_phrase(word)
-            out.append((j, f"{v.pick(L.THERE_IS)} {np_} {sp}."))
+            if v.chance(0.5):
+                out.append((j, f"{v.pick(L.THERE_IS)} {np_} {sp}."))
+            else:
+                out.append((j, f"{v.pick(('you will', 'you should', 'you may', 'you might', 'you'))} "
+                               f"{v.pick(L.SEE)} {np_} {sp}."))
+    if v.chance(v.level(-0.2, 0.3)):
+        rooms = [r for r in dict.fromkeys(plan.path.rooms) if r >= 0 and v.sc.rtype(r) >= 0]
+        own = [(r, o) for r in rooms for o in np.nonzero(plan.visible)[0]
+               if int(v.sc.obj_room[o]) == r and o not in v.used and v.sc.obj_cls[o] != C.OBJECT_INDEX["rug"]]
+        if own:
+            r, o = own[v.rng.randrange(len(own))]
+            rn = v.room_np(r, brief=True)
+            np_, noisy = v.obj_np(int(o), definite=False)
+            v.claim("room_has", objects=(int(v.sc.obj_idx[o]),), room=r, noisy=noisy)
+            j = plan.path.rooms.index(r)
+            step = next((k for k, st in enumerate(plan.steps) if st.seg.s <= j <= st.seg.e), 0)
+            if rn == "outside":
+                out.append((step, f"There is {np_} outside."))
+            else:
+                out.append((step, v.pick((f"{rn} has {np_}.", f"There is {np_} in {rn}.", f"{rn} contains {np_}.",
+                                          f"In {rn} you will see {np_}.", f"{rn} has {np_} in it."))))
     before = [objs[0] for rel, objs in plan.goal.relations if rel == "before"]
     if before and v.chance(v.level(-0.3, 0.3)):
         o = before[v.rng.randrange(len(before))]
@@ -299,7 +331,10 @@ def speak(v: Voice, plan) -> str:
         st = steps[j]
         nxt = steps[j + 1] if j + 1 < len(steps) else None
         minor = abs(st.seg.turn) < 70.0 and not st.seg.crossing and j > 0
-        terse = not st.seg.crossing and j > 0 and v.chance(v.level(0.15, -0.6))  # even a turn goes unsaid
+        t = v.terse
+        terse = not st.seg.crossing and j > 0 and v.chance(0.1 + 0.6 * t)  # even a turn goes unsaid
+        terse |= (st.seg.crossing and nxt is not None and nxt.seg.crossing and j > 0
+                  and v.chance(0.5 * t))  # only the last of several rooms is named
         if nxt is not None and ((minor and v.chance(max(v.style.skip, v.level(0.6, 0.0)))) or terse):
             j += 1
             continue
@@ -317,7 +352,8 @@ def speak(v: Voice, plan) -> str:
         c = clauses[i]
         nxt = clauses[i + 1] if i + 1 < len(clauses) else None
         if nxt is not None and c.subordinate_ok and not cur and v.chance(v.level(0.05, 0.3)):
-            form = v.pick(("after {g}, {n}", "once you have {p}, {n}", "after you have {p}, {n}", "when you have {p}, {n}"))
+            form = v.pick(("after {g}, {n}", "once you have {p}, {n}", "after you have {p}, {n}", "when you have {p}, {n}",
+                           "as soon as you have {p}, {n}", "having {p}, {n}"))
             cur.append(form.format(g=c.gerund(), p=c.perfect(), n=nxt.imp()))
             i += 2
         else:
@@ -329,11 +365,14 @@ def speak(v: Voice, plan) -> str:
             cur.append(text)
             i += 1
         if len(cur) >= target + (v.rng.random() - 0.5) * 1.5:
+            if sentences and v.chance(v.level(0.05, 0.25)):
+                cur[0] = f"{v.pick(L.NOW)}, {cur[0]}"
             sentences.append(_join(v, cur))
             cur = []
     if cur and v.chance(0.5):
         if v.chance(0.3):
-            cur[-1] += v.pick((", ", " and ", ". ")) + v.pick(L.FINALLY, zipf=1.5) + " " + stop
+            fin = v.pick(L.FINALLY, zipf=1.5)
+            cur[-1] += (", " if fin == "and" else v.pick((", ", " and ", ". "))) + fin + " " + stop
         else:
             cur.append(stop)
         sentences.append(_join(v, cur))
@@ -354,7 +393,8 @@ def speak(v: Voice, plan) -> str:
         if op:
             text = _sentence_case(op) + (", " if op not in ("please", "start by", "begin by", "first") else " ") + \
                 text[0].lower() + text[1:]
-    return text.replace(" .", ".").replace(" ,", ",").replace(",,", ",").replace("..", ".")
+    text = text.replace(" .", ".").replace(" ,", ",").replace(",,", ",").replace("..", ".")
+    return re.sub(r"([.!?] )([a-z])", lambda m: m.group(1) + m.group(2).upper(), text)
 
 
 def _join(v: Voice, parts: list[str]) -> str:
@@ -370,5 +410,3 @@ def _join(v: Voice, parts: list[str]) -> str:
     s = _sentence_case(s)
     return s if s.endswith(".") else s + "."
 
-
-del C

@@ -222,29 +222,48 @@ COLOUR_OF_WORD["grey"] = "gray"
 # ----------------------------------------------------------------------------- verbs and function words
 
 MOVE = ("walk", "go", "head", "proceed", "move", "continue", "make your way", "travel", "step", "keep going", "keep walking",
-        "carry on", "advance", "stroll", "go on", "walk on", "venture", "wander", "amble")
+        "carry on", "advance", "stroll", "go on", "walk on", "venture", "wander", "amble", "press on", "push on",
+        "march", "stride", "trek", "saunter", "meander", "mosey", "trot", "shuffle", "tread", "roam", "hike",
+        "journey", "progress", "go ahead", "move ahead", "walk ahead", "head on", "keep moving", "keep heading",
+        "continue walking", "continue moving", "keep on walking", "go forth", "make tracks", "get going")
 MOVE_ING = ("walking", "going", "heading", "moving", "proceeding")  # "keep walking", "continue going"
 ENTER = ("enter", "go into", "walk into", "step into", "head into", "go inside", "move into", "come into", "proceed into",
-         "walk inside", "duck into", "pass into", "make your way into", "get into", "step inside")
+         "walk inside", "duck into", "pass into", "make your way into", "get into", "step inside", "go on into",
+         "walk on into", "stroll into", "wander into", "slip into", "pop into", "head inside", "proceed inside",
+         "venture into", "turn into", "cut into", "swing into")
 EXIT = ("exit", "leave", "walk out of", "go out of", "step out of", "get out of", "head out of", "come out of",
-        "make your way out of", "move out of", "depart")
+        "make your way out of", "move out of", "depart", "walk out from", "step outside of", "head out from",
+        "emerge from", "pass out of", "go out from", "back out of", "slip out of", "walk away from", "move away from")
 PASS = ("walk past", "go past", "pass", "pass by", "walk by", "go by", "move past", "head past", "continue past",
-        "walk beside", "skirt", "walk alongside")
+        "walk beside", "skirt", "walk alongside", "stroll past", "continue by", "move by", "head by", "keep past",
+        "travel past", "wander past", "slip past", "walk on by", "sweep past", "go beyond", "walk beyond")
 CROSS = ("cross", "walk across", "go across", "walk through", "go through", "pass through", "move through",
-         "head through", "cut through", "traverse", "make your way through", "cut across")
+         "head through", "cut through", "traverse", "make your way through", "cut across", "walk the length of",
+         "go the length of", "navigate through", "proceed through", "journey through", "stroll through",
+         "wander through", "pass across", "hurry through", "weave through", "thread through", "travel through",
+         "proceed across", "move across", "head across")
 FOLLOW = ("follow", "walk down", "go down", "head down", "walk along", "go along", "continue down", "proceed down",
-          "move down", "make your way down", "travel down", "continue along", "follow along")
+          "move down", "make your way down", "travel down", "continue along", "follow along", "head along",
+          "continue through", "travel along", "proceed along", "move along", "stroll down", "stride down",
+          "wander down", "walk the length of", "keep following", "go the length of", "trace", "track along",
+          "walk straight down", "head straight down", "go straight down", "continue straight down")
 TOWARD = ("towards", "toward", "to", "up to", "over to", "in the direction of", "straight to")
 STOP = ("stop", "wait", "halt", "stand", "pause", "come to a stop", "remain", "stay", "park yourself",
-        "come to a halt", "finish", "end")
+        "come to a halt", "finish", "end", "freeze", "settle", "stay put", "hold your position", "plant yourself",
+        "stand still", "come to rest", "wait patiently", "remain standing", "pull up", "rest", "linger", "stop walking",
+        "cease walking", "end up", "finish up", "conclude", "stand and wait", "stop and wait")
 STOP_TAIL = ("and wait there", "and wait", "and stop", "and stop there", "and stay there", "and wait for further instructions",
              "and you are done", "and you're done", "and you have arrived", "and that's it", "and stand there",
              "and remain there", "and you will be at your destination", "and you have reached the goal")
 DONE = ("You are done.", "That is your destination.", "You have arrived.", "You're there.", "This is the goal.",
         "You have reached your destination.", "That's it.", "Your goal is there.", "That is where you stop.",
         "Done.", "This is your stopping point.", "Mission accomplished.")
-ARRIVE = ("reach", "get to", "arrive at", "come to", "hit", "see", "pass", "find", "approach", "are at", "arrive in front of")
-SEE = ("see", "notice", "spot", "find", "pass", "come across", "encounter", "observe", "walk by", "catch sight of")
+ARRIVE = ("reach", "get to", "arrive at", "come to", "hit", "come upon", "find", "approach", "are at", "near",
+          "draw level with", "come up to", "get close to", "come alongside", "are next to", "are beside", "meet",
+          "run into", "bump into", "encounter", "happen upon", "are level with")
+SEE = ("see", "notice", "spot", "find", "pass", "come across", "encounter", "observe", "walk by", "catch sight of",
+       "glimpse", "discover", "behold", "view", "make out", "detect", "pass by", "come upon", "catch a glimpse of",
+       "walk past", "go past", "get a view of", "stumble upon", "note", "spy", "witness", "look at")
 THERE_IS = ("there is", "there's", "you will see", "you should see", "you'll see", "you'll pass", "you will pass",
             "you will notice", "you should notice", "you can see", "you may notice", "look for", "you'll find")
 DIRECTLY = ("straight", "forward", "ahead", "straight ahead", "directly", "onward", "forwards", "onwards",
@@ -253,9 +272,14 @@ SLIGHTLY = ("slightly", "a little", "a bit", "a little bit", "softly", "gently",
             "a touch", "marginally")
 SHARP = ("sharp", "hard", "tight", "full", "quick", "complete", "ninety degree")
 NOW = ("now", "next", "then", "from there", "after that", "at this point", "here", "once there", "from here",
-       "afterwards", "after this", "at that point", "subsequently", "thereafter")
+       "afterwards", "after this", "at that point", "subsequently", "thereafter", "next up", "following that",
+       "just after that", "once you are there", "following this", "moving on",
+       "after doing that", "having done that", "when done", "when you are done", "soon after", "shortly after that",
+       "immediately after", "directly after that", "at this stage", "okay", "great", "good", "perfect", "alright")
 FINALLY = ("finally", "then", "lastly", "and", "at last", "in the end", "eventually", "ultimately", "to finish")
-OPENERS = ("", "", "", "", "okay", "ok", "alright", "so", "first", "first of all", "to start", "please",
+OPENERS = ("", "", "", "", "okay", "ok", "alright", "so", "first", "first of all", "to start", "please", "well",
+           "to get started", "for starters", "let's begin", "here we go", "go ahead", "step one", "hi", "hello",
+           "ready", "now then", "at once", "as a first step", "to begin with", "off you go", "listen", "alrighty",
            "start by", "begin by", "to begin", "from your position", "from where you are", "from where you stand",
            "from the start", "initially", "straight away")
 THEN = (", then", " and", " and then", ",", ", and then", ", and", " then", ". Then", ". Next,", ". After that,",
@@ -286,6 +310,18 @@ KEEP = ("keeping", "with", "leaving", "having", "keeping", "passing")
 BEHIND = ("behind you", "at your back", "to your back", "behind")
 DOOR_WORDS = ("door", "doorway", "opening", "entrance", "entry", "archway", "door frame", "threshold",
               "open door", "doorframe", "way through", "gap")
+# A doorway's look (consistent per door, not rendered: every door is an opening in the wall).
+DOOR_KINDS = (("", 6.0), ("wooden", 0.5), ("open", 0.6), ("glass", 0.3), ("sliding", 0.3), ("double", 0.3),
+              ("arched", 0.3), ("french", 0.15), ("pocket", 0.1), ("barn style", 0.1), ("swinging", 0.1),
+              ("paneled", 0.15), ("dutch", 0.05), ("louvered", 0.05),
+              ("carved", 0.05), ("heavy", 0.1), ("frosted glass", 0.05), ("screen", 0.05))
+# Room surfaces (consistent per room, not rendered).
+ROOM_FEATURES = ("with wood paneling", "with wallpaper", "with a tiled floor", "with hardwood floors", "with a high ceiling",
+                 "with a low ceiling", "with crown molding", "with wainscoting", "with exposed beams", "with carpeting",
+                 "with a vaulted ceiling", "with a wooden floor", "with a stone floor", "with parquet floors",
+                 "with a checkered floor", "with a slanted ceiling", "with skylights", "with recessed lights",
+                 "with track lighting", "with a coffered ceiling",
+                 "with a brick wall", "with exposed brick", "with floral wallpaper", "with a linoleum floor")
 TURN = ("turn", "make a", "take a", "hang a", "go", "swing", "veer", "head", "bear", "pivot", "rotate")
 AROUND = ("turn around", "turn back", "turn all the way around", "turn around completely", "do a u turn",
           "make a u turn", "spin around", "face the other way", "reverse direction", "turn to face the other way",

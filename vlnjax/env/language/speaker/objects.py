@@ -15,29 +15,29 @@ from vlnjax.env import constants as C
 
 # Generic nouns per class, most common first.
 NOUNS: dict[str, tuple[str, ...]] = {
-    "chair": ("chair", "seat", "armchair"),
-    "table": ("table", "tabletop"),
-    "sofa": ("couch", "sofa", "settee"),
-    "bed": ("bed",),
-    "sink": ("sink", "basin"),
-    "toilet": ("toilet", "commode"),
-    "bathtub": ("bathtub", "tub", "bath tub"),
-    "fridge": ("fridge", "refrigerator"),
-    "stove": ("stove", "oven", "range"),
-    "counter": ("counter", "countertop", "counter top"),
-    "tv": ("tv", "television", "tv screen", "flat screen"),
-    "lamp": ("lamp", "light", "floor lamp"),
-    "plant": ("plant", "potted plant", "houseplant", "plant pot"),
-    "desk": ("desk",),
-    "bookshelf": ("bookshelf", "bookcase", "shelves", "book shelf", "shelf"),
-    "painting": ("painting", "picture", "artwork", "art", "art piece", "framed picture", "canvas"),
+    "chair": ("chair", "seat", "armchair", "chair seat", "seating"),
+    "table": ("table", "tabletop", "table top"),
+    "sofa": ("couch", "sofa", "settee", "sofa set", "lounge suite"),
+    "bed": ("bed", "bed frame", "bedframe", "mattress", "bedstead"),
+    "sink": ("sink", "basin", "wash basin", "washbasin"),
+    "toilet": ("toilet", "commode", "toilet seat"),
+    "bathtub": ("bathtub", "tub", "bath tub", "bath"),
+    "fridge": ("fridge", "refrigerator", "fridge unit", "refrigerator unit"),
+    "stove": ("stove", "oven", "range", "cooker", "stove unit"),
+    "counter": ("counter", "countertop", "counter top", "bar top", "work top"),
+    "tv": ("tv", "television", "tv screen", "flat screen", "screen", "telly", "tv monitor", "display"),
+    "lamp": ("lamp", "light", "floor lamp", "lamp stand", "lighting fixture"),
+    "plant": ("plant", "potted plant", "houseplant", "plant pot", "greenery", "foliage", "house plant", "pot plant"),
+    "desk": ("desk", "desk unit", "workspace"),
+    "bookshelf": ("bookshelf", "bookcase", "shelves", "book shelf", "shelf", "book shelves", "shelf unit"),
+    "painting": ("painting", "picture", "artwork", "art", "art piece", "framed picture", "canvas", "piece of art",
+                 "art work", "wall hanging", "framed art", "image"),
     "piano": ("piano",),
-    "rug": ("rug", "carpet", "area rug", "mat"),
-    "cabinet": ("cabinet", "cupboard"),
-    "mirror": ("mirror",),
-    "bench": ("bench", "bench seat"),
+    "rug": ("rug", "carpet", "area rug", "mat", "floor rug", "floor covering"),
+    "cabinet": ("cabinet", "cupboard", "storage cabinet", "cabinet unit", "cupboard unit"),
+    "mirror": ("mirror", "wall mirror", "mirror glass"),
+    "bench": ("bench", "bench seat", "bench seating"),
 }
-
 # One kind per instance: {room category or "*": ((kind, weight), ...)}; "" = the generic noun only.
 KINDS: dict[str, dict[str, tuple[tuple[str, float], ...]]] = {
     "chair": {
@@ -111,7 +111,7 @@ KINDS: dict[str, dict[str, tuple[tuple[str, float], ...]]] = {
                     ("settle", 0.1), ("pew", 0.1))},
 }
 
-# Rarer kinds (the long tail), each with weight 0.12, appended to the room's list (or "*").
+# Rarer kinds (the long tail), each with weight 0.3, appended to the room's list (or "*").
 _RARE_KINDS = {
     "chair": {"kitchen": "counter stool|barstool|breakfast chair|kitchen stool|swivel stool",
               "dining room": "dining room chair|carver chair|ladder back chair|parsons chair|captain chair|windsor chair",
@@ -173,7 +173,7 @@ _RARE_KINDS = {
 }
 for _c, _rooms in _RARE_KINDS.items():
     for _r, _names in _rooms.items():
-        KINDS[_c][_r] = KINDS[_c].get(_r, KINDS[_c]["*"]) + tuple((n, 0.12) for n in _names.split("|"))
+        KINDS[_c][_r] = KINDS[_c].get(_r, KINDS[_c]["*"]) + tuple((n, 0.3) for n in _names.split("|"))
 
 # Materials per class (one per instance, or none).
 MATERIALS: dict[str, tuple[str, ...]] = {

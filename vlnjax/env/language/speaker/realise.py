@@ -29,6 +29,7 @@ from vlnjax.env.language.speaker.config import Claim, SpeakerConfig
 from vlnjax.env.language.speaker.plan import RoutePlan
 
 OUT, HALL, STAIRS = C.ROOM_INDEX["outdoors"], C.ROOM_INDEX["hallway"], C.ROOM_INDEX["stairs"]
+ROUND = ("table", "rug", "mirror", "bench", "plant")  # every object is a cylinder: "round" is true of these
 
 
 @functools.lru_cache(maxsize=4096)
@@ -80,6 +81,9 @@ class Voice:
         self.coloured: list[bool] = []
         self.rooms: list[int] = []
         self.used: set[int] = set()
+        self.noun_of: dict[int, str] = {}
+        self.last_turn = 0  # side of the last turn said (for "turn left again")
+        self.head = ""
 
     # -- choices ----------------------------------------------------------------------------------
 
@@ -96,6 +100,11 @@ class Voice:
     def level(self, lo: float, hi: float) -> float:
         """A probability that grows with the detail level (-2 -> lo, 3 -> hi; linear beyond, down to -4)."""
         return lo + (hi - lo) * (self.style.detail + 2.0) / 5.0
+
+    @property
+    def terse(self) -> float:
+        """0 at detail >= -2, rising to 1 at -4: the annotators who say only the rooms and the goal."""
+        return min(1.0, max(0.0, (-2.0 - self.style.detail) / 2.0))
 
     def claim(self, kind: str, **kw) -> Claim:
         c = Claim(kind, **kw)
@@ -141,12 +150,22 @@ class Voice:
                 attrs.append(self.pick(L.OBJECT_SIZE[sc.size[o]]))
             if sc.style[o] and self.chance(p_attr):
                 attrs.append(sc.style[o])
+        cmp_word = "" if noisy or brief else self._compare(o, p_attr)
+        if cmp_word:
+            attrs.append(cmp_word)
+        if not noisy and cls in ROUND and self.chance(p_attr * 0.4):
+            attrs.append(self.pick(("round", "circular", "rounded")))
         if with_colour:
-            attrs.append(col if self.chance(0.75) else sc.shade[o])
+            c = col if self.chance(0.75) else sc.shade[o]
+            attrs.append(f"{c} {self.pick(('colored', 'coloured', 'toned', 'hued'))}" if self.chance(0.05) else c)
         if not noisy and sc.material[o] and self.chance(p_attr * 1.2):
             attrs.append(sc.material[o])
         kind = sc.kind[o] if not noisy else ""
-        noun = kind if kind and self.chance(0.5) else self.pick(O.NOUNS[cls], zipf=1.3)
+        noun = self.noun_of.get(o) if not noisy else None  # the same object keeps its noun within an instruction
+        if noun is None:
+            noun = kind if kind and self.chance(0.6) else self.pick(O.NOUNS[cls], zipf=1.3)
+            if not noisy:
+                self.noun_of[o] = noun
         subject = not noisy and sc.subject[o] and self.chance(p_attr + 0.3)
         if subject and noun not in O.SUBJECT_NOUNS:
             noun = self.pick(O.SUBJECT_NOUNS[:6], zipf=1.0)
@@ -158,6 +177,8 @@ class Voice:
             phrase += f" of {sc.subject[o]}"
         elif not noisy and sc.detail[o] and self.chance(p_attr):
             phrase += f" {sc.detail[o]}"
+        elif not noisy and not brief and self.chance(p_attr * 0.7):
+            phrase += self._where(o)
         if room and not noisy:
             r = int(sc.obj_room[o])
             if r >= 0 and sc.rtype(r) >= 0 and self.chance(0.5):
@@ -165,9 +186,59 @@ class Voice:
         det = "the" if definite else L.article(phrase)
         if definite and self.chance(0.04):
             det = "that"
+        elif not definite and self.chance(0.05):
+            det = self.pick(("what looks like", "what appears to be", "what seems to be", "something like")) + " " + det
         self.objects.append(int(sc.obj_idx[o]))
         self.coloured.append(with_colour)
         return f"{det} {phrase}", noisy
+
+    def _compare(self, o: int, p_attr: float) -> str:
+        """'larger' / 'smallest' when o's radius stands out among the objects of its class visible from the path."""
+        sc = self.sc
+        same = [q for q in np.nonzero(self.plan.visible)[0] if q != o and sc.obj_cls[q] == sc.obj_cls[o]]
+        if not same or not self.chance(p_attr * 1.5):
+            return ""
+        r, others = sc.obj_r[o], sc.obj_r[same]
+        if r >= 1.12 * others.max():
+            rel = "larger"
+        elif r <= 0.89 * others.min():
+            rel = "smaller"
+        else:
+            return ""
+        self.claim("compare", objects=(int(sc.obj_idx[o]),) + tuple(int(sc.obj_idx[q]) for q in same), relation=rel)
+        if len(same) == 1:
+            return self.pick(("larger", "bigger") if rel == "larger" else ("smaller",))
+        return self.pick(("largest", "biggest") if rel == "larger" else ("smallest",))
+
+    def _where(self, o: int) -> str:
+        """' in the corner' / ' against the wall' / ' next to the sofa' ('' when nothing true to say)."""
+        sc = self.sc
+        nb = sc.neighbour[o]
+        if nb >= 0 and self.plan.visible[nb] and nb not in self.used and self.chance(0.5):
+            self.used.add(o)
+            np_, noisy = self.obj_np(nb, brief=True)
+            self.claim("obj_near", objects=(int(sc.obj_idx[o]), int(sc.obj_idx[nb])), noisy=noisy)
+            return f" {self.pick(('next to', 'beside', 'by', 'near', 'close to', 'alongside'))} {np_}"
+        up = sc.above[o]
+        if up >= 0 and self.plan.visible[up] and up not in self.used and self.chance(0.6):
+            self.used.add(o)
+            np_, noisy = self.obj_np(up, brief=True)
+            self.claim("above", objects=(int(sc.obj_idx[o]), int(sc.obj_idx[up])), noisy=noisy)
+            return f" {self.pick(('above', 'over', 'hanging above', 'hung over', 'just above'))} {np_}"
+        place = sc.place[o]
+        if not place:
+            return ""
+        self.claim("placed", objects=(int(sc.obj_idx[o]),), relation=place)
+        if place == "corner":
+            return " " + self.pick(("in the corner", "in the corner of the room", "tucked in the corner",
+                                    "in a corner", "standing in the corner"))
+        if place == "wall":
+            on = C.OBJECT_CLASSES[int(sc.obj_cls[o])] in ("painting", "mirror", "tv")
+            return " " + self.pick(("on the wall", "hanging on the wall", "mounted on the wall") if on else
+                                   ("against the wall", "along the wall", "by the wall", "up against the wall",
+                                    "pushed against the wall"))
+        return " " + self.pick(("in the middle of the room", "in the center of the room", "in the centre of the room",
+                                "in the middle", "at the center of the room"))
 
     def room_np(self, r: int, brief: bool = False, article: bool = True) -> str:
         sc = self.sc
@@ -190,7 +261,9 @@ class Voice:
         if sc.room_floor[r] and self.chance(p * 0.6):
             adj.append(sc.room_floor[r])
         phrase = " ".join(adj + [base])
-        if not brief and self.chance(p * 0.5):
+        if not brief and sc.room_feature[r] and self.chance(p * 0.4):
+            phrase += " " + sc.room_feature[r]
+        elif not brief and self.chance(p * 0.5):
             own = [o for o in np.nonzero(self.plan.visible)[0] if int(sc.obj_room[o]) == r and o not in self.used
                    and sc.obj_cls[o] != C.OBJECT_INDEX["rug"]]
             if own:
@@ -212,8 +285,16 @@ class Voice:
             return None  # slight turns are often not worth saying
         word, s, noisy = self.side(1 if deg > 0 else -1)
         self.claim("side_turn", node=node, side=s, noisy=noisy)
+        again = self.last_turn == s and a >= 70.0
+        self.last_turn = s
+        if again and self.chance(0.4):
+            return self.pick((f"make another {word}", f"turn {word} again", f"take another {word}",
+                              f"go {word} once more", f"turn {word} one more time", f"make a second {word}"))
         if a < 70.0:
             return self.pick((f"turn slightly {word}", f"bear {word}", f"veer {word}", f"go slightly {word}",
+                              f"edge {word}", f"shift {word}", f"lean {word}", f"bend {word}", f"fork {word}",
+                              f"turn half {word}", f"make a soft {word}", f"take a gentle {word}", f"keep {word}",
+                              f"turn diagonally {word}", f"move diagonally to the {word}", f"angle to the {word}",
                               f"make a slight {word}", f"turn a little to the {word}", f"curve {word}",
                               f"angle {word}", f"head slightly {word}", f"veer to the {word}", f"bear to your {word}",
                               f"turn {self.pick(L.SLIGHTLY)} {word}", f"drift {word}"))
@@ -223,7 +304,14 @@ class Voice:
         return self.pick((f"turn {word}", f"make a {word}", f"take a {word}", f"turn to the {word}",
                           f"turn to your {word}", f"make a {word} turn", f"hang a {word}", f"take a {word} turn",
                           f"go {word}", f"swing {word}", f"head {word}", f"turn {word}",
-                          f"make a {self.pick(L.SHARP)} {word}", f"rotate {word}", f"pivot {word}"))
+                          f"make a {self.pick(L.SHARP)} {word}", f"rotate {word}", f"pivot {word}",
+                          f"turn your body to the {word}", f"face {word}", f"swivel {word}", f"twist to the {word}",
+                          f"go {word}wards", f"turn {word}ward", f"take the {word}", f"make a {word} hand turn",
+                          f"rotate to your {word}", f"pivot to the {word}", f"spin to the {word}", f"bank {word}",
+                          f"turn to face {word}", f"take a {word} hand turn", f"swing to the {word}",
+                          f"make a quarter turn to the {word}", f"turn ninety degrees to the {word}",
+                          f"turn {'clockwise' if word == 'right' else 'counterclockwise'}",
+                          f"rotate {'clockwise' if word == 'right' else 'anticlockwise'}"))
 
     def landmark_pp(self, lm, step: int) -> str | None:
         sc = self.sc
@@ -250,30 +338,43 @@ class Voice:
         pid = (int(sc.obj_idx[lm.obj]),)
         if lm.kind == "cross":
             self.claim("cross", objects=pid, edge=lm.edge, noisy=noisy)
-            return self.pick((f"across {np_}", f"over {np_}", f"across {np_} on the floor", f"over the top of {np_}"))
+            return self.pick((f"across {np_}", f"over {np_}", f"across {np_} on the floor", f"over the top of {np_}",
+                              f"onto {np_}", f"along {np_}", f"over {np_} on the ground"))
         if lm.kind == "towards":
             self.claim("towards", objects=pid, node=lm.node, noisy=noisy)
-            return self.pick((f"towards {np_}", f"toward {np_}", f"in the direction of {np_}", f"until you reach {np_}",
-                              f"up to {np_}", f"until you get to {np_}", f"over to {np_}", f"straight for {np_}",
-                              f"until you are near {np_}", f"heading for {np_}"))
+            return self.pick((f"{self.pick(L.TOWARD)} {np_}", f"until you reach {np_}", f"until you get to {np_}",
+                              f"straight for {np_}", f"until you are near {np_}", f"heading for {np_}",
+                              f"until you {self.pick(L.ARRIVE)} {np_}", f"in the direction of {np_}"))
         if self.chance(self.level(0.1, 0.6)):
             word, s, ns = self.side(lm.side)
             self.claim("past", objects=pid, edge=lm.edge, side=s, noisy=noisy or ns)
             sp = self.side_phrase(word)
             return self.pick((f"past {np_} {sp}", f"with {np_} {sp}", f"keeping {np_} {sp}", f"by {np_} {sp}",
-                              f"leaving {np_} {sp}", f"so that {np_} is {sp}", f"until {np_} is {sp}"))
+                              f"leaving {np_} {sp}", f"so that {np_} is {sp}", f"until {np_} is {sp}",
+                              f"past {np_}, which is {sp}", f"past {np_} that sits {sp}", f"past {np_} located {sp}",
+                              f"past {np_} positioned {sp}", f"by {np_} standing {sp}"))
         self.claim("past", objects=pid, edge=lm.edge, noisy=noisy)
         return self.pick((f"past {np_}", f"by {np_}", f"alongside {np_}", f"beside {np_}", f"next to {np_}",
-                          f"going past {np_}", f"beyond {np_}", f"along {np_}"))
+                          f"beyond {np_}", f"on by {np_}"))
 
     def door_past_pp(self, d) -> str:
         word, s, noisy = self.side(d.side)
         self.claim("door_past", node=d.edge, edge=d.edge, side=s, room=d.room, noisy=noisy, count=d.door)
-        door = self.pick(L.DOOR_WORDS, zipf=1.6)
+        door = self.door_np(d.door, zipf=1.6)
         r = self.room_np(d.room, brief=True)
         sp = self.side_phrase(word)
         return self.pick((f"past the {door} to {r} {sp}", f"past {r} {sp}", f"past the {door} of {r} {sp}",
-                          f"by the {door} leading to {r} {sp}", f"past the entrance to {r} {sp}"))
+                          f"by the {door} leading to {r} {sp}", f"past the entrance to {r} {sp}",
+                          f"past the {door} that leads to {r} {sp}", f"past the {door} {sp}, which leads to {r}",
+                          f"past the {door} {sp} that opens onto {r}"))
+
+    def door_np(self, d: int, zipf: float = 1.5, words=L.DOOR_WORDS) -> str:
+        """'door' / 'sliding door' / 'doorway' for local door d (its look is consistent, ``scene.door_kind``)."""
+        word = self.pick(words, zipf=zipf)
+        kind = self.sc.door_kind[d] if d >= 0 else ""
+        if kind and word in ("door", "doorway", "entrance", "archway") and self.chance(self.level(0.2, 0.7)):
+            return f"{kind} {word}" if not (kind == "arched" and word == "archway") else word
+        return word
 
     def distance(self, length: float, s: int, e: int) -> str:
         """'about five meters' for the walk from path node s to e (claim: kind distance, node s, edge e)."""

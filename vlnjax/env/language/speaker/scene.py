@@ -11,8 +11,10 @@
   grounded), and the ungrounded, per-object-consistent words ``kind``, ``material``, ``style``, ``detail``,
   ``subject`` (a painting's), ``shade`` (a shade of its colour), ``opinion`` ("beautiful"), drawn from a hash of its class, colour and
   position, so that every instruction mentioning the object says the same;
+- per object, grounded: ``place`` ("corner" / "wall" / "middle" of its room) and ``neighbour`` (a nearby object
+  of another class, for "the lamp next to the sofa") and ``above`` (a painting / mirror / tv hung above it);
 - per room: ``room_kind`` (a name the instance keeps: "laundry room", "garden", "master bedroom" for the
-  largest bedroom), ``room_size`` (by area, grounded), ``room_floor`` (consistent), ``room_classes`` (object
+  largest bedroom), ``room_size`` (by area, grounded), ``room_floor`` / ``room_feature`` (consistent), ``room_classes`` (object
   classes it holds).
 """
 
@@ -35,7 +37,8 @@ MIN_ANGLE_DEG = 2.5  # the object's angular width
 MAX_ELEV_DEG = 58.0  # the panorama's views reach +-60 deg
 SAMPLE_DEG = (-60.0, -30.0, 0.0, 30.0, 60.0)  # outline points, around the direction to the camera
 MIN_SAMPLES = 2
-SMALL, LARGE = 0.93, 1.07  # radius / nominal radius thresholds of the size words
+SMALL, LARGE = 0.93, 1.07
+NEIGHBOUR_GAP = 0.6  # "the lamp next to the sofa": surfaces at most this far apart  # radius / nominal radius thresholds of the size words
 
 
 def _weighted(rng: random.Random, options):
@@ -90,6 +93,7 @@ class Scene(House):
         self.vis = np.zeros((len(self.xy), len(self.obj_xy)), bool)
         self.vis[vm] = visibility(self.xy[vm], self.obj_xy, self.obj_r, self.obj_z, walls)
         self._object_words()
+        self._placement()
         self._room_words()
 
     def _object_words(self):
@@ -123,9 +127,50 @@ class Scene(House):
             shades = L.COLOUR_NAMES[col][1:]
             self.shade[o] = shades[min(int(rng.paretovariate(1.0)) - 1, len(shades) - 1)]
 
+    def _placement(self):
+        """Where each object stands in its room (grounded): "corner", "wall" (against / on it), "middle" or "";
+        and its nearest other object within ``NEIGHBOUR_GAP`` metres (surface to surface), -1 if none."""
+        n = len(self.obj_cls)
+        self.place = [""] * n
+        self.neighbour = [-1] * n
+        for o in range(n):
+            r = int(self.obj_room[o])
+            if not (0 <= r < len(self.room_box)) or not np.isfinite(self.room_box[r, 0]):
+                continue
+            b, (x, y), rad = self.room_box[r], self.obj_xy[o], self.obj_r[o]
+            gx = min(x - b[0], b[2] - x) - rad
+            gy = min(y - b[1], b[3] - y) - rad
+            if gx <= 0.5 and gy <= 0.5:
+                self.place[o] = "corner"
+            elif min(gx, gy) <= 0.12:
+                self.place[o] = "wall"
+            elif np.hypot(x - (b[0] + b[2]) / 2, y - (b[1] + b[3]) / 2) <= 0.15 * min(b[2] - b[0], b[3] - b[1]):
+                self.place[o] = "middle"
+        self.above = [-1] * n  # a wall object hung above another object ("the painting above the sofa")
+        wall_cls = [C.OBJECT_INDEX[c] for c in ("painting", "mirror", "tv")]
+        for o in range(n):
+            if int(self.obj_cls[o]) not in wall_cls:
+                continue
+            for p in range(n):
+                if p == o or int(self.obj_cls[p]) in wall_cls or self.obj_cls[p] == C.OBJECT_INDEX["rug"]:
+                    continue
+                gap = np.linalg.norm(self.obj_xy[o] - self.obj_xy[p]) - self.obj_r[o] - self.obj_r[p]
+                if gap <= 0.35 and self.obj_z[p, 1] < self.obj_z[o, 0] and self.obj_room[p] == self.obj_room[o]:
+                    self.above[o] = p
+                    break
+        if n > 1:
+            gap = np.linalg.norm(self.obj_xy[:, None] - self.obj_xy[None], axis=-1) - self.obj_r[:, None] - self.obj_r[None]
+            gap[np.arange(n), np.arange(n)] = np.inf
+            gap[self.obj_cls[:, None] == self.obj_cls[None]] = np.inf  # "the chair next to the chair" says nothing
+            best = gap.argmin(1)
+            for o in range(n):
+                if gap[o, best[o]] <= NEIGHBOUR_GAP and self.obj_room[o] == self.obj_room[best[o]]:
+                    self.neighbour[o] = int(best[o])
+
     def _room_words(self):
         nr = len(self.room_type)
         self.room_kind, self.room_size, self.room_floor = [""] * nr, [""] * nr, [""] * nr
+        self.room_feature = [""] * nr
         box = self.room_box
         area = np.where(np.isfinite(box[:, 0]), (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1]), 0.0)
         self.room_area = area
@@ -157,3 +202,10 @@ class Scene(House):
             floors = L.FLOORING.get(name, ())
             if floors and rng.random() < 0.5:
                 self.room_floor[r] = floors[rng.randrange(len(floors))]
+            if name != "outdoors" and rng.random() < 0.4:
+                self.room_feature[r] = L.ROOM_FEATURES[rng.randrange(len(L.ROOM_FEATURES))]
+        self.door_kind = []
+        for d in range(len(self.door_xy)):
+            x, y = self.door_xy[d]
+            rng = random.Random(zlib.crc32(f"door/{x:.2f}/{y:.2f}".encode()))
+            self.door_kind.append(_weighted(rng, L.DOOR_KINDS))
