@@ -87,12 +87,18 @@ class SpeakerConfig:
 class Claim:
     """One thing a v2 instruction asserts about the house, for checking it against the geometry.
 
-    kind: "past" (the object lies beside path edge ``edge``, on ``side``), "between" (``objects`` = two
-    objects on opposite sides of edge ``edge``), "towards" (the object is ahead near node ``node``), "turn_at"
-    (the object is near the turning node ``node``), "side_turn" (a turn of sign ``side`` at node ``node``),
-    "at_goal" (the object is near the goal, ``relation`` says how: next to / in front of / between ...),
-    "see" (the object is visible from node ``node`` on ``side``), "door" (the ``count``-th doorway on ``side``
-    along the path from node ``node``), "room" (room ``room`` is on the path).
+    kind (path positions: ``node``, ``edge`` = the edge from node ``edge`` to ``edge + 1``):
+    "past" (the object lies beside edge ``edge``, on ``side`` if non-zero), "between" (two objects on opposite
+    sides of edge ``edge``), "cross" (the edge runs over the rug), "towards" (walking from node ``edge`` to node
+    ``node`` heads at the object, which is near node ``node``), "turn_at" (the object is near the turning node),
+    "side_turn" (a turn of sign ``side`` at ``node``), "door_past" (door ``count`` beside edge ``edge`` on
+    ``side``, leading to ``room``), "door" (the doorway at node ``edge`` is the ``count``-th on ``side`` counted
+    from node ``node``), "at_goal" (the object(s) relate to the goal as ``relation``: next to / near / in front
+    of / left / right / between / before / past / on), "goal_door" (the goal is a doorway of ``room``),
+    "hall_end" / "just_inside" / "middle" (where the goal is), "start_near" / "start_facing" / "start_behind",
+    "room_has" (the object stands in ``room``), "obj_near" / "above" (two objects), "placed" (corner / wall /
+    middle of its room), "compare" (the first object is ``relation`` = larger / smaller than the others),
+    "distance" (``count`` ``relation`` units from node ``node`` to node ``edge``).
     side: +1 right, -1 left of the walking direction, 0 none. noisy: the speaker made this one wrong on purpose.
     """
 

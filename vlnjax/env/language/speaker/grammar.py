@@ -215,7 +215,7 @@ def stop_clause(v: Voice, plan) -> str:
         if r >= 0 and sc.rtype(r) >= 0:
             v.claim("goal_door", node=len(plan.nodes) - 1, room=r)
             rn = v.room_np(r, brief=True)
-            door = v.door_np(g.door, words=("doorway", "doorway", "entrance", "opening", "entryway", "threshold"))
+            door = v.door_np(g.door, words=("doorway", "doorway", "entrance", "opening", "threshold"))
             options.append(v.pick((f"{stop} in the {door} of {rn}", f"{stop} at the {door} to {rn}", f"{stop} at the entrance to {rn}",
                                    f"{stop} in the {door} leading to {rn}", f"{stop} at the threshold of {rn}",
                                    f"{stop} just at the {door} of {rn}")))

@@ -232,7 +232,7 @@ ENTER = ("enter", "go into", "walk into", "step into", "head into", "go inside",
          "walk on into", "stroll into", "wander into", "slip into", "pop into", "head inside", "proceed inside",
          "venture into", "turn into", "cut into", "swing into")
 EXIT = ("exit", "leave", "walk out of", "go out of", "step out of", "get out of", "head out of", "come out of",
-        "make your way out of", "move out of", "depart", "walk out from", "step outside of", "head out from",
+        "make your way out of", "move out of", "depart", "walk out from", "head out from",
         "emerge from", "pass out of", "go out from", "back out of", "slip out of", "walk away from", "move away from")
 PASS = ("walk past", "go past", "pass", "pass by", "walk by", "go by", "move past", "head past", "continue past",
         "walk beside", "skirt", "walk alongside", "stroll past", "continue by", "move by", "head by", "keep past",
@@ -249,7 +249,7 @@ FOLLOW = ("follow", "walk down", "go down", "head down", "walk along", "go along
           "walk straight down", "head straight down", "go straight down", "continue straight down")
 TOWARD = ("towards", "toward", "to", "up to", "over to", "in the direction of", "straight to")
 STOP = ("stop", "wait", "halt", "stand", "pause", "come to a stop", "remain", "stay", "park yourself",
-        "come to a halt", "finish", "end", "freeze", "settle", "stay put", "hold your position", "plant yourself",
+        "come to a halt", "finish", "end", "freeze", "stay put", "hold your position",
         "stand still", "come to rest", "wait patiently", "remain standing", "pull up", "rest", "linger", "stop walking",
         "cease walking", "end up", "finish up", "conclude", "stand and wait", "stop and wait")
 STOP_TAIL = ("and wait there", "and wait", "and stop", "and stop there", "and stay there", "and wait for further instructions",
@@ -314,12 +314,12 @@ DOOR_WORDS = ("door", "doorway", "opening", "entrance", "entry", "archway", "doo
 DOOR_KINDS = (("", 6.0), ("wooden", 0.5), ("open", 0.6), ("glass", 0.3), ("sliding", 0.3), ("double", 0.3),
               ("arched", 0.3), ("french", 0.15), ("pocket", 0.1), ("barn style", 0.1), ("swinging", 0.1),
               ("paneled", 0.15), ("dutch", 0.05), ("louvered", 0.05),
-              ("carved", 0.05), ("heavy", 0.1), ("frosted glass", 0.05), ("screen", 0.05))
+              ("carved", 0.05), ("heavy", 0.1), ("frosted glass", 0.05))
 # Room surfaces (consistent per room, not rendered).
 ROOM_FEATURES = ("with wood paneling", "with wallpaper", "with a tiled floor", "with hardwood floors", "with a high ceiling",
                  "with a low ceiling", "with crown molding", "with wainscoting", "with exposed beams", "with carpeting",
                  "with a vaulted ceiling", "with a wooden floor", "with a stone floor", "with parquet floors",
-                 "with a checkered floor", "with a slanted ceiling", "with skylights", "with recessed lights",
+                 "with a checkered floor", "with a slanted ceiling", "with skylights", "with recessed spotlights",
                  "with track lighting", "with a coffered ceiling",
                  "with a brick wall", "with exposed brick", "with floral wallpaper", "with a linoleum floor")
 TURN = ("turn", "make a", "take a", "hang a", "go", "swing", "veer", "head", "bear", "pivot", "rotate")

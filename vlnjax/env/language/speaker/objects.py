@@ -108,7 +108,7 @@ KINDS: dict[str, dict[str, tuple[tuple[str, float], ...]]] = {
                      ("vanity mirror", 0.2))},
     "bench": {"outdoors": (("", 2), ("garden bench", 1), ("park bench", 1), ("picnic bench", 0.4)),
               "*": (("", 3), ("ottoman", 1), ("footstool", 0.4), ("hall bench", 0.4), ("storage bench", 0.4),
-                    ("settle", 0.1), ("pew", 0.1))},
+                    ("pew", 0.1))},
 }
 
 # Rarer kinds (the long tail), each with weight 0.3, appended to the room's list (or "*").
@@ -241,7 +241,7 @@ DETAILS: dict[str, tuple[str, ...]] = {
               "in a wicker basket", "with flowers"),
     "cabinet": ("with drawers", "with glass doors", "with knobs", "with handles", "with a vase on top",
                 "with a clock on top", "with a radio on top", "with dishes inside"),
-    "mirror": ("on the wall", "hanging on the wall", "with a frame", "with a wooden frame", "with lights around it"),
+    "mirror": ("on the wall", "hanging on the wall", "with a frame", "with a wooden frame", "with bulbs around it"),
     "bench": ("with cushions", "with a cushion", "with a pillow", "with a backrest", "with storage underneath"),
     "rug": ("on the floor", "in the middle of the floor", "with a pattern", "with tassels", "with fringe"),
     "fridge": ("with magnets on it", "with notes on it", "with an ice maker", "with two doors", "with a water dispenser"),
@@ -279,10 +279,10 @@ for _c, _names in _RARE_MATERIALS.items():
 
 _RARE_DETAILS = {
     "chair": "with a cushion on the seat|with a throw blanket|with a woven seat|with a slatted back|with tassels|"
-             "with a footrest|with casters|with a seat pad|with studded trim|with a ruffled skirt|with a jacket on it|"
+             "with a leg rest|with casters|with a seat pad|with studded trim|with a ruffled skirt|with a jacket on it|"
              "with a cardigan draped over it|with a hat on it",
     "table": "with a chess board on it|with a jigsaw puzzle on it|with a teapot on it|with a candelabra|"
-             "with a bowl of apples|with a runner across it|with placemats|with a basket on it|with a sculpture on it|"
+             "with a bowl of apples|with a cloth across it|with placemats|with a basket on it|with a sculpture on it|"
              "with a laptop on it|with a board game on it|with napkins on it|with glasses on it|with a newspaper on it|"
              "with coasters on it|with a remote on it|with a telephone on it|with keys on it|with mail on it",
     "sofa": "with a knitted throw|with a quilt draped over it|with a teddy bear on it|with a folded blanket|"
@@ -291,39 +291,39 @@ _RARE_DETAILS = {
     "bed": "with a patchwork quilt|with a bed skirt|with stuffed animals on it|with a mosquito net|"
            "with an iron headboard|with an upholstered headboard|with a folded towel on it|with a suitcase on it|"
            "with a throw at the foot|with satin sheets|with flannel sheets|with crisp sheets|with a tufted headboard",
-    "desk": "with a globe on it|with a calculator|with a stack of files|with a phone on it|with a keyboard tray|"
+    "desk": "with a globe on it|with a calculator|with a stack of files|with a phone on it|with a pull out tray|"
             "with notebooks on it|with a mug on it|with a printer on it|with pens on it|with a blotter",
     "bookshelf": "with encyclopedias|with paperbacks|with vinyl records|with trophies|with figurines|with baskets|"
-                 "with board games|with binders|with framed photos|with a globe on top|with candles|with souvenirs",
+                 "with board games|with binders|with keepsakes|with a globe on top|with candles|with souvenirs",
     "lamp": "with a fringed shade|with a glass shade|with a paper shade|with a drum shade|with a brass base|"
             "with a ceramic base|with a tripod base|with a switch on the cord|with a bulb showing",
     "plant": "in a terracotta pot|in a woven basket|in a glazed pot|in a brass pot|on a stand|on a plant stand|"
              "with glossy leaves|with heart shaped leaves|with spiky leaves|with drooping fronds|with blossoms|"
-             "with tiny buds|with berries|in a hanging basket|in a wooden box",
+             "with new buds|with berries|in a hanging basket|in a wooden box",
     "cabinet": "with brass handles|with glass knobs|with louvered doors|with carved doors|with a marble top|"
-               "with plates on display|with a mirror on top|with trophies on it|with a plant on top|"
-               "with a vase of dried flowers|with keys in the locks|with sliding doors|with open shelves",
-    "mirror": "with a carved frame|with a gold leaf frame|with a bevelled edge|with a mosaic frame|with a rope frame|"
-              "with a shelf below it|with hooks below it|with a clock beside it",
+               "with plates inside|with a clock on it|with trophies on it|"
+               "with a vase of dried flowers|with keys in the locks|with sliding doors|with open compartments",
+    "mirror": "with a carved frame|with a gilded frame|with a bevelled edge|with a mosaic frame|with a rope frame|"
+              "with a ledge below it|with hooks below it|with a clock beside it",
     "bench": "with a sheepskin throw|with baskets underneath|with shoes underneath|with a coat on it|"
-             "with a folded blanket|with a bag on it|with a tufted seat|with wrought iron legs|with carved legs",
+             "with a folded blanket|with a bag on it|with a tufted top|with wrought iron legs|with carved legs",
     "rug": "with a geometric design|with a medallion design|with a border|with stripes|with a zigzag pattern|"
            "with a paisley pattern|with frayed edges|with a floral border|with a diamond pattern",
-    "fridge": "with a calendar on it|with drawings on it|with a water filter|with a magnet collection|"
+    "fridge": "with a calendar on it|with a calendar page on it|with a water filter|with a magnet collection|"
               "with a shopping list on it|with a freezer drawer",
     "stove": "with a copper kettle|with a frying pan on it|with a tea kettle|with a pot of soup|with an extractor fan|"
              "with control knobs|with a griddle plate|with a splashback",
     "counter": "with a cutting board|with a knife block|with a toaster|with a blender|with a bread box|"
                "with a spice rack|with a cookbook on it|with a bowl of lemons|with canisters",
-    "tv": "with a soundbar|with a game console|with a cable box|with a dvd player|with a blank screen|"
+    "tv": "with a soundbar|with a video game system|with a cable box|with a dvd player|with a blank screen|"
           "with the screen off|with a sports game on",
-    "sink": "with a towel rack|with a chrome faucet|with a brass tap|with a bar of soap|with toothbrushes|"
+    "sink": "with a towel rack|with a chrome faucet|with a brass tap|with a soap dish|with toothbrushes|"
             "with a drying rack|with dishes in it|with a sponge|with a dish rack",
     "toilet": "with a fluffy cover|with a magazine rack|with a plunger beside it|with a brush beside it|"
               "with a spare roll",
-    "bathtub": "with bubble bath|with a rubber duck|with bath salts|with a tub caddy|with a glass screen|"
+    "bathtub": "with bubble bath|with a rubber duck|with bath salts|with a tub caddy|with a glass panel|"
                "with a handheld shower|with a bath pillow",
-    "piano": "with a candelabra|with a metronome|with framed photos on top|with a lace runner|"
+    "piano": "with a candelabra|with a metronome|with ornaments on top|with a lace doily|"
              "with a vase on it|with music books",
     "painting": "",
 }
@@ -359,7 +359,7 @@ SUBJECTS = ("a ship", "a sailboat", "a lighthouse", "a horse", "horses", "a dog"
             "a motorcycle", "a hot air balloon", "a sailing ship", "a rowboat", "a canoe", "a pier", "a dock",
             "a mill", "a covered bridge", "a stone wall", "a fence", "a gate", "a path", "a road", "hills",
             "rolling hills", "a mountain lake", "snowy peaks", "an iceberg", "penguins", "polar bears", "a tundra",
-            "a prairie", "cattle", "a ranch", "cowboys", "a saloon", "a lighthouse at dusk", "the northern lights")
+            "a prairie", "cattle", "a ranch", "cowboys", "a saloon", "a lighthouse at dusk", "the aurora")
 SUBJECT_NOUNS = ("painting", "picture", "portrait", "print", "poster", "photograph", "photo", "drawing", "watercolor",
                  "canvas", "mural", "artwork", "oil painting", "framed print", "art print", "canvas print", "sketch",
                  "lithograph", "tapestry", "etching", "pastel", "illustration", "framed photo", "framed poster",

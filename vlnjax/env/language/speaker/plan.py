@@ -173,7 +173,7 @@ class RoutePlan:
             gap_end = path.obj_node_dist[:, seg.e]
             ahead = (cos >= math.cos(math.radians(AHEAD_DEG))) & (gap_end <= AHEAD_GAP) & (dist > 1.0) & self.seen[seg.s]
             for o in np.nonzero(ahead)[0]:
-                lms.append(Landmark(int(o), "towards", node=seg.e, score=self._score(o, float(gap_end[o]))))
+                lms.append(Landmark(int(o), "towards", node=seg.e, edge=seg.s, score=self._score(o, float(gap_end[o]))))
             if seg.s > 0:
                 g = path.obj_node_dist[:, seg.s]
                 near = (g <= TURN_GAP) & self.seen[seg.s] & (sc.obj_cls != RUG)

@@ -341,7 +341,7 @@ class Voice:
             return self.pick((f"across {np_}", f"over {np_}", f"across {np_} on the floor", f"over the top of {np_}",
                               f"onto {np_}", f"along {np_}", f"over {np_} on the ground"))
         if lm.kind == "towards":
-            self.claim("towards", objects=pid, node=lm.node, noisy=noisy)
+            self.claim("towards", objects=pid, node=lm.node, edge=lm.edge, noisy=noisy)
             return self.pick((f"{self.pick(L.TOWARD)} {np_}", f"until you reach {np_}", f"until you get to {np_}",
                               f"straight for {np_}", f"until you are near {np_}", f"heading for {np_}",
                               f"until you {self.pick(L.ARRIVE)} {np_}", f"in the direction of {np_}"))
