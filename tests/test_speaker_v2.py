@@ -418,3 +418,33 @@ def test_lexicon_tables_are_consistent():
     assert L.participle("go through") == "gone through" and L.participle("cross") == "crossed"
     assert L.plural("chest of drawers") == "chests of drawers" and L.plural("bench") == "benches"
     assert L.article("armchair") == "an" and L.article("unit") == "a"
+
+
+# ----------------------------------------------------------------------------- configs
+
+
+def test_speaker_is_a_dataset_config_field_in_the_cache_key_and_a_training_override():
+    from vlnjax.train import configs as tc
+    from vlnjax.train import train as tr
+
+    assert dataset.get_config("r2r").speaker.version == "v2" and dataset.get_config("small").speaker.version == "v2"
+    assert dataset.get_config("tiny").speaker.version == "v1"
+    r2r = dataset.get_config("r2r")
+    v1 = dataset.with_speaker(r2r, "v1")
+    assert v1.speaker.version == "v1" and v1.key() != r2r.key()
+    noisy = dataset.with_speaker(r2r, noise=0.1)
+    assert noisy.speaker.noise_side == noisy.speaker.noise_landmark == 0.1 and noisy.key() != r2r.key()
+    assert dataset.with_speaker(r2r).key() == r2r.key()
+    with pytest.raises(ValueError, match="needs the v2 speaker"):
+        dataset.with_speaker(dataset.get_config("tiny"), noise=0.1)
+    cfg = tc.get_config("smna_tiny", ["speaker=v2", "speaker_noise=0.2"])
+    assert (cfg.speaker, cfg.speaker_noise) == ("v2", 0.2)
+    tr.check_config(cfg)
+    with pytest.raises(tc.ConfigError, match="speaker"):
+        tc.get_config("smna_tiny", ["speaker=v3"])
+    with pytest.raises(tc.ConfigError, match="speaker_noise"):
+        tc.get_config("smna_tiny", ["speaker=v2", "speaker_noise=1.5"])
+    with pytest.raises(tc.ConfigError, match="needs the v2 speaker"):
+        tr.check_config(tc.get_config("smna_tiny", ["speaker_noise=0.2"]))  # tiny speaks v1
+    with pytest.raises(tc.ConfigError, match="real R2R mode"):
+        tc.get_config("smna_tiny", ["r2r_connectivity=x", "r2r_tasks=R2R_train.json", "speaker=v1"])

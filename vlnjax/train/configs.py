@@ -12,6 +12,10 @@ dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), 
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
                 (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
                 visual features: candidates carry only angle features), "random" (noise; benchmarks only).
+                ``speaker``: which speaker writes the synthetic instructions, "" (the dataset config's: v2 for small
+                and r2r, v1 for tiny), "v1" (the template speaker of the earlier results) or "v2" (the grammar
+                speaker, R2R-sized language); ``speaker_noise``: v2's annotator-error rate (wrong left / right and
+                wrong landmark class, each at this rate; 0 for the benchmark). Both are part of the dataset cache key.
 max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
 env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
                 low-level models imitate the continuous teacher; panoramic models drive by waypoints);
@@ -64,6 +68,7 @@ from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
 FEATURES = ("auto", "none", "random")
+SPEAKERS = ("", "v1", "v2")  # vlnjax.env.language.speaker.VERSIONS, "" = the dataset config's
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
@@ -90,6 +95,8 @@ class TrainConfig:
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
     r2r_allow_asymmetric: bool = False  # accept one-sided 'unobstructed' entries as edges (counted; see r2r)
+    speaker: str = ""  # "" (the dataset config's), "v1" or "v2"
+    speaker_noise: float = 0.0
     train_split: str = "train"
     eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
     # environment
@@ -221,6 +228,9 @@ def _validate(c: TrainConfig) -> None:
     choice("env", ENVS)
     choice("robot_layout", ROBOT_LAYOUTS)
     choice("features", FEATURES)
+    choice("speaker", SPEAKERS)
+    if not isinstance(c.speaker_noise, (int, float)) or isinstance(c.speaker_noise, bool) or not 0.0 <= c.speaker_noise <= 1.0:
+        raise ConfigError(f"TrainConfig.speaker_noise must be in [0, 1], got {c.speaker_noise!r}")
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
     positive("rl_start", allow_zero=True)
@@ -255,6 +265,9 @@ def _validate(c: TrainConfig) -> None:
         if not c.r2r_tasks:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
+        if c.speaker or c.speaker_noise:
+            raise ConfigError("TrainConfig.speaker / speaker_noise choose the synthetic speaker; real R2R mode reads "
+                              "its instructions from r2r_tasks")
     elif c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
         raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
                           "(real R2R mode)")

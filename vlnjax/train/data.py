@@ -223,10 +223,12 @@ def _synthetic_features(ds, mode):
     return _check_features(feats, ds.houses, "features.compute_features")
 
 
-def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
+def build_dataset(name: str, features: str = "auto", progress: bool = False, speaker: str = "",
+                  speaker_noise: float = 0.0, **overrides):
     """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
-    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all."""
-    cfg = dataset_lib.get_config(name, **overrides)
+    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all.
+    ``speaker`` / ``speaker_noise``: ``dataset.with_speaker`` ("" keeps the config's speaker)."""
+    cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
     if "with_features" not in overrides:
         cfg = dataclasses.replace(cfg, with_features=features == "auto")
     return dataset_lib.build(cfg, progress=progress)

@@ -95,6 +95,12 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
         raise configs_lib.ConfigError(
             f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
             f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
+    if not cfg.real_r2r and cfg.speaker_noise > 0:
+        version = cfg.speaker or dataset_lib.CONFIGS[cfg.dataset].speaker.version
+        if version != "v2":
+            raise configs_lib.ConfigError(
+                f"TrainConfig.speaker_noise={cfg.speaker_noise} needs the v2 speaker; dataset {cfg.dataset!r} with "
+                f"speaker={cfg.speaker or '(its default)'!r} speaks {version} (add speaker=v2)")
     if cfg.decode not in decode_lib.DECODERS:
         raise configs_lib.ConfigError(
             f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
@@ -359,7 +365,8 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
                                  features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
+    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, speaker=cfg.speaker,
+                                speaker_noise=cfg.speaker_noise)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 

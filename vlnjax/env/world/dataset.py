@@ -62,11 +62,14 @@ CONFIGS = {
         name="tiny", train_houses=3, unseen_houses=2, test_houses=1,
         train_episodes=48, val_seen_episodes=16, val_unseen_episodes=16, test_episodes=8,
     ),
-    "small": DatasetConfig(name="small"),
+    # small and r2r speak with the grammar speaker (R2R-sized language); ``speaker=v1`` (``with_speaker``) gives back
+    # the template speaker of the earlier results. tiny keeps v1 (cheap, and the tests' stored instructions).
+    "small": DatasetConfig(name="small", speaker=speaker_lib.SpeakerConfig(version="v2")),
     # R2R: 61 train / 11 val_unseen / 18 test scans; 14,025 / 1,020 / 2,349 / 4,173 instructions (x3 per path).
     "r2r": DatasetConfig(
         name="r2r", train_houses=61, unseen_houses=11, test_houses=18,
         train_episodes=4675, val_seen_episodes=340, val_unseen_episodes=783, test_episodes=1391,
+        speaker=speaker_lib.SpeakerConfig(version="v2"),
     ),
     "large": DatasetConfig(
         name="large", train_houses=1000, unseen_houses=50, test_houses=50,
@@ -79,6 +82,21 @@ def get_config(name: str, **overrides) -> DatasetConfig:
     if name not in CONFIGS:
         raise ValueError(f"unknown dataset config {name!r}; choose one of {sorted(CONFIGS)}")
     return dataclasses.replace(CONFIGS[name], **overrides)
+
+
+def with_speaker(cfg: DatasetConfig, version: str = "", noise: float = 0.0) -> DatasetConfig:
+    """``cfg`` with its speaker's ``version`` ("v1" / "v2"; "" keeps the config's) and annotator-error rate
+    ``noise`` (both ``noise_side`` and ``noise_landmark``; v2 only). Both are part of the cache key."""
+    sp = cfg.speaker
+    if version:
+        if version not in speaker_lib.VERSIONS:
+            raise ValueError(f"speaker={version!r} is not one of {list(speaker_lib.VERSIONS)}")
+        sp = dataclasses.replace(sp, version=version)
+    if noise:
+        if sp.version != "v2":
+            raise ValueError(f"speaker_noise={noise} needs the v2 speaker; dataset {cfg.name!r} speaks {sp.version}")
+        sp = dataclasses.replace(sp, noise_side=noise, noise_landmark=noise)
+    return dataclasses.replace(cfg, speaker=sp)
 
 
 @dataclasses.dataclass
