@@ -1,9 +1,13 @@
 """Language statistics of a synthetic benchmark: ``python -m experiments.dataset_report --config r2r [--out DIR]``.
 
-Prints (Markdown) the vocabulary size, instruction length statistics, the shares of instructions
-naming a room / a coloured landmark / the goal's room in the final clause, words per path metre,
-five example instructions with their paths, and saves a top-down map PNG of one house with one
-episode's path (via ``vlnjax.env.maps.top_down_map`` when that module is available).
+Prints (Markdown) the train instructions' statistics as R2R counts them (lower-cased alphabetic tokens: words
+per instruction mean / sd / median / p90, sentences, vocabulary, words occurring >= 5 times, landmark mentions
+per instruction) for the config's speaker and the other speaker on the same paths, next to R2R train's published
+numbers (and, with ``--r2r FILE ...``, the same statistics computed from real R2R task files); then per split
+the vocabulary size, length statistics, the shares of instructions naming a room / a coloured landmark / the
+goal's room in the final clause, words per path metre, unknown and truncated tokens; three sample paths with
+their instructions; and saves a top-down map PNG of one house with one episode's path (via
+``vlnjax.env.maps.top_down_map`` when that module is available).
 Writes ``report.md`` (+ ``map.png``) under ``--out`` (default ``runs/dataset_report/<config>``).
 """
 
@@ -11,8 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import re
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -21,22 +27,60 @@ from vlnjax import cli, fileio
 from vlnjax.env import constants as C
 from vlnjax.env.language import speaker
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.language.speaker import reading
 from vlnjax.env.language.lexicon import encode_nested
 from vlnjax.env.world import dataset
 
-R2R_REFERENCE = "R2R (Anderson et al. 2018): vocabulary ~3.1k words, mean 29 words per instruction, 3 per path"
+R2R_REFERENCE = ("R2R train (Anderson et al. 2018), counted as lower-cased alphabetic tokens: 2,548 distinct words, "
+                 "mean 26.3 words per instruction, 3 per path")
+# R2R train as counted here (lower-cased alphabetic tokens); landmark mentions need the files (--r2r).
+R2R_TRAIN = {"instructions": 14039, "words_mean": 26.3, "words_sd": 11.7, "words_median": 24.0, "words_p90": 41.0,
+             "sentences": 2.5, "vocabulary": 2548, "vocabulary_5": 966, "landmarks": None}
+_ALPHA = re.compile(r"[a-z]+")
+_ROWS = (("instructions", "instructions", "{:,.0f}"), ("words_mean", "words / instruction, mean", "{:.1f}"),
+         ("words_sd", "words / instruction, sd", "{:.1f}"), ("words_median", "words / instruction, median", "{:.0f}"),
+         ("words_p90", "words / instruction, 90th percentile", "{:.0f}"), ("sentences", "sentences / instruction", "{:.2f}"),
+         ("vocabulary", "vocabulary (distinct words)", "{:,.0f}"), ("vocabulary_5", "words occurring >= 5 times", "{:,.0f}"),
+         ("landmarks", "landmark mentions / instruction (objects, rooms, doors)", "{:.2f}"),
+         ("generate_s", "generation time, all splits (s, one core)", "{:.1f}"))
+
+
+def r2r_counts(texts: list[str]) -> dict:
+    """R2R-style statistics of instructions (lower-cased alphabetic tokens)."""
+    words = [_ALPHA.findall(t.lower()) for t in texts]
+    n = np.array([len(w) for w in words], np.float64)
+    counts = Counter(w for ws in words for w in ws)
+    sentences = [len([x for x in re.split(r"[.!?]+", t) if _ALPHA.search(x.lower())]) for t in texts]
+    return {"instructions": len(texts), "words_mean": float(n.mean()), "words_sd": float(n.std()),
+            "words_median": float(np.median(n)), "words_p90": float(np.percentile(n, 90)),
+            "sentences": float(np.mean(sentences)), "vocabulary": len(counts),
+            "vocabulary_5": sum(1 for c in counts.values() if c >= 5),
+            "landmarks": float(np.mean([reading.landmark_count(t) for t in texts]))}
+
+
+def comparison_markdown(columns: dict[str, dict]) -> list[str]:
+    """A statistics x source Markdown table ('-' where a source lacks a number)."""
+    names = list(columns)
+    lines = ["| statistic | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for key, label, fmt in _ROWS:
+        vals = [columns[c].get(key) for c in names]
+        if all(v is None for v in vals):
+            continue
+        lines.append(f"| {label} | " + " | ".join("-" if v is None else fmt.format(v) for v in vals) + " |")
+    return lines
 
 
 def language_stats(ds, cfg: speaker.SpeakerConfig) -> dict:
     """Generate every split's instructions and measure them. Returns a dict (also holds the texts)."""
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU seconds of this process (one core): the machine may be shared
     texts, infos = {}, {}
     for s, ep in ds.splits.items():
         texts[s], infos[s] = speaker.generate_instructions(ds.houses, ep, cfg, return_info=True)
-    gen_s = time.perf_counter() - t0
+    gen_s = time.process_time() - t0
     n_paths = sum(ep.size for ep in ds.splits.values())
     vocab = tok_lib.build_vocab(texts["train"])
-    out = {"generate_s": gen_s, "paths": n_paths, "vocab": vocab, "texts": texts, "infos": infos, "splits": {}}
+    out = {"generate_s": gen_s, "paths": n_paths, "vocab": vocab, "texts": texts, "infos": infos, "splits": {},
+           "r2r_counts": {**r2r_counts([t for row in texts["train"] for t in row]), "generate_s": gen_s}}
     for s, ep in ds.splits.items():
         ann = speaker.annotate(texts[s], ds.houses, ep)
         words = ann["words"].astype(np.float64)
@@ -109,14 +153,45 @@ def save_map(ds, ep, i: int, path: Path) -> str:
     return f"![top-down map]({path.name}) — house {h}, path {int(ep.path_id[i])} (example 1)."
 
 
-def report_markdown(ds, cfg: speaker.SpeakerConfig, stats: dict, map_line: str, examples: list[int]) -> str:
+def other_speaker_counts(ds, cfg: speaker.SpeakerConfig) -> dict:
+    """``r2r_counts`` of the train instructions of the other speaker version on the same paths (+ its time)."""
+    other = dataclasses.replace(cfg, version="v1" if cfg.version == "v2" else "v2")
+    t0 = time.process_time()
+    texts = {s: speaker.generate_instructions(ds.houses, ep, other) for s, ep in ds.splits.items()}
+    return {**r2r_counts([t for row in texts["train"] for t in row]), "generate_s": time.process_time() - t0}
+
+
+def r2r_file_counts(paths) -> dict:
+    """``r2r_counts`` of every instruction in real R2R task files (``R2R_<split>.json``)."""
+    texts = []
+    for p in paths:
+        data = fileio.read_json(p, "R2R task file")
+        if not isinstance(data, list) or not all(isinstance(e, dict) and isinstance(e.get("instructions"), list)
+                                                 for e in data):
+            raise ValueError(f"{p}: not an R2R task file (expected a list of objects with 'instructions')")
+        texts += [t for e in data for t in e["instructions"] if isinstance(t, str)]
+    if not texts:
+        raise ValueError(f"{', '.join(map(str, paths))}: no instructions")
+    return r2r_counts(texts)
+
+
+def report_markdown(ds, cfg: speaker.SpeakerConfig, stats: dict, map_line: str, examples: list[int],
+                    comparison: dict | None = None) -> str:
     lines = [
         f"# Instructions of `{ds.config.name}`",
         "",
         f"Speaker: `{cfg}`",
         "",
+    ]
+    if comparison:
+        lines += ["## Train instructions as R2R counts them", "",
+                  "Lower-cased alphabetic tokens; landmark mentions = object, room and door phrases of the v2 lexicon "
+                  "(`speaker.reading`; on real R2R text it misses objects the lexicon lacks). Generation time in CPU "
+                  "seconds of one process.", ""]
+        lines += comparison_markdown(comparison) + [""]
+    lines += [
         f"Generated {stats['paths']} paths x {cfg.num_instructions} instructions in {stats['generate_s']:.1f} s "
-        f"({stats['paths'] / max(stats['generate_s'], 1e-9):.0f} paths/s, host CPU).",
+        f"({stats['paths'] / max(stats['generate_s'], 1e-9):.0f} paths/s, CPU time of one process).",
         "",
         f"Vocabulary (train only, with 4 specials): **{len(stats['vocab'])}** tokens. {R2R_REFERENCE}.",
         "",
@@ -151,17 +226,31 @@ def main(argv=None):
     ap.add_argument("--seed", type=cli.nonneg_int, default=0, help="speaker seed")
     ap.add_argument("--difficulty", type=cli.fraction, default=0.5, help="speaker difficulty in [0, 1]")
     ap.add_argument("--no-map", action="store_true")
+    ap.add_argument("--speaker", choices=speaker.VERSIONS, default=None, help="speaker version (default: the config's)")
+    ap.add_argument("--r2r", nargs="+", default=(), metavar="FILE",
+                    help="real R2R task files (R2R_<split>.json) to count the same way, for a column beside R2R train's")
+    ap.add_argument("--no-compare", action="store_true", help="skip the other speaker's column (faster)")
     args = ap.parse_args(argv)
     fields = {f.name for f in dataclasses.fields(dataset.DatasetConfig)}
     extras = {k: False for k in ("with_features", "with_language") if k in fields}  # not needed here
     ds = dataset.build(dataset.get_config(args.config, **extras), progress=True)
-    cfg = dataclasses.replace(speaker.SpeakerConfig(), seed=args.seed, difficulty=args.difficulty)
+    cfg = dataclasses.replace(ds.config.speaker, seed=args.seed, difficulty=args.difficulty,
+                              **({"version": args.speaker} if args.speaker else {}))
     stats = language_stats(ds, cfg)
+    comparison = {f"`{args.config}` {cfg.version}": stats["r2r_counts"]}
+    if not args.no_compare:
+        other = other_speaker_counts(ds, cfg)
+        comparison[f"`{args.config}` {'v1' if cfg.version == 'v2' else 'v2'}"] = other
+    comparison["R2R train (published)"] = R2R_TRAIN
+    if args.r2r:
+        comparison["R2R " + ", ".join(Path(p).stem.replace("R2R_", "") for p in args.r2r)] = r2r_file_counts(args.r2r)
+    stats["comparison"] = comparison
     out = Path(args.out or Path("runs") / "dataset_report" / args.config)
     ep = ds.splits["train"]
-    examples = np.linspace(0, ep.size - 1, 5).astype(int).tolist()
+    examples = np.linspace(0, ep.size - 1, 3).astype(int).tolist()
     map_line = "_Map skipped (--no-map)._" if args.no_map else save_map(ds, ep, examples[0], out / "map.png")
-    md = report_markdown(ds, cfg, stats, map_line, examples)
+    md = report_markdown(ds, cfg, stats, map_line, examples, comparison)
+    fileio.write_json(out / "stats.json", {k: v for k, v in comparison.items()}, "report statistics")
     print(md)
     fileio.write_text(out / "report.md", md, "report")
     stats["vocab"].save(out / "vocab.json")

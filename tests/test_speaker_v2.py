@@ -14,6 +14,7 @@ from vlnjax.env import constants as C
 from vlnjax.env.language import speaker
 from vlnjax.env.language.speaker import lexicon as L
 from vlnjax.env.language.speaker import objects as O
+from vlnjax.env.language.speaker import reading
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import dataset
 
@@ -120,42 +121,12 @@ def test_every_named_landmark_is_visible_from_the_path_in_the_renderer(spoken, t
 
 
 def _phrase_index():
-    """token tuple -> ("obj", class) / ("room", category) / ("colour", colour), longest phrases first."""
-    idx = {}
-    for p, c in O.PHRASE_CLASS.items():
-        idx[tuple(p.split())] = ("obj", c)
-        idx.setdefault(tuple(L.plural(p).split()), ("obj", c))  # "between the two settee benches"
-    for name, forms in L.ROOM_NAMES.items():
-        for f in forms:
-            if f != "room":  # "the room" names no category
-                idx.setdefault(tuple(f.split()), ("room", C.ROOM_INDEX[name]))
-    for name, kinds in L.ROOM_KINDS.items():
-        for k, _ in kinds:
-            if k:
-                idx.setdefault(tuple(k.split()), ("room", C.ROOM_INDEX[name]))
-    for f in L.MASTER_BEDROOM:
-        idx[tuple(f.split())] = ("room", C.ROOM_INDEX["bedroom"])
-    for word, col in L.COLOUR_OF_WORD.items():
-        idx.setdefault((word,), ("colour", C.COLOUR_INDEX[col]))
-    for col, forms in L.COLOUR_NAMES.items():
-        for f in forms:
-            idx[tuple(f.split())] = ("colour", C.COLOUR_INDEX[col])  # "light green" is a colour, not a lamp
-    return idx, max(len(k) for k in idx)
+    """The v2 lexicon's reverse index (word knowledge, not the speaker's record of what it meant)."""
+    return reading.index()
 
 
 def _mentions(text, idx, longest):
-    tok = _words(text)
-    out, i = [], 0
-    while i < len(tok):
-        for n in range(longest, 0, -1):
-            hit = idx.get(tuple(tok[i: i + n]))
-            if hit:
-                out.append((hit, i))
-                i += n
-                break
-        else:
-            i += 1
-    return out
+    return reading.mentions(text)
 
 
 def test_object_words_in_the_text_name_visible_objects_with_their_colour(spoken, tiny):
@@ -319,6 +290,9 @@ def check_claim(c, houses, h, xy, heading) -> bool:
                 "start_behind": abs(a) >= 149 and np.linalg.norm(rel) <= 4.1}[c.kind]
     if c.kind == "room_has":
         return int(houses.obj_room[h, ob[0]]) == c.room
+    if c.kind == "room_count":
+        same = houses.obj_mask[h] & (houses.obj_room[h] == c.room) & (cls == cls[ob[0]])
+        return int(same.sum()) == c.count == len(ob) and all(same[o] for o in ob)
     if c.kind == "obj_near":
         return float(np.linalg.norm(P[ob[0]] - P[ob[1]]) - R_[ob[0]] - R_[ob[1]]) <= 0.61
     if c.kind == "above":
@@ -410,7 +384,7 @@ def test_lexicon_tables_are_consistent():
                             "FEW", "SHORT", "LONG", "NEAR", "FRONT", "AROUND", "DOOR_WORDS", "ROOM_FEATURES")
              for p in getattr(L, name)]
     for p in list(O.SUBJECTS) + list(O.STYLES) + [m for v in O.MATERIALS.values() for m in v] + words:
-        assert not _mentions(p, idx, longest) or all(k == "colour" for (k, _), _ in _mentions(p, idx, longest)), p
+        assert not [k for (k, _), _ in _mentions(p, idx, longest) if k in ("obj", "room")], p  # names nothing
     for p in L.all_phrases() + O.object_phrases():  # "right" / "left" only ever as a side
         w = _words(p)
         assert ("right" not in w or p in L.SIDE_WORDS["right"]) and ("left" not in w or p in L.SIDE_WORDS["left"]), p

@@ -123,7 +123,8 @@ def test_dataset_report_smoke(tmp_path, capsys):
 
     stats = dataset_report.main(["--config", "tiny", "--out", str(tmp_path), "--no-map"])
     md = (tmp_path / "report.md").read_text()
-    assert "Vocabulary" in md and "| train |" in md and md.count("   - ") == 15
+    assert "Vocabulary" in md and "| train |" in md and md.count("   - ") == 9  # three sample paths
+    assert "| words / instruction, mean |" in md and "R2R train (published)" in md and "`tiny` v2" in md
     assert 15 <= stats["splits"]["train"]["words_mean"] <= 40
     assert tok_vocab_loads(tmp_path / "vocab.json")
 

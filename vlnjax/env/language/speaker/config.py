@@ -43,8 +43,10 @@ class SpeakerConfig:
     goal_radius: float = 2.2  # metres between the goal and a stop landmark's surface
     version: str = "v1"
     # v2 only
-    words_mean: float = 27.0  # mean of v2's per-instruction length target (R2R train: 26.3 words, sd 11.7)
-    words_sd: float = 11.0
+    # mean / sd of v2's per-instruction length target (R2R train: 26.3 words, sd 11.7). The realised lengths come out
+    # longer and narrower (r2r: mean ~28, sd ~10): a path's shortest truthful description has a floor.
+    words_mean: float = 25.0
+    words_sd: float = 12.0
     words_max: int = 70  # hard cap (the tokenizer keeps 80 tokens, punctuation and <eos> included)
     noise_side: float = 0.0
     noise_landmark: float = 0.0

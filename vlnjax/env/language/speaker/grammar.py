@@ -15,6 +15,7 @@ import numpy as np
 
 from vlnjax.env import constants as C
 from vlnjax.env.language.speaker import lexicon as L
+from vlnjax.env.language.speaker import objects as O
 from vlnjax.env.language.speaker.realise import HALL, OUT, STAIRS, Clause, Voice
 
 STAIRS_PASS = ("walk past", "go past", "pass", "walk around", "go around", "walk by")  # the stairs are not crossed
@@ -83,8 +84,7 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
             walked.add(room)
             if last and plan.goal.hall_end and v.chance(0.4):
                 v.claim("hall_end", node=len(plan.nodes) - 1)
-                return v.pick(L.FOLLOW), f"{v.pick(('all the way to', 'to', 'right to', 'until you reach'))} the " \
-                                         f"{v.pick(L.END_WORDS)} of {v.room_np(room)}".replace("right to", "straight to")
+                return v.pick(L.FOLLOW), f"{v.room_np(room)} {v.pick(L.LONG)}"
             return v.pick(L.FOLLOW), v.room_np(room)
         if t != HALL and v.chance(v.level(0.1, 0.4)):
             walked.add(room)
@@ -188,8 +188,8 @@ def start_sentence(v: Voice, plan) -> str:
         o = st.behind[v.rng.randrange(len(st.behind))]
         np_, noisy = v.obj_np(o)
         v.claim("start_behind", objects=(int(sc.obj_idx[o]),), node=0, noisy=noisy)
-        opts.append(v.pick((f"With {np_} behind you,", f"{np_[0].upper()}{np_[1:]} is behind you.",
-                            f"Keep {np_} at your back and")))
+        opts.append(v.pick((f"With {np_} {v.pick(L.BEHIND)},", f"{np_[0].upper()}{np_[1:]} is {v.pick(L.BEHIND)}.",
+                            f"Keep {np_} {v.pick(L.BEHIND)} and")))
     elif r >= 0 and sc.rtype(r) >= 0 and v.chance(v.level(-0.1, 0.3)):
         rn = v.room_np(r)
         if rn == "outside":
@@ -267,7 +267,12 @@ def stop_clause(v: Voice, plan) -> str:
     if not options:
         options.append(v.pick((f"{stop} there", stop, f"{stop} here", f"{stop} at that point")))
     out = options[0]
-    if v.chance(v.level(0.02, 0.3)):
+    rest = out[len(stop):].strip() if out.startswith(stop + " ") else ""
+    if rest.startswith(("next", "near", "by", "beside", "in ", "at ", "between", "close", "just", "on ")) and v.chance(0.12):
+        # "your destination is next to the piano"
+        out = v.pick((f"your {v.pick(L.GOAL)} is {rest}", f"{v.pick(L.YOU_ARE)} done once you are {rest}",
+                      f"{v.pick(L.YOU_ARE)} at your {v.pick(L.GOAL)} when you are {rest}"))
+    elif v.chance(v.level(0.02, 0.3)):
         out += " " + v.pick(L.STOP_TAIL)
     return out
 
@@ -295,16 +300,53 @@ def asides(v: Voice, plan) -> list[tuple[int, str]]:
                if int(v.sc.obj_room[o]) == r and o not in v.used and v.sc.obj_cls[o] != C.OBJECT_INDEX["rug"]]
         if own:
             r, o = own[v.rng.randrange(len(own))]
+            same = [int(q) for q in range(len(v.sc.obj_cls)) if int(v.sc.obj_room[q]) == r and v.sc.obj_cls[q] == v.sc.obj_cls[o]]
+            if len(same) >= 2 and v.chance(0.6):  # "the dining room has four chairs": a count of the whole room
+                out.append(_count_aside(v, plan, r, same))
+                return out + _too_far(v, plan)
             rn = v.room_np(r, brief=True)
             np_, noisy = v.obj_np(int(o), definite=False)
             v.claim("room_has", objects=(int(v.sc.obj_idx[o]),), room=r, noisy=noisy)
-            j = plan.path.rooms.index(r)
-            step = next((k for k, st in enumerate(plan.steps) if st.seg.s <= j <= st.seg.e), 0)
+            step = _step_of(plan, r)
             if rn == "outside":
                 out.append((step, f"There is {np_} outside."))
             else:
                 out.append((step, v.pick((f"{rn} has {np_}.", f"There is {np_} in {rn}.", f"{rn} contains {np_}.",
                                           f"In {rn} you will see {np_}.", f"{rn} has {np_} in it."))))
+    return out + _too_far(v, plan)
+
+
+def _step_of(plan, r: int) -> int:
+    j = plan.path.rooms.index(r)
+    return next((k for k, st in enumerate(plan.steps) if st.seg.s <= j <= st.seg.e), 0)
+
+
+def _count_aside(v: Voice, plan, r: int, same: list[int]) -> tuple[int, str]:
+    """'The dining room has four chairs.' (every object of the class in the room, some visible from the path)."""
+    sc = v.sc
+    cls = C.OBJECT_CLASSES[int(sc.obj_cls[same[0]])]
+    kinds = {sc.kind[q] for q in same}
+    noun = kinds.pop() if len(kinds) == 1 and "" not in kinds and v.chance(0.7) else v.pick(O.NOUNS[cls], zipf=1.3)
+    cols = {int(sc.obj_col[q]) for q in same}
+    colour = C.COLOURS[cols.pop()] + " " if len(cols) == 1 and v.chance(0.5) else ""
+    n = len(same)
+    many = v.pick(("a pair of", "a couple of")) if n == 2 and v.chance(0.3) else L.number(n)
+    v.claim("room_count", objects=tuple(int(sc.obj_idx[q]) for q in same), room=r, count=n)
+    for q in same:
+        v.used.add(q)
+        if plan.visible[q]:  # the ones seen from the path count as named (the count covers the whole room)
+            v.objects.append(int(sc.obj_idx[q]))
+            v.coloured.append(bool(colour))
+    rn = v.room_np(r, brief=True)
+    things = f"{many} {colour}{L.plural(noun)}"
+    if rn == "outside":
+        return _step_of(plan, r), f"There are {things} outside."
+    return _step_of(plan, r), v.pick((f"{rn} has {things}.", f"There are {things} in {rn}.", f"{rn} contains {things}.",
+                                      f"In {rn} you will see {things}.", f"You will see {things} in {rn}."))
+
+
+def _too_far(v: Voice, plan) -> list[tuple[int, str]]:
+    out = []
     before = [objs[0] for rel, objs in plan.goal.relations if rel == "before"]
     if before and v.chance(v.level(-0.3, 0.3)):
         o = before[v.rng.randrange(len(before))]

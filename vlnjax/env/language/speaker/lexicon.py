@@ -120,19 +120,26 @@ def number(n: int) -> str:
 
 # Generic names per category, most common first (any instance may be called any of these).
 ROOM_NAMES: dict[str, tuple[str, ...]] = {
-    "bathroom": ("bathroom", "restroom", "washroom", "powder room", "lavatory", "water closet"),
-    "bedroom": ("bedroom", "bed room", "sleeping area", "sleeping quarters", "bedchamber"),
-    "dining room": ("dining room", "dining area", "eating area", "dining space", "breakfast room"),
-    "hallway": ("hallway", "hall", "corridor", "hall way", "passageway", "passage", "walkway", "gallery"),
-    "kitchen": ("kitchen", "kitchen area", "cooking area", "galley", "kitchenette"),
+    "bathroom": ("bathroom", "restroom", "washroom", "powder room", "lavatory", "water closet", "bath room",
+                 "toilet room", "loo", "wash room", "comfort room", "bathing room"),
+    "bedroom": ("bedroom", "bed room", "sleeping area", "sleeping quarters", "bedchamber", "sleeping space",
+                "resting room", "dormitory", "bed chamber", "boudoir"),
+    "dining room": ("dining room", "dining area", "eating area", "dining space", "breakfast room", "dinner room",
+                    "eating room", "dining section", "meal area"),
+    "hallway": ("hallway", "hall", "corridor", "hall way", "passageway", "passage", "walkway", "gallery",
+                "hallway area", "corridor space", "thoroughfare", "connecting hall"),
+    "kitchen": ("kitchen", "kitchen area", "cooking area", "galley", "kitchenette", "cookery", "kitchen space",
+                "cooking space", "scullery"),
     "living room": ("living room", "lounge", "family room", "sitting room", "living area", "den", "great room",
                     "front room", "parlor", "parlour", "drawing room"),
     "lobby": ("lobby", "foyer", "entryway", "entrance hall", "vestibule", "front hall",
               "reception area", "atrium", "mudroom"),
     "office": ("office", "study", "home office", "workroom", "study room", "office area", "work room",
-               "computer room"),
-    "outdoors": ("patio", "outside", "outdoor area", "terrace", "deck"),
-    "stairs": ("stairs", "staircase", "stairway", "stairwell", "stair landing", "landing"),
+               "computer room", "office space", "study area", "work area", "office room", "office den"),
+    "outdoors": ("patio", "outside", "outdoor area", "terrace", "deck", "outdoor space", "open air", "grounds",
+                 "exterior", "outdoor seating area"),
+    "stairs": ("stairs", "staircase", "stairway", "stairwell", "stair landing", "landing", "stair case",
+               "stair well", "set of stairs", "stair area"),
     "other room": ("room", "spare room", "side room", "extra room", "other room"),
 }
 # A name one instance keeps (drawn once per room from its hash; weights in the second field). "" = none.
@@ -170,7 +177,6 @@ ROOM_KINDS: dict[str, tuple[tuple[str, float], ...]] = {
 }
 # The largest bedroom of a house may be called the master bedroom (grounded: it is the largest).
 MASTER_BEDROOM = ("master bedroom", "main bedroom", "master suite", "master")
-ROOM_GENERIC = ("room", "area", "space")  # "the room", "this area"
 ROOM_SIZE = {"small": ("small", "little", "tiny", "compact", "cramped", "smallish", "modest"),
              "large": ("large", "big", "huge", "spacious", "enormous", "massive", "roomy", "vast", "sizable")}
 OBJECT_SIZE = {"small": ("small", "little", "smallish", "compact", "petite", "miniature", "short"),
@@ -226,7 +232,6 @@ MOVE = ("walk", "go", "head", "proceed", "move", "continue", "make your way", "t
         "march", "stride", "trek", "saunter", "meander", "mosey", "trot", "shuffle", "tread", "roam", "hike",
         "journey", "progress", "go ahead", "move ahead", "walk ahead", "head on", "keep moving", "keep heading",
         "continue walking", "continue moving", "keep on walking", "go forth", "make tracks", "get going")
-MOVE_ING = ("walking", "going", "heading", "moving", "proceeding")  # "keep walking", "continue going"
 ENTER = ("enter", "go into", "walk into", "step into", "head into", "go inside", "move into", "come into", "proceed into",
          "walk inside", "duck into", "pass into", "make your way into", "get into", "step inside", "go on into",
          "walk on into", "stroll into", "wander into", "slip into", "pop into", "head inside", "proceed inside",
@@ -265,12 +270,15 @@ SEE = ("see", "notice", "spot", "find", "pass", "come across", "encounter", "obs
        "glimpse", "discover", "behold", "view", "make out", "detect", "pass by", "come upon", "catch a glimpse of",
        "walk past", "go past", "get a view of", "stumble upon", "note", "spy", "witness", "look at")
 THERE_IS = ("there is", "there's", "you will see", "you should see", "you'll see", "you'll pass", "you will pass",
+            "keep an eye out for", "look out for", "watch for", "be on the lookout for", "you can't miss",
+            "make note of", "pay attention to", "notice", "take note of", "you will walk by", "you'll go by",
             "you will notice", "you should notice", "you can see", "you may notice", "look for", "you'll find")
 DIRECTLY = ("straight", "forward", "ahead", "straight ahead", "directly", "onward", "forwards", "onwards",
             "dead ahead", "straight on")
 SLIGHTLY = ("slightly", "a little", "a bit", "a little bit", "softly", "gently", "just slightly", "somewhat",
             "a touch", "marginally")
-SHARP = ("sharp", "hard", "tight", "full", "quick", "complete", "ninety degree")
+SHARP = ("sharp", "hard", "tight", "full", "quick", "complete", "ninety degree", "decisive", "proper", "clean",
+         "clear", "definite", "abrupt")
 NOW = ("now", "next", "then", "from there", "after that", "at this point", "here", "once there", "from here",
        "afterwards", "after this", "at that point", "subsequently", "thereafter", "next up", "following that",
        "just after that", "once you are there", "following this", "moving on",
@@ -286,30 +294,31 @@ THEN = (", then", " and", " and then", ",", ", and then", ", and", " then", ". T
         ". From there,", ". Now", ". Once there,", ". Afterward,", ". Subsequently,", " and immediately", ", next",
         ". Continue and", ". Now,", ". From here,", ". At this point,")
 MANNER = ("slowly", "carefully", "quickly", "calmly", "briskly", "casually", "quietly", "steadily", "cautiously",
-          "leisurely", "gradually", "immediately", "promptly", "swiftly", "gently", "directly", "smoothly")
+          "leisurely", "gradually", "immediately", "promptly", "swiftly", "gently", "directly", "smoothly",
+          "confidently", "purposefully", "at a normal pace", "without stopping", "at a steady pace", "unhurriedly",
+          "deliberately", "attentively", "easily", "lightly", "softly", "patiently", "carefully and slowly")
 HEDGE = ("you should", "you will want to", "make sure to", "be sure to", "try to", "go ahead and", "you need to",
          "you will need to", "you have to", "you must", "you want to", "you'll want to", "you can", "you are going to",
          "you're going to", "now you will", "you will", "you'll", "i want you to", "i need you to", "we need to")
-POLITE = ("please", "kindly", "just", "simply", "now", "carefully", "slowly", "quickly", "gently", "calmly")
-DISTANCE_UNITS = {"steps": ("steps", "paces", "strides", "feet", "meters", "metres", "yards", "feet or so")}
 FEW = ("a few", "a couple of", "several", "some", "two or three", "three or four", "a handful of", "a couple more",
        "a few more", "just a few", "only a few")
 SHORT = ("a short distance", "a little way", "a bit", "a few steps", "a short way", "a little further", "a tad",
          "just a little", "a touch further", "a step or two", "one step")
-LONG = ("all the way", "the whole way", "to the end", "as far as you can", "a long way", "the entire length",
-        "through to the end", "until the end", "most of the way", "well past the middle")
-END_WORDS = ("end", "far end", "very end", "back", "end part", "farthest end", "opposite end", "last part")
-MIDDLE = ("middle", "center", "centre", "heart", "midpoint", "central part")
+LONG = ("all the way", "to the end", "all the way to the end", "to the very end", "as far as it goes", "to its end",
+        "the whole way down", "until it ends", "until the end", "to the far end", "through to the end",
+        "as far as you can", "almost to the end", "nearly to the end")
+END_WORDS = ("end", "far end", "very end", "back", "end part", "farthest end", "opposite end", "last part",
+             "extreme end", "tail end", "furthest end", "terminus", "dead end", "final stretch")
+MIDDLE = ("middle", "center", "centre", "heart", "midpoint", "central part", "dead center", "very middle", "centre point")
 NEAR = ("next to", "near", "by", "beside", "close to", "alongside", "just by", "adjacent to",
         "nearby", "in the vicinity of", "within reach of", "just next to")
 FRONT = ("in front of", "before", "facing", "just in front of", "directly in front of", "opposite",
          "across from", "facing toward", "straight in front of")
 SIDE_WORDS = {"left": ("left", "left hand side", "left side", "lefthand side", "left hand"),
               "right": ("right", "right hand side", "right side", "righthand side", "right hand")}
-KEEP = ("keeping", "with", "leaving", "having", "keeping", "passing")
-BEHIND = ("behind you", "at your back", "to your back", "behind")
-DOOR_WORDS = ("door", "doorway", "opening", "entrance", "entry", "archway", "door frame", "threshold",
-              "open door", "doorframe", "way through", "gap")
+BEHIND = ("behind you", "at your back", "to your back", "behind your back", "at your rear")
+DOOR_WORDS = ("door", "doorway", "opening", "entrance", "entry", "archway", "door frame", "threshold", "doorframe",
+              "portal", "entry way", "passage way")
 # A doorway's look (consistent per door, not rendered: every door is an opening in the wall).
 DOOR_KINDS = (("", 6.0), ("wooden", 0.5), ("open", 0.6), ("glass", 0.3), ("sliding", 0.3), ("double", 0.3),
               ("arched", 0.3), ("french", 0.15), ("pocket", 0.1), ("barn style", 0.1), ("swinging", 0.1),
@@ -322,14 +331,13 @@ ROOM_FEATURES = ("with wood paneling", "with wallpaper", "with a tiled floor", "
                  "with a checkered floor", "with a slanted ceiling", "with skylights", "with recessed spotlights",
                  "with track lighting", "with a coffered ceiling",
                  "with a brick wall", "with exposed brick", "with floral wallpaper", "with a linoleum floor")
-TURN = ("turn", "make a", "take a", "hang a", "go", "swing", "veer", "head", "bear", "pivot", "rotate")
 AROUND = ("turn around", "turn back", "turn all the way around", "turn around completely", "do a u turn",
           "make a u turn", "spin around", "face the other way", "reverse direction", "turn to face the other way",
           "do an about face", "turn a hundred and eighty degrees", "double back", "head back the way you came")
-FACE = ("face", "look at", "look toward", "look towards", "orient yourself toward", "turn to face", "point yourself at")
-GOAL = ("goal", "destination", "target", "stopping point", "final spot", "end point", "finish", "stop")
+GOAL = ("destination", "goal", "target", "stopping point", "final spot", "end point", "final destination",
+        "finishing point", "final position", "end goal", "objective", "stopping place", "resting point")
 YOU_ARE = ("you are", "you're", "you will be", "you'll be", "you should be", "you will find yourself",
-           "you should find yourself", "you'll end up", "you will end up")
+           "you should find yourself", "you'll end up", "you will end up", "you ought to be", "you should now be")
 ADJ_NICE = ("nice", "beautiful", "lovely", "pretty", "fancy", "elegant", "cute", "stylish", "gorgeous", "attractive",
             "handsome", "charming", "striking", "unusual", "interesting", "distinctive", "simple", "plain",
             "classy", "sturdy", "comfortable", "comfy", "cozy", "shiny", "worn", "elaborate", "decorative",

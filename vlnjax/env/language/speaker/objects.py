@@ -15,28 +15,29 @@ from vlnjax.env import constants as C
 
 # Generic nouns per class, most common first.
 NOUNS: dict[str, tuple[str, ...]] = {
-    "chair": ("chair", "seat", "armchair", "chair seat", "seating"),
+    "chair": ("chair", "seat", "armchair", "chair seat", "seating", "sitting chair", "perch"),
     "table": ("table", "tabletop", "table top"),
-    "sofa": ("couch", "sofa", "settee", "sofa set", "lounge suite"),
-    "bed": ("bed", "bed frame", "bedframe", "mattress", "bedstead"),
+    "sofa": ("couch", "sofa", "settee", "sofa set", "lounge suite", "couch set", "sofa couch"),
+    "bed": ("bed", "bed frame", "bedframe", "mattress", "bedstead", "sleeping bed", "bunk"),
     "sink": ("sink", "basin", "wash basin", "washbasin"),
     "toilet": ("toilet", "commode", "toilet seat"),
     "bathtub": ("bathtub", "tub", "bath tub", "bath"),
-    "fridge": ("fridge", "refrigerator", "fridge unit", "refrigerator unit"),
-    "stove": ("stove", "oven", "range", "cooker", "stove unit"),
+    "fridge": ("fridge", "refrigerator", "fridge unit", "refrigerator unit", "fridge freezer unit", "ice box"),
+    "stove": ("stove", "oven", "range", "cooker", "stove unit", "stove top", "oven range"),
     "counter": ("counter", "countertop", "counter top", "bar top", "work top"),
     "tv": ("tv", "television", "tv screen", "flat screen", "screen", "telly", "tv monitor", "display"),
-    "lamp": ("lamp", "light", "floor lamp", "lamp stand", "lighting fixture"),
+    "lamp": ("lamp", "light", "floor lamp", "lamp stand", "lighting fixture", "lamp light", "light source"),
     "plant": ("plant", "potted plant", "houseplant", "plant pot", "greenery", "foliage", "house plant", "pot plant"),
-    "desk": ("desk", "desk unit", "workspace"),
+    "desk": ("desk", "desk unit", "workspace", "work desk", "writing surface"),
     "bookshelf": ("bookshelf", "bookcase", "shelves", "book shelf", "shelf", "book shelves", "shelf unit"),
     "painting": ("painting", "picture", "artwork", "art", "art piece", "framed picture", "canvas", "piece of art",
                  "art work", "wall hanging", "framed art", "image"),
     "piano": ("piano",),
     "rug": ("rug", "carpet", "area rug", "mat", "floor rug", "floor covering"),
-    "cabinet": ("cabinet", "cupboard", "storage cabinet", "cabinet unit", "cupboard unit"),
-    "mirror": ("mirror", "wall mirror", "mirror glass"),
-    "bench": ("bench", "bench seat", "bench seating"),
+    "cabinet": ("cabinet", "cupboard", "storage cabinet", "cabinet unit", "cupboard unit", "storage cupboard",
+                "storage piece"),
+    "mirror": ("mirror", "wall mirror", "mirror glass", "reflective glass", "mirror frame"),
+    "bench": ("bench", "bench seat", "bench seating", "seating bench", "sitting bench"),
 }
 # One kind per instance: {room category or "*": ((kind, weight), ...)}; "" = the generic noun only.
 KINDS: dict[str, dict[str, tuple[tuple[str, float], ...]]] = {
@@ -360,6 +361,37 @@ SUBJECTS = ("a ship", "a sailboat", "a lighthouse", "a horse", "horses", "a dog"
             "a mill", "a covered bridge", "a stone wall", "a fence", "a gate", "a path", "a road", "hills",
             "rolling hills", "a mountain lake", "snowy peaks", "an iceberg", "penguins", "polar bears", "a tundra",
             "a prairie", "cattle", "a ranch", "cowboys", "a saloon", "a lighthouse at dusk", "the aurora")
+# More subjects (the long tail of what hangs on walls).
+SUBJECTS += tuple("""an antelope|a moose|a buffalo|a kangaroo|a koala|a panda|a gorilla|a monkey|a chimpanzee|a leopard|
+a cheetah|a jaguar|a panther|a hippo|a rhino|a camel|a llama|an alpaca|a donkey|a mule|a goat|a pig|a hen|chickens|
+a duck|a pelican|a flamingo|a heron|a crane|a stork|a hummingbird|a robin|a sparrow|a crow|a raven|a magpie|a finch|
+a kingfisher|a falcon|a vulture|a bat|a hedgehog|a badger|an otter|a beaver|a seal|a walrus|a shark|a jellyfish|
+a seahorse|a starfish|a crab|coral|seashells|a snail|a beetle|a dragonfly|a bee|honeybees|a spider web|a lizard|
+a snake|a crocodile|an iguana|a dinosaur|a phoenix|a griffin|a centaur|a fairy|a wizard|a witch|an elf|a troll|
+a pirate|a pirate ship|a viking ship|a gondola|venice|paris|london|rome|new york|tokyo|an english village|a harbor town|
+a lakeside cabin|a log cabin|a farmhouse|a chapel|a monastery|a lighthouse on a cliff|a ruined abbey|an aqueduct|
+a colosseum|an arch|a fountain|a town square|a bazaar|a street market|a sidewalk cafe|a bakery|a bookshop|a bookstall|
+a museum|a theater|an opera house|a concert|a symphony|an orchestra|a drummer|a trumpeter|a saxophone|a cello|a harp|
+a flute|an accordion|a banjo|a ukulele|dancers|a tango|a waltz|a masquerade|a ball|a feast|a banquet|a dinner party|
+a card game|a chess match|a tennis match|a football game|a baseball game|a golfer|a cyclist|a sprinter|a swimmer|
+a surfer|a skier|a skater|a sledge|a snowman|a sleigh|reindeer|a yule log|pumpkins|a harvest|wheat fields|
+corn fields|a vineyard at sunset|orchards|heather fields|poppies|a poppy field|a tulip field|a rose arbor|
+a labyrinth|a greenhouse|a windmill at dawn|a water mill|a bridge at night|a railway|a tram|a bus|a taxi|a truck|
+a tractor|a horse and cart|a carriage|a stagecoach|a hot rod|a race car|a sports car|a submarine|a rocket|
+an astronaut|a lunar eclipse|saturn|jupiter|mars|a comet|a nebula|constellations|a sunrise|a sunset over water|
+a stormy sea|a calm sea|a frozen lake|a waterfall in a jungle|a rainforest|a savanna|sand dunes|a salt flat|
+a cave|a grotto|a geyser|hot springs|a crater|a mesa|a butte|a fjord|an archipelago|a reef|a tide pool|a cove|
+a bay|a marina|sailboats at anchor|a regatta|a yacht|a ferry|a steamboat|a paddle steamer|an ocean liner|
+a fishing boat|fishermen|a net|a catch of fish|an old sailor|a sea captain|a mermaid on a rock|a lighthouse keeper|
+a noblewoman|a nobleman|a general|an emperor|a queen on a throne|a court|a knight on horseback|
+a joust|a tournament|a castle on a hill|a fortress|a palace|a mansion|a villa|a country estate|a thatched cottage|
+a country lane|a winding road|a dirt road|a foggy road|a city street in the rain|umbrellas|a crowd|a parade|
+a festival|candles in a window|torches|kites|balloons|bubbles|a carousel|a ferris wheel|a roller coaster|a fairground|
+a zoo|an aquarium|a farmyard|a stable|a barnyard|sheepdogs|a shepherd and flock|a goatherd|a milkmaid|
+a washerwoman|a blacksmith|a potter|a weaver|a baker|a chef|a waiter|a barista|a gardener|a painter at work|
+a sculptor|a photographer|a writer|a poet|a scholar|a teacher|a student|schoolchildren|a classroom|a family dinner|
+grandparents|a mother and child|twins|siblings|friends|lovers|a kiss|a hug|a handshake|a smile|a laugh|a tear|
+a hand|hands|an eye|eyes|lips|a profile|a silhouette|shadows|sunbeams|reflections|a still pond|ripples""".replace("\n", "").split("|"))
 SUBJECT_NOUNS = ("painting", "picture", "portrait", "print", "poster", "photograph", "photo", "drawing", "watercolor",
                  "canvas", "mural", "artwork", "oil painting", "framed print", "art print", "canvas print", "sketch",
                  "lithograph", "tapestry", "etching", "pastel", "illustration", "framed photo", "framed poster",

@@ -355,7 +355,7 @@ class Voice:
                               f"past {np_} positioned {sp}", f"by {np_} standing {sp}"))
         self.claim("past", objects=pid, edge=lm.edge, noisy=noisy)
         return self.pick((f"past {np_}", f"by {np_}", f"alongside {np_}", f"beside {np_}", f"next to {np_}",
-                          f"beyond {np_}", f"on by {np_}"))
+                          f"beyond {np_}", f"just past {np_}"))
 
     def door_past_pp(self, d) -> str:
         word, s, noisy = self.side(d.side)
