@@ -2,7 +2,7 @@
 
     python -m experiments.modular [datasets=small,r2r] [splits=val_seen,val_unseen] \\
         [detectors=ground_truth,classical,learned] [knowledge=map,visited] [seeds=5] [learned_steps=1500] \\
-        [out=docs/results_modular.md] [maps=3] [miss_cost=15] [direction_bonus=2] [max_subgoals=12]
+        [out=docs/results_modular.md] [maps=3] [miss_cost=15] [direction_bonus=2] [max_subgoals=12] [speaker=v1|v2]
     python -m experiments.modular quick=1      # tiny smoke run (tiny dataset, 2 seeds, 50 learned steps)
 
 For every dataset: renders every viewpoint's panorama once and runs the ground-truth and classical detectors on it
@@ -70,6 +70,7 @@ class StudyConfig:
     move_length: float = 1.5
     max_subgoals: int = 12
     batch: int = 512
+    speaker: str = ""  # the datasets' speaker ("" = each config's; v1 / v2: dataset.with_speaker)
     quick: bool = False
 
     def __post_init__(self):
@@ -285,7 +286,7 @@ def study(cfg: StudyConfig) -> dict:
         P.gold_markdown(gold_scores), ""]
     for dname in cfg.datasets:
         dres = {}
-        ds = D.build(dname, progress=True)
+        ds = D.build(D.with_speaker(D.get_config(dname), cfg.speaker), progress=True)
         houses = ds.houses
         nd = data_lib.from_synthetic(ds, features="none")
         world = Pol.world_of(houses)
