@@ -33,7 +33,7 @@ import jax
 from experiments.report import cell, seed_numbers
 from vlnjax import cli, fileio
 from vlnjax.agents import baselines
-from vlnjax.report import plots
+from vlnjax.report import plots, stats
 from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
@@ -224,6 +224,65 @@ def grounding(rows: dict) -> list[str]:
     return lines
 
 
+ALPHA = 0.05  # significance level of the findings' Welch tests
+FAR_BELOW = 0.10  # "far below the full agent": at least this many SR points and significant
+
+
+def _per_seed(rows: dict, job: str, split: str = "val_unseen"):
+    d = rows.get(job, {}).get("splits", {}).get(split, {}).get("SR")
+    return None if not d or len(d.get("per_seed") or []) < 2 else d["per_seed"]
+
+
+def _compare(rows, a, b):
+    """(welch test of SR a - b, 'a' and 'b' labels) or None when either side lacks >= 2 seeds."""
+    xa, xb = _per_seed(rows, a), _per_seed(rows, b)
+    if xa is None or xb is None:
+        return None
+    return stats.welch(xa, xb)
+
+
+def findings(rows: dict, tiers: dict | None = None) -> list[str]:
+    """The literature's findings checked on this table (val_unseen SR, Welch's t over seeds), each stated as holds /
+    does not hold / not significant, with its numbers. ``tiers``: {"learned": [...], "zero-shot": [...], "modular":
+    [...]} per-seed SRs of experiments.tiers on the same episodes, for the tier ordering."""
+    lines = ["## The literature's findings on this benchmark", "",
+             f"val_unseen SR, Welch's t-test over seeds (two-sided, significant at p < {ALPHA}).", ""]
+
+    def verdict(test, want_positive=True):
+        if test is None:
+            return "not tested (a row with >= 2 seeds is missing)"
+        good = test["diff"] > 0 if want_positive else test["diff"] < 0
+        if test["p"] < ALPHA:
+            return ("**holds**" if good else "**does not hold** (significantly the other way)") + \
+                f": {stats.describe(test)}"
+        return f"**not significant** (a tie at this seed count): {stats.describe(test)}"
+
+    lines.append("- The room head improves SMNA (the thesis; SMNA + room head (ht) vs SMNA): "
+                 + verdict(_compare(rows, "smna_room_ht", "smna")))
+    lines.append("- SMNA >= Seq2Seq (Ma et al. 2019): " + verdict(_compare(rows, "smna", "seq2seq")))
+    for job, what in ((NO_LANG, "instruction"), (NO_VIS, "vision")):
+        test = _compare(rows, FULL, job)
+        if test is None:
+            lines.append(f"- The {what}-blanked agent far below the full agent: not tested (rows missing)")
+            continue
+        far = test["p"] < ALPHA and test["diff"] >= FAR_BELOW
+        lines.append(f"- The {what}-blanked agent far below the full agent (>= {100 * FAR_BELOW:.0f} points): "
+                     f"{'**holds**' if far else '**does not hold**'}: full - blanked {stats.describe(test)}")
+    test = _compare(rows, NO_VIS, "random")
+    lines.append("- The vision-blanked agent above random: " + verdict(test))
+    if tiers:
+        order = ("learned", "zero-shot", "modular")
+        if all(len(tiers.get(k) or []) >= 2 for k in order):
+            t1 = stats.welch(tiers["learned"], tiers["zero-shot"])
+            t2 = stats.welch(tiers["zero-shot"], tiers["modular"])
+            both = all(t["p"] < ALPHA and t["diff"] > 0 for t in (t1, t2))
+            lines.append(f"- learned > zero-shot > modular (the seed tutorial): {'**holds**' if both else '**does not hold**'}: "
+                         f"learned - zero-shot {stats.describe(t1)}; zero-shot - modular {stats.describe(t2)}")
+        else:
+            lines.append("- learned > zero-shot > modular: not tested (tier rows with >= 2 seeds missing)")
+    return lines + [""]
+
+
 def n_seeds(row: dict):
     """How many seeds a row's numbers are over (rows merged from other runs may differ from this run's)."""
     s = row.get("seeds")
@@ -255,6 +314,7 @@ def markdown(doc: dict) -> str:
         L.append("")
     if meta.get("curves"):
         L += [f"![val_unseen SR / SPL during training]({meta['curves']})", ""]
+    L += findings(rows, meta.get("tiers"))
     L += grounding(rows)
     L += ["## Runs", "", "| agent | config | iterations | wall-clock (s) | source |", "|---|---|---:|---:|---|"]
     for k in keys:

@@ -108,3 +108,27 @@ def test_results_end_to_end_tiny(tmp_path):
     rc = results.main(["--dataset", "tiny", "--seeds", "2", "--only", "none", "--merge", str(out.with_suffix(".json")),
                        "--out", str(tmp_path / "merged.md"), "--no-progress"])
     assert rc == 0 and "no_language" in json.loads((tmp_path / "merged.json").read_text())["rows"]
+
+
+def _seeds_row(job, srs):
+    return {"job": job, "label": job, "config": None, "iterations": 10, "wall_s": 1.0,
+            "splits": {"val_unseen": {"SR": {"per_seed": list(srs), "mean": sum(srs) / len(srs), "std": 0.0}}}}
+
+
+def test_findings_hold_tie_and_reverse():
+    rows = {"random": _seeds_row("random", [0.06, 0.07, 0.05]),
+            "seq2seq": _seeds_row("seq2seq", [0.50, 0.51, 0.49]),
+            "smna": _seeds_row("smna", [0.43, 0.44, 0.42]),  # significantly below Seq2Seq: does not hold
+            "smna_room_ht": _seeds_row("smna_room_ht", [0.44, 0.42, 0.43]),  # a tie with SMNA
+            "no_language": _seeds_row("no_language", [0.09, 0.10, 0.08]),
+            "no_vision": _seeds_row("no_vision", [0.40, 0.39, 0.41])}  # 3 points below the full agent: not far
+    text = "\n".join(results.findings(rows, {"learned": [0.5, 0.52], "zero-shot": [0.3, 0.29], "modular": [0.2, 0.22]}))
+    lines = {ln.split(":")[0]: ln for ln in text.splitlines() if ln.startswith("- ")}
+    assert "not significant" in lines["- The room head improves SMNA (the thesis; SMNA + room head (ht) vs SMNA)"]
+    assert "does not hold" in lines["- SMNA >= Seq2Seq (Ma et al. 2019)"] and "-7.0 points" in text
+    assert "**holds**" in lines["- The instruction-blanked agent far below the full agent (>= 10 points)"]
+    assert "**does not hold**" in lines["- The vision-blanked agent far below the full agent (>= 10 points)"]
+    assert "**holds**" in lines["- The vision-blanked agent above random"]
+    assert "**holds**" in lines["- learned > zero-shot > modular (the seed tutorial)"]
+    one_seed = dict(rows, smna=_row("smna", 0.5))
+    assert "not tested" in "\n".join(results.findings(one_seed))
