@@ -39,6 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments import modular as Mod
+from vlnjax.report import stats as report_stats
 from experiments.report import cell, stats
 from vlnjax import cli, fileio
 from vlnjax.agents.modular import detectors as Det
@@ -390,12 +391,15 @@ def fair(label: str) -> bool:
 
 def ordering_lines(report) -> list[str]:
     """Best val_unseen SR of each tier against the seed tutorial's expectation (on R2R)."""
-    best = {}
+    best, seed_srs = {}, {}
     for tier, name in (("tier1", "modular"), ("tier2", "learned"), ("tier3", "zero-shot")):
         cands = [(sr(v["val_unseen"]["per_seed"]), label) for label, v in report[tier].items()
                  if "val_unseen" in v and fair(label) and v["val_unseen"].get("ablation", "full") == "full"]
         if cands:
             best[name] = max(cands)
+            seed_srs[name] = next(
+                [d["SR"] for d in v["val_unseen"]["per_seed"]] for label, v in report[tier].items()
+                if label == best[name][1])
     out = ["## Ordering of the tiers (val_unseen SR, best fair row of each)", "",
            "Fair rows: perception from pixels or features and no pre-explored map -- tier 1 with *visited only* "
            "knowledge and a real detector (not the pre-explored map, which knows every viewpoint's detections before "
@@ -406,8 +410,16 @@ def ordering_lines(report) -> list[str]:
         lo, hi = EXPECTED[name]
         where = "inside" if lo <= m <= hi else ("below" if m < lo else "above")
         out.append(f"- {name}: {cell(m, sd, True)}% ({label}) -- {where} the expected {100 * lo:.0f}-{100 * hi:.0f}%.")
-    order = " > ".join(n for n, _ in sorted(best.items(), key=lambda kv: -kv[1][0][0]))
-    out += ["", f"Measured order: {order}; expected: learned > zero-shot > modular."]
+    ranked = sorted(best, key=lambda n: -best[n][0][0])
+    order, tests = ranked[0] if ranked else "", []
+    for hi_name, lo_name in zip(ranked, ranked[1:]):  # adjacent tiers: ">" only when Welch's t says so
+        test = report_stats.welch(seed_srs[hi_name], seed_srs[lo_name])
+        order += (" > " if test["p"] < 0.05 else " ≈ ") + lo_name
+        tests.append(f"{hi_name} - {lo_name} {report_stats.describe(test)}")
+    out += ["", f"Measured order: {order} (> where Welch's t over seeds gives p < 0.05, ≈ a tie within the seed "
+                f"spread); expected: learned > zero-shot > modular."]
+    if tests:
+        out.append("Tests: " + "; ".join(tests) + ".")
     if "zero-shot" not in best:
         out.append("Tier 3 has no fair row in this run (no CLIP-style encoder given: `clip=`), so it is not ranked.")
     ub = []

@@ -33,6 +33,9 @@ def test_welch_edge_cases():
     assert stats.welch([1, 1], [1, 1])["p"] == 1.0
     assert stats.welch([2, 2], [1, 1])["t"] == math.inf
     with pytest.raises(ValueError, match="at least 2"):
-        stats.welch([1], [1, 2])
+        stats.welch([1], [2])
+    # one exact value: the one-sample t-test, t = (mean - c) / (s / sqrt(n)), dof n - 1
+    r = stats.welch([0.40, 0.42, 0.44], [0.30])
+    assert r["t"] == pytest.approx(0.12 / (0.02 / math.sqrt(3))) and r["dof"] == pytest.approx(2.0)
     with pytest.raises(ValueError, match="finite"):
         stats.welch([1, float("nan")], [1, 2])

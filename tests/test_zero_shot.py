@@ -263,3 +263,18 @@ def test_open_class_landmark_is_matched_by_its_room_only():
     assert in_kitchen.open_landmark and in_kitchen.landmark == "statue"
     assert Z.target_key(in_kitchen) == (-1, -1, C.ROOM_INDEX["kitchen"]) and Z.target_key(alone) is None
     assert Z.subgoal_query(in_kitchen) == Z.subgoal_query(P.parse("Walk into the kitchen.").subgoals[0])
+
+
+def test_tier_ordering_says_tie_within_the_seed_spread():
+    from experiments import tiers
+
+    def row(srs):
+        return {"val_unseen": {"per_seed": [{"SR": s} for s in srs]}}
+
+    report = {"tier1": {"modular, classical (colour + depth), visited only": row([0.270])},
+              "tier2": {"learned": row([0.49, 0.50, 0.48, 0.51, 0.49])},
+              "tier3": {"zero-shot, CLIP-style encoder": row([0.27, 0.29, 0.28, 0.26, 0.28])}}
+    text = "\n".join(tiers.ordering_lines(report))
+    assert "Measured order: learned > zero-shot ≈ modular" in text  # 27.6 vs 27.0: a tie (one-sample t, p > 0.05)
+    report["tier3"]["zero-shot, CLIP-style encoder"] = row([0.35, 0.36, 0.34, 0.35, 0.36])
+    assert "Measured order: learned > zero-shot > modular" in "\n".join(tiers.ordering_lines(report))
