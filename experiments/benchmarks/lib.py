@@ -13,7 +13,7 @@ import jax
 
 from vlnjax import fileio
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 def device_label() -> str:
@@ -43,6 +43,24 @@ def row(name, device, batch, value, unit, ratio=None, **extra):
          "date": _dt.date.today().isoformat()}
     r.update(extra)
     return r
+
+
+class RowLog(list):
+    """The rows of one run, written to ``path`` (JSON, atomically) after every ``add``: a run stopped at its time limit
+    keeps every row measured before the stop."""
+
+    def __init__(self, path=None, rows=()):
+        super().__init__(rows)
+        self.path = path
+
+    def add(self, r: dict) -> dict:
+        self.append(r)
+        self.save()
+        return r
+
+    def save(self) -> None:
+        if self.path:
+            fileio.write_json(self.path, list(self), "benchmark JSON", indent=1)
 
 
 def record(rows: list[dict], docs: Path = DOCS) -> None:
