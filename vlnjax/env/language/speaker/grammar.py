@@ -207,7 +207,7 @@ def stop_clause(v: Voice, plan) -> str:
     v.rng.shuffle(rels)
     order = {"next to": 3, "between": 3, "in front of": 2.5, "near": 1.2, "left": 1.5, "right": 1.5, "before": 1.0,
              "past": 1.0, "on": 1.5}
-    rels.sort(key=lambda r: -order[r[0]] * (0.5 + v.rng.random()))
+    rels.sort(key=lambda r: -order[r[0]] * (0.5 + v.rng.random()) * (0.3 if any(o in v.used for o in r[1]) else 1.0))
     options = []
     if g.door >= 0 and v.chance(0.6):
         others = [int(r) for r in sc.door_rooms[g.door] if sc.rtype(int(r)) >= 0 and r != plan.path.rooms[-2]]

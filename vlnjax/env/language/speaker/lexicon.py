@@ -179,7 +179,7 @@ ROOM_KINDS: dict[str, tuple[tuple[str, float], ...]] = {
 MASTER_BEDROOM = ("master bedroom", "main bedroom", "master suite", "master")
 ROOM_SIZE = {"small": ("small", "little", "tiny", "compact", "cramped", "smallish", "modest"),
              "large": ("large", "big", "huge", "spacious", "enormous", "massive", "roomy", "vast", "sizable")}
-OBJECT_SIZE = {"small": ("small", "little", "smallish", "compact", "petite", "miniature", "short"),
+OBJECT_SIZE = {"small": ("small", "little", "smallish", "compact", "petite", "miniature", "dainty"),
                "large": ("large", "big", "oversized", "sizable", "hefty", "bulky", "wide", "giant")}
 # Flooring / feel per room (consistent per room instance, not rendered).
 FLOORING: dict[str, tuple[str, ...]] = {

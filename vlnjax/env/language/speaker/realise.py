@@ -147,12 +147,14 @@ class Voice:
             if sc.opinion[o] and self.chance(p_attr * 0.5):
                 attrs.append(sc.opinion[o])
             if sc.size[o] and self.chance(p_attr * 1.4):
-                attrs.append(self.pick(L.OBJECT_SIZE[sc.size[o]]))
+                attrs.append("size")  # placeholder: a comparative below replaces it
             if sc.style[o] and self.chance(p_attr):
                 attrs.append(sc.style[o])
         cmp_word = "" if noisy or brief else self._compare(o, p_attr)
-        if cmp_word:
-            attrs.append(cmp_word)
+        if "size" in attrs:  # a comparative ("the larger sofa") takes the size word's place
+            attrs[attrs.index("size")] = cmp_word or self.pick(L.OBJECT_SIZE[sc.size[o]])
+        elif cmp_word:
+            attrs.insert(1 if attrs and attrs[0] == sc.opinion[o] else 0, cmp_word)
         if not noisy and cls in ROUND and self.chance(p_attr * 0.4):
             attrs.append(self.pick(("round", "circular", "rounded")))
         if with_colour:
@@ -350,7 +352,7 @@ class Voice:
             self.claim("past", objects=pid, edge=lm.edge, side=s, noisy=noisy or ns)
             sp = self.side_phrase(word)
             return self.pick((f"past {np_} {sp}", f"with {np_} {sp}", f"keeping {np_} {sp}", f"by {np_} {sp}",
-                              f"leaving {np_} {sp}", f"so that {np_} is {sp}", f"until {np_} is {sp}",
+                              f"leaving {np_} {sp}",
                               f"past {np_}, which is {sp}", f"past {np_} that sits {sp}", f"past {np_} located {sp}",
                               f"past {np_} positioned {sp}", f"by {np_} standing {sp}"))
         self.claim("past", objects=pid, edge=lm.edge, noisy=noisy)
