@@ -203,6 +203,22 @@ class Path:
 
 
 def path_nodes(episodes, i: int) -> list[int]:
-    """Episode i's reference path as a list of viewpoint indices."""
+    """Episode i's reference path as a list of viewpoint indices (at least two)."""
     n = int(episodes.path_len[i])
-    return [int(x) for x in np.asarray(episodes.path[i])[:n]]
+    nodes = [int(x) for x in np.asarray(episodes.path[i])[:n]]
+    if len(nodes) < 2:
+        raise ValueError(f"episode {i}: the reference path has {len(nodes)} node(s); the speaker needs at least 2")
+    return nodes
+
+
+def distinct(one, n: int) -> list:
+    """``n`` instructions ``one(k)`` for k = 0, 1, ... with distinct texts (a repeat is redrawn, up to 20 n draws)."""
+    out, seen, k = [], set(), 0
+    while len(out) < n:
+        info = one(k)
+        k += 1
+        if info.text in seen and k < 20 * n:
+            continue
+        seen.add(info.text)
+        out.append(info)
+    return out

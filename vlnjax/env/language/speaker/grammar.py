@@ -265,7 +265,8 @@ def stop_clause(v: Voice, plan) -> str:
         options.append(v.pick((f"{stop} in {rn}", f"{stop} inside {rn}", f"{stop} once you are in {rn}",
                                f"{stop} there in {rn}")) if rn != "outside" else f"{stop} outside")
     if not options:
-        options.append(v.pick((f"{stop} there", stop, f"{stop} here", f"{stop} at that point")))
+        alone = stop if stop in L.STOP_ALONE else v.pick(L.STOP_ALONE, zipf=1.5)
+        options.append(v.pick((f"{stop} there", alone, f"{stop} here", f"{stop} at that point")))
     out = options[0]
     rest = out[len(stop):].strip() if out.startswith(stop + " ") else ""
     if rest.startswith(("next", "near", "by", "beside", "in ", "at ", "between", "close", "just", "on ")) and v.chance(0.12):

@@ -257,6 +257,8 @@ STOP = ("stop", "wait", "halt", "stand", "pause", "come to a stop", "remain", "s
         "come to a halt", "finish", "end", "freeze", "stay put", "hold your position",
         "stand still", "come to rest", "wait patiently", "remain standing", "pull up", "rest", "linger", "stop walking",
         "cease walking", "end up", "finish up", "conclude", "stand and wait", "stop and wait")
+STOP_ALONE = ("stop", "wait", "halt", "pause", "come to a stop", "come to a halt", "freeze", "stay put", "stand still",
+              "stop walking", "stop and wait", "stand and wait", "wait patiently", "finish", "cease walking")
 STOP_TAIL = ("and wait there", "and wait", "and stop", "and stop there", "and stay there", "and wait for further instructions",
              "and you are done", "and you're done", "and you have arrived", "and that's it", "and stand there",
              "and remain there", "and you will be at your destination", "and you have reached the goal")

@@ -172,6 +172,7 @@ class RoutePlan:
             cos = (rel @ _unit(p1 - p0)) / np.maximum(dist, 1e-9)
             gap_end = path.obj_node_dist[:, seg.e]
             ahead = (cos >= math.cos(math.radians(AHEAD_DEG))) & (gap_end <= AHEAD_GAP) & (dist > 1.0) & self.seen[seg.s]
+            ahead &= sc.obj_room == path.rooms[seg.e]  # "into the kitchen towards the fridge": in the room walked into
             for o in np.nonzero(ahead)[0]:
                 lms.append(Landmark(int(o), "towards", node=seg.e, edge=seg.s, score=self._score(o, float(gap_end[o]))))
             if seg.s > 0:

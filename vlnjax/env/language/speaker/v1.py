@@ -39,7 +39,7 @@ import numpy as np
 
 from vlnjax.env import constants as C
 from vlnjax.env.language.speaker.config import InstructionInfo, SpeakerConfig
-from vlnjax.env.language.speaker.geometry import House, Path, Seg, path_nodes
+from vlnjax.env.language.speaker.geometry import House, Path, Seg, distinct, path_nodes
 from vlnjax.env.language.speaker.text import (_CONTRACT, COLOUR_WORDS, MOVE_VERBS, OBJECT_WORDS, ROOM_WORDS, STOP_WORDS,
                                               word_count)
 
@@ -419,18 +419,6 @@ def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(), _ca
     if h not in cache:
         cache[h] = House(houses, h)
     nodes = path_nodes(episodes, i)
-    if len(nodes) < 2:
-        raise ValueError(f"episode {i}: the reference path has {len(nodes)} node(s); the speaker needs at least 2")
     path = Path(cache[h], nodes, float(episodes.heading[i]), cfg)
     base = f"{cfg.seed}/{int(episodes.path_id[i])}/{h}/{nodes[0]}/{nodes[-1]}"
-    out: list[InstructionInfo] = []
-    seen = set()
-    k = 0
-    while len(out) < cfg.num_instructions:
-        info = _one(path, cfg, f"{base}/{k}")
-        k += 1
-        if info.text in seen and k < 20 * cfg.num_instructions:
-            continue
-        seen.add(info.text)
-        out.append(info)
-    return out
+    return distinct(lambda k: _one(path, cfg, f"{base}/{k}"), cfg.num_instructions)

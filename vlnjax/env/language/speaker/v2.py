@@ -14,7 +14,7 @@ import random
 
 from vlnjax.env.language.speaker import grammar
 from vlnjax.env.language.speaker.config import InstructionInfo, SpeakerConfig
-from vlnjax.env.language.speaker.geometry import path_nodes
+from vlnjax.env.language.speaker.geometry import distinct, path_nodes
 from vlnjax.env.language.speaker.plan import RoutePlan
 from vlnjax.env.language.speaker.realise import Style, Voice
 from vlnjax.env.language.speaker.scene import Scene
@@ -70,18 +70,6 @@ def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(versio
     if ("v2", h) not in cache:
         cache[("v2", h)] = Scene(houses, h)
     nodes = path_nodes(episodes, i)
-    if len(nodes) < 2:
-        raise ValueError(f"episode {i}: the reference path has {len(nodes)} node(s); the speaker needs at least 2")
     plan = RoutePlan(cache[("v2", h)], nodes, float(episodes.heading[i]), cfg)
     base = f"v2/{cfg.seed}/{int(episodes.path_id[i])}/{h}/{nodes[0]}/{nodes[-1]}"
-    out: list[InstructionInfo] = []
-    seen = set()
-    k = 0
-    while len(out) < cfg.num_instructions:
-        info = _one(plan, cfg, f"{base}/{k}")
-        k += 1
-        if info.text in seen and k < 20 * cfg.num_instructions:
-            continue
-        seen.add(info.text)
-        out.append(info)
-    return out
+    return distinct(lambda k: _one(plan, cfg, f"{base}/{k}"), cfg.num_instructions)
