@@ -38,7 +38,8 @@ def _module(cfg: SpeakerConfig):
     return v2
 
 
-def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(), _cache: dict | None = None) -> list[InstructionInfo]:
+def describe(houses, episodes, i: int, cfg: SpeakerConfig = SpeakerConfig(),
+             _cache: dict | None = None) -> list[InstructionInfo]:
     """``cfg.num_instructions`` distinct instructions (with annotations) for episode ``i``."""
     return _module(cfg).describe(houses, episodes, i, cfg, _cache)
 

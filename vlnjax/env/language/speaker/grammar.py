@@ -53,19 +53,25 @@ def _room_part(v: Voice, plan, step, last: bool, walked: set) -> tuple[str, str]
             v.claim("door", node=dt.start, edge=dt.edge, side=s, count=dt.ordinal, room=dt.room, noisy=noisy)
             door = v.door_np(dt.door, zipf=2.0)
             sp = v.side_phrase(word)
-            verb = v.pick(("take", "go through", "enter", "walk through", "use", "go into", "head through", "turn into"))
-            into = f" {v.pick(('into', 'to enter', 'leading into', 'to get into', 'into'))} {v.room_np(dt.room)}" if tb >= 0 and v.chance(0.6) else ""
+            verb = v.pick(("take", "go through", "enter", "walk through", "use", "go into", "head through",
+                           "turn into"))
+            into = ""
+            if tb >= 0 and v.chance(0.6):
+                into = f" {v.pick(('into', 'to enter', 'leading into', 'to get into', 'into'))} {v.room_np(dt.room)}"
             return verb, f"the {L.ORDINALS[dt.ordinal]} {door} {sp}{into}"
         if ta >= 0 and ta != HALL and (tb < 0 or v.chance(0.35)):
             a = v.room_np(seg.room_a)
             if tb >= 0 and v.chance(0.5):
-                return v.pick(L.EXIT), f"{a} {v.pick(('into', 'and go into', 'and enter', 'and step into', 'to'))} {v.room_np(seg.room_b)}"
+                glue = v.pick(("into", "and go into", "and enter", "and step into", "to"))
+                return v.pick(L.EXIT), f"{a} {glue} {v.room_np(seg.room_b)}"
             return v.pick(L.EXIT), a
         if ta == HALL and seg.e - seg.s >= 2 and seg.room_a not in walked and v.chance(0.6) and tb >= 0:
             walked.add(seg.room_a)
-            return v.pick(L.FOLLOW), f"{v.room_np(seg.room_a)} {v.pick(('into', 'and into', 'and enter', 'to', 'until you reach'))} {v.room_np(seg.room_b)}"
+            glue = v.pick(("into", "and into", "and enter", "to", "until you reach"))
+            return v.pick(L.FOLLOW), f"{v.room_np(seg.room_a)} {glue} {v.room_np(seg.room_b)}"
         if tb < 0:
-            return move, v.pick(("through the doorway", "through the door", "into the next room", "through the opening"))
+            return move, v.pick(("through the doorway", "through the door", "into the next room",
+                                 "through the opening"))
         if ta == OUT and tb >= 0 and v.chance(0.3):
             return move, f"{v.pick(('back indoors', 'back inside', 'indoors', 'inside'))} {v.pick(('into', 'to'))} " \
                          f"{v.room_np(seg.room_b)}"
@@ -106,11 +112,13 @@ def move_clause(v: Voice, plan, step, last: bool, walked: set) -> Clause:
         d = step.doors_passed[v.rng.randrange(len(step.doors_passed))]
         pps.append(v.door_past_pp(d))
     dist = ""
-    if step.seg.length >= 1.0 and ((filler and not pps and v.chance(v.level(-0.1, 0.5))) or v.chance(v.level(-0.2, 0.2))):
+    if step.seg.length >= 1.0 and ((filler and not pps and v.chance(v.level(-0.1, 0.5)))
+                                   or v.chance(v.level(-0.2, 0.2))):
         dist = v.distance(step.seg.length, step.seg.s, step.seg.e)
     parts = [rest] if rest else []  # the room part (the verb's object, "into the kitchen", "straight") comes first
     if (pps and rest and not filler and pps[0].startswith(("past", "by", "beside", "alongside"))
-            and rest.startswith(("into", "to ", "through", "down", "along", "over", "towards", "inside")) and v.chance(0.3)):
+            and rest.startswith(("into", "to ", "through", "down", "along", "over", "towards", "inside"))
+            and v.chance(0.3)):
         parts = pps[:1] + parts + pps[1:]  # "walk past the sofa into the kitchen"
     else:
         parts += pps
@@ -216,7 +224,8 @@ def stop_clause(v: Voice, plan) -> str:
             v.claim("goal_door", node=len(plan.nodes) - 1, room=r)
             rn = v.room_np(r, brief=True)
             door = v.door_np(g.door, words=("doorway", "doorway", "entrance", "opening", "threshold"))
-            options.append(v.pick((f"{stop} in the {door} of {rn}", f"{stop} at the {door} to {rn}", f"{stop} at the entrance to {rn}",
+            options.append(v.pick((f"{stop} in the {door} of {rn}", f"{stop} at the {door} to {rn}",
+                                   f"{stop} at the entrance to {rn}",
                                    f"{stop} in the {door} leading to {rn}", f"{stop} at the threshold of {rn}",
                                    f"{stop} just at the {door} of {rn}")))
     if not options and rels and v.chance(v.level(0.75, 0.95)):
@@ -231,7 +240,8 @@ def stop_clause(v: Voice, plan) -> str:
                 noisy=noisy)
         x = nps[0]
         if rel == "between":
-            options.append(v.pick((f"{stop} between {nps[0]} and {nps[1]}", f"{stop} in between {nps[0]} and {nps[1]}")))
+            options.append(v.pick((f"{stop} between {nps[0]} and {nps[1]}",
+                                   f"{stop} in between {nps[0]} and {nps[1]}")))
         elif rel in ("left", "right"):
             word, s, ns = v.side(1 if rel == "right" else -1)
             if ns:
@@ -240,8 +250,9 @@ def stop_clause(v: Voice, plan) -> str:
             options.append(v.pick((f"{stop} with {x} {sp}", f"{stop} when {x} is {sp}", f"{stop} once {x} is {sp}",
                                    f"{stop} so that {x} is {sp}")))
         else:
-            words = {"next to": L.NEAR[:9] + ("level with", "in line with", "up against", "flush with", "at the side of",
-                                               "immediately next to", "directly beside", "very close to"),
+            words = {"next to": L.NEAR[:9] + ("level with", "in line with", "up against", "flush with",
+                                               "at the side of", "immediately next to", "directly beside",
+                                               "very close to"),
                      "near": ("near", "close to", "by", "in the vicinity of", "not far from", "fairly close to",
                               "quite near", "pretty close to", "somewhere near", "a short way from", "around"),
                      "in front of": L.FRONT, "before": ("just before", "before you reach", "before you get to",
@@ -255,7 +266,8 @@ def stop_clause(v: Voice, plan) -> str:
     if not options and g.just_inside and v.chance(0.6):
         v.claim("just_inside", node=len(plan.nodes) - 1, room=plan.path.rooms[-1])
         rn = v.room_np(plan.path.rooms[-1], brief=True)
-        options.append(v.pick((f"{stop} just inside {rn}", f"{stop} as soon as you enter {rn}", f"{stop} once you are inside {rn}",
+        options.append(v.pick((f"{stop} just inside {rn}", f"{stop} as soon as you enter {rn}",
+                               f"{stop} once you are inside {rn}",
                                f"{stop} just after you enter {rn}", f"{stop} just past the entrance of {rn}")))
     if not options and g.middle and v.chance(0.6):
         v.claim("middle", node=len(plan.nodes) - 1, room=plan.path.rooms[-1])
@@ -269,7 +281,8 @@ def stop_clause(v: Voice, plan) -> str:
         options.append(v.pick((f"{stop} there", alone, f"{stop} here", f"{stop} at that point")))
     out = options[0]
     rest = out[len(stop):].strip() if out.startswith(stop + " ") else ""
-    if rest.startswith(("next", "near", "by", "beside", "in ", "at ", "between", "close", "just", "on ")) and v.chance(0.12):
+    if rest.startswith(("next", "near", "by", "beside", "in ", "at ", "between", "close", "just", "on ")) \
+            and v.chance(0.12):
         # "your destination is next to the piano"
         out = v.pick((f"your {v.pick(L.GOAL)} is {rest}", f"{v.pick(L.YOU_ARE)} done once you are {rest}",
                       f"{v.pick(L.YOU_ARE)} at your {v.pick(L.GOAL)} when you are {rest}"))
@@ -301,7 +314,8 @@ def asides(v: Voice, plan) -> list[tuple[int, str]]:
                if int(v.sc.obj_room[o]) == r and o not in v.used and v.sc.obj_cls[o] != C.OBJECT_INDEX["rug"]]
         if own:
             r, o = own[v.rng.randrange(len(own))]
-            same = [int(q) for q in range(len(v.sc.obj_cls)) if int(v.sc.obj_room[q]) == r and v.sc.obj_cls[q] == v.sc.obj_cls[o]]
+            same = [int(q) for q in range(len(v.sc.obj_cls))
+                    if int(v.sc.obj_room[q]) == r and v.sc.obj_cls[q] == v.sc.obj_cls[o]]
             if len(same) >= 2 and v.chance(0.6):  # "the dining room has four chairs": a count of the whole room
                 out.append(_count_aside(v, plan, r, same))
                 return out + _too_far(v, plan)
@@ -395,14 +409,16 @@ def speak(v: Voice, plan) -> str:
         c = clauses[i]
         nxt = clauses[i + 1] if i + 1 < len(clauses) else None
         if nxt is not None and c.subordinate_ok and not cur and v.chance(v.level(0.05, 0.3)):
-            form = v.pick(("after {g}, {n}", "once you have {p}, {n}", "after you have {p}, {n}", "when you have {p}, {n}",
+            form = v.pick(("after {g}, {n}", "once you have {p}, {n}", "after you have {p}, {n}",
+                           "when you have {p}, {n}",
                            "as soon as you have {p}, {n}", "having {p}, {n}"))
             cur.append(form.format(g=c.gerund(), p=c.perfect(), n=nxt.imp()))
             i += 2
         else:
             text = c.imp()
             if v.chance(v.level(-0.1, 0.12)):
-                text = (f"{v.pick(L.MANNER)} {text}" if v.chance(0.5) else f"{c.verb} {v.pick(L.MANNER)} {c.rest}".strip())
+                manner = v.pick(L.MANNER)
+                text = f"{manner} {text}" if v.chance(0.5) else f"{c.verb} {manner} {c.rest}".strip()
             if not cur and v.chance(v.level(-0.05, 0.12)):
                 text = f"{v.pick(L.HEDGE)} {text}"
             cur.append(text)

@@ -171,7 +171,8 @@ class RoutePlan:
             dist = np.linalg.norm(rel, axis=1)
             cos = (rel @ _unit(p1 - p0)) / np.maximum(dist, 1e-9)
             gap_end = path.obj_node_dist[:, seg.e]
-            ahead = (cos >= math.cos(math.radians(AHEAD_DEG))) & (gap_end <= AHEAD_GAP) & (dist > 1.0) & self.seen[seg.s]
+            ahead = (cos >= math.cos(math.radians(AHEAD_DEG))) & (gap_end <= AHEAD_GAP) & (dist > 1.0)
+            ahead &= self.seen[seg.s]
             ahead &= sc.obj_room == path.rooms[seg.e]  # "into the kitchen towards the fridge": in the room walked into
             for o in np.nonzero(ahead)[0]:
                 lms.append(Landmark(int(o), "towards", node=seg.e, edge=seg.s, score=self._score(o, float(gap_end[o]))))
@@ -209,7 +210,9 @@ class RoutePlan:
     def _door_taken(self, seg: Seg) -> DoorRef | None:
         """The doorway at the end of a walk down a hallway, with its rank on its side."""
         sc, path, nodes = self.scene, self.path, self.nodes
-        p = seg.e if sc.vp_door[nodes[seg.e]] >= 0 else (seg.e + 1 if seg.e + 1 < len(nodes) and sc.vp_door[nodes[seg.e + 1]] >= 0 else -1)
+        p = seg.e if sc.vp_door[nodes[seg.e]] >= 0 else -1
+        if p < 0 and seg.e + 1 < len(nodes) and sc.vp_door[nodes[seg.e + 1]] >= 0:
+            p = seg.e + 1
         if p < 0:
             return None
         dd = int(sc.vp_door[nodes[p]])

@@ -9,8 +9,8 @@
   range falls inside the panorama's elevation range (+-60 deg: a rug right under the camera is not in view);
 - per object (local index): ``size`` ("small" / "large" / "": radius against the class's nominal radius,
   grounded), and the ungrounded, per-object-consistent words ``kind``, ``material``, ``style``, ``detail``,
-  ``subject`` (a painting's), ``shade`` (a shade of its colour), ``opinion`` ("beautiful"), drawn from a hash of its class, colour and
-  position, so that every instruction mentioning the object says the same;
+  ``subject`` (a painting's), ``shade`` (a shade of its colour), ``opinion`` ("beautiful"), drawn from a hash of
+  its class, colour and position, so that every instruction mentioning the object says the same;
 - per object, grounded: ``place`` ("corner" / "wall" / "middle" of its room) and ``neighbour`` (a nearby object
   of another class, for "the lamp next to the sofa") and ``above`` (a painting / mirror / tv hung above it);
 - per room: ``room_kind`` (a name the instance keeps: "laundry room", "garden", "master bedroom" for the
@@ -37,8 +37,8 @@ MIN_ANGLE_DEG = 2.5  # the object's angular width
 MAX_ELEV_DEG = 58.0  # the panorama's views reach +-60 deg
 SAMPLE_DEG = (-60.0, -30.0, 0.0, 30.0, 60.0)  # outline points, around the direction to the camera
 MIN_SAMPLES = 2
-SMALL, LARGE = 0.93, 1.07
-NEIGHBOUR_GAP = 0.6  # "the lamp next to the sofa": surfaces at most this far apart  # radius / nominal radius thresholds of the size words
+SMALL, LARGE = 0.93, 1.07  # radius / nominal radius thresholds of the size words
+NEIGHBOUR_GAP = 0.6  # "the lamp next to the sofa": surfaces at most this far apart
 
 
 def _weighted(rng: random.Random, options):
@@ -159,7 +159,8 @@ class Scene(House):
                     self.above[o] = p
                     break
         if n > 1:
-            gap = np.linalg.norm(self.obj_xy[:, None] - self.obj_xy[None], axis=-1) - self.obj_r[:, None] - self.obj_r[None]
+            gap = np.linalg.norm(self.obj_xy[:, None] - self.obj_xy[None], axis=-1)
+            gap -= self.obj_r[:, None] + self.obj_r[None]
             gap[np.arange(n), np.arange(n)] = np.inf
             gap[self.obj_cls[:, None] == self.obj_cls[None]] = np.inf  # "the chair next to the chair" says nothing
             best = gap.argmin(1)
