@@ -290,6 +290,9 @@ def check_claim(c, houses, h, xy, heading) -> bool:
                 "start_behind": abs(a) >= 149 and np.linalg.norm(rel) <= 4.1}[c.kind]
     if c.kind == "room_has":
         return int(houses.obj_room[h, ob[0]]) == c.room
+    if c.kind == "room_look":  # appearance v2: the rendered wall colour / floor material / wall pattern
+        field = {"wall": "room_wall_colour", "floor": "room_floor_material", "pattern": "room_wall_pattern"}[c.relation]
+        return int(np.asarray(getattr(houses, field))[h, c.room]) == c.count
     if c.kind == "room_count":
         same = houses.obj_mask[h] & (houses.obj_room[h] == c.room) & (cls == cls[ob[0]])
         return int(same.sum()) == c.count == len(ob) and all(same[o] for o in ob)
@@ -328,6 +331,26 @@ def test_every_relation_is_true(spoken, tiny):
     for k in ("past", "side_turn", "at_goal", "towards", "between", "goal_door"):
         assert kinds.get(k, 0) >= 10, kinds
     assert len(kinds) >= 15, kinds
+
+
+def test_appearance_v2_rooms_are_described_as_rendered():
+    """With appearance v2 houses the walls and floors said are the rendered ones, and nothing invented about them."""
+    if "appearance" not in {f.name for f in dataclasses.fields(dataset.DatasetConfig)}:
+        pytest.skip("no appearance v2 in this tree (the appearance commit adds DatasetConfig.appearance)")
+    ds = _build("tiny", appearance="v2")
+    looks = 0
+    for ep in ds.splits.values():
+        texts, infos = speaker.generate_instructions(ds.houses, ep, dataclasses.replace(V2, words_mean=40.0),
+                                                     return_info=True)
+        for i, (row, inf) in enumerate(zip(texts, infos)):
+            h, _, xy = _path(ds.houses, ep, i)
+            for text, info in zip(row, inf):
+                for c in info.claims:
+                    assert check_claim(c, ds.houses, h, xy, float(ep.heading[i])), f"{c} is false: {text}"
+                    looks += c.kind == "room_look"
+                invented = [f for f in L.ROOM_FEATURES if f not in L.ROOM_FEATURES_CEILING and f in text.lower()]
+                assert not invented, text
+    assert looks >= 5
 
 
 def test_left_and_right_words_follow_the_claims(spoken):

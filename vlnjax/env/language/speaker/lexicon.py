@@ -181,7 +181,9 @@ ROOM_SIZE = {"small": ("small", "little", "tiny", "compact", "cramped", "smallis
              "large": ("large", "big", "huge", "spacious", "enormous", "massive", "roomy", "vast", "sizable")}
 OBJECT_SIZE = {"small": ("small", "little", "smallish", "compact", "petite", "miniature", "dainty"),
                "large": ("large", "big", "oversized", "sizable", "hefty", "bulky", "wide", "giant")}
-# Flooring / feel per room (consistent per room instance, not rendered).
+# Flooring / feel per room (consistent per room instance, not rendered). With appearance v2 houses, whose floors
+# are rendered, only the feel words (``FLOOR_ONLY`` excluded) are said; the floor itself is described as it is.
+FLOOR_ONLY = ("tiled", "marble", "carpeted", "wooden floored", "wooden", "paved", "grassy", "stone")
 FLOORING: dict[str, tuple[str, ...]] = {
     "bathroom": ("tiled", "marble", "bright"),
     "kitchen": ("tiled", "modern", "bright", "open"),
@@ -326,13 +328,26 @@ DOOR_KINDS = (("", 6.0), ("wooden", 0.5), ("open", 0.6), ("glass", 0.3), ("slidi
               ("arched", 0.3), ("french", 0.15), ("pocket", 0.1), ("barn style", 0.1), ("swinging", 0.1),
               ("paneled", 0.15), ("dutch", 0.05), ("louvered", 0.05),
               ("carved", 0.05), ("heavy", 0.1), ("frosted glass", 0.05))
-# Room surfaces (consistent per room, not rendered).
-ROOM_FEATURES = ("with wood paneling", "with wallpaper", "with a tiled floor", "with hardwood floors", "with a high ceiling",
-                 "with a low ceiling", "with crown molding", "with wainscoting", "with exposed beams", "with carpeting",
-                 "with a vaulted ceiling", "with a wooden floor", "with a stone floor", "with parquet floors",
-                 "with a checkered floor", "with a slanted ceiling", "with skylights", "with recessed spotlights",
-                 "with track lighting", "with a coffered ceiling",
-                 "with a brick wall", "with exposed brick", "with floral wallpaper", "with a linoleum floor")
+# Room surfaces (consistent per room, not rendered; with appearance v2 only those on the ceiling and lights, the first
+# ``ROOM_FEATURES_CEILING`` ones below are about walls and floors).
+ROOM_FEATURES_CEILING = ("with a high ceiling", "with a low ceiling", "with crown molding", "with exposed beams",
+                         "with a vaulted ceiling", "with a slanted ceiling", "with skylights", "with recessed spotlights",
+                         "with track lighting", "with a coffered ceiling")
+ROOM_FEATURES = ROOM_FEATURES_CEILING + (
+    "with wood paneling", "with wallpaper", "with a tiled floor", "with hardwood floors", "with wainscoting",
+    "with carpeting", "with a wooden floor", "with a stone floor", "with parquet floors", "with a checkered floor",
+    "with a brick wall", "with exposed brick", "with floral wallpaper", "with a linoleum floor")
+# Appearance v2 (rendered, so grounded): how a room's walls and floor are said (constants.WALL_COLOURS, WALL_PATTERNS,
+# FLOOR_MATERIALS of the appearance commit). A wall colour is always said with "walls" / "painted" ("lavender" is
+# also a plant), a carpet as "carpeting" / "carpeted" ("carpet" is also a rug).
+WALL_FORMS = ("with {c} walls", "with the {c} walls", "painted {c}", "with walls painted {c}", "with {c} colored walls")
+WALL_PATTERN_FORMS = {"striped": ("with striped walls", "with stripes on the walls", "with striped wallpaper"),
+                      "panelled": ("with paneled walls", "with wood paneling", "with wainscoting",
+                                   "with panelled walls")}
+FLOOR_FORMS = {"oak": "an oak floor", "walnut": "a dark wood floor", "light tile": "light tiles on the floor",
+               "dark tile": "a dark tiled floor", "gray carpet": "gray carpeting", "blue carpet": "blue carpeting",
+               "beige carpet": "beige carpeting", "terracotta tile": "a terracotta tiled floor",
+               "concrete": "a concrete floor", "marble": "a marble floor"}
 AROUND = ("turn around", "turn back", "turn all the way around", "turn around completely", "do a u turn",
           "make a u turn", "spin around", "face the other way", "reverse direction", "turn to face the other way",
           "do an about face", "turn a hundred and eighty degrees", "double back", "head back the way you came")

@@ -21,7 +21,7 @@ _WORD = re.compile(r"[a-z]+")
 
 @functools.lru_cache(maxsize=1)
 def index() -> tuple[dict, int]:
-    """(token tuple -> (kind, value), longest phrase in tokens); kind in obj / room / colour / door."""
+    """(token tuple -> (kind, value), longest phrase in tokens); kind in obj / room / colour / door / look."""
     idx: dict = {}
     for w in L.DOOR_WORDS + ("doors", "doorways", "entrances", "openings", "archways"):
         idx[tuple(w.split())] = ("door", 0)
@@ -35,6 +35,11 @@ def index() -> tuple[dict, int]:
     rooms += [(f, "bedroom") for f in L.MASTER_BEDROOM]
     for f, name in rooms:
         idx.setdefault(tuple(f.split()), ("room", C.ROOM_INDEX[name]))
+    for c in getattr(C, "WALL_COLOURS", ()):  # appearance v2 walls ("lavender walls" is no plant)
+        for form in L.WALL_FORMS:
+            idx[tuple(_WORD.findall(form.format(c=c.replace("-", " "))))] = ("look", 0)
+    for form in L.FLOOR_FORMS.values():
+        idx[tuple(_WORD.findall(form))] = ("look", 0)
     for p, c in O.PHRASE_CLASS.items():
         idx[tuple(p.split())] = ("obj", c)
         idx.setdefault(tuple(L.plural(p).split()), ("obj", c))  # "between the two settee benches"

@@ -242,6 +242,21 @@ class Voice:
         return " " + self.pick(("in the middle of the room", "in the center of the room", "in the centre of the room",
                                 "in the middle", "at the center of the room"))
 
+    def _look(self, r: int) -> str:
+        """'with pale blue walls' / 'with striped walls' / 'with a marble floor' (appearance v2, rendered)."""
+        sc = self.sc
+        what = self.pick(("wall", "wall", "floor", "pattern") if sc.wall_pattern[r] != "plain" else
+                         ("wall", "wall", "floor"), zipf=0.5)
+        self.claim("room_look", room=r, relation=what,
+                   count={"wall": C.WALL_COLOURS.index(sc.wall_colour[r].replace("off white", "off-white")),
+                          "floor": C.FLOOR_MATERIALS.index(sc.floor_material[r]),
+                          "pattern": C.WALL_PATTERNS.index(sc.wall_pattern[r])}[what])
+        if what == "wall":
+            return self.pick(L.WALL_FORMS).format(c=sc.wall_colour[r])
+        if what == "pattern":
+            return self.pick(L.WALL_PATTERN_FORMS[sc.wall_pattern[r]])
+        return f"{self.pick(('with', 'that has', 'with', 'floored with'))} {L.FLOOR_FORMS[sc.floor_material[r]]}"
+
     def room_np(self, r: int, brief: bool = False, article: bool = True) -> str:
         sc = self.sc
         t = sc.rtype(r)
@@ -263,7 +278,9 @@ class Voice:
         if sc.room_floor[r] and self.chance(p * 0.6):
             adj.append(sc.room_floor[r])
         phrase = " ".join(adj + [base])
-        if not brief and sc.room_feature[r] and self.chance(p * 0.4):
+        if not brief and sc.wall_colour[r] and self.chance(p * 0.8):
+            phrase += " " + self._look(r)
+        elif not brief and sc.room_feature[r] and self.chance(p * 0.4):
             phrase += " " + sc.room_feature[r]
         elif not brief and self.chance(p * 0.5):
             own = [o for o in np.nonzero(self.plan.visible)[0] if int(sc.obj_room[o]) == r and o not in self.used

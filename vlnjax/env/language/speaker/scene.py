@@ -14,8 +14,10 @@
 - per object, grounded: ``place`` ("corner" / "wall" / "middle" of its room) and ``neighbour`` (a nearby object
   of another class, for "the lamp next to the sofa") and ``above`` (a painting / mirror / tv hung above it);
 - per room: ``room_kind`` (a name the instance keeps: "laundry room", "garden", "master bedroom" for the
-  largest bedroom), ``room_size`` (by area, grounded), ``room_floor`` / ``room_feature`` (consistent), ``room_classes`` (object
-  classes it holds).
+  largest bedroom), ``room_size`` (by area, grounded), ``room_floor`` / ``room_feature`` (consistent),
+  ``room_classes`` (object classes it holds); with appearance v2 houses (``Houses.room_wall_colour`` >= 0) the
+  rendered ``wall_colour`` / ``wall_pattern`` / ``floor_material`` names (grounded), and then no ungrounded word
+  about walls or floors; per door: ``door_kind`` ("sliding", consistent).
 """
 
 from __future__ import annotations
@@ -94,6 +96,7 @@ class Scene(House):
         self.vis[vm] = visibility(self.xy[vm], self.obj_xy, self.obj_r, self.obj_z, walls)
         self._object_words()
         self._placement()
+        self._looks(houses, h)
         self._room_words()
 
     def _object_words(self):
@@ -168,6 +171,22 @@ class Scene(House):
                 if gap[o, best[o]] <= NEIGHBOUR_GAP and self.obj_room[o] == self.obj_room[best[o]]:
                     self.neighbour[o] = int(best[o])
 
+    def _looks(self, houses, h: int):
+        """The rendered wall colour / pattern and floor material names of appearance v2 rooms ('' in v1)."""
+        nr = len(self.room_type)
+        self.wall_colour, self.wall_pattern, self.floor_material = [""] * nr, [""] * nr, [""] * nr
+        wall = getattr(houses, "room_wall_colour", None)
+        self.looks = wall is not None and bool((np.asarray(wall[h])[self.room_type >= 0] >= 0).any())
+        if not self.looks:
+            return
+        wall, pat = np.asarray(houses.room_wall_colour[h]), np.asarray(houses.room_wall_pattern[h])
+        floor = np.asarray(houses.room_floor_material[h])
+        for r in range(nr):
+            if self.room_type[r] >= 0 and wall[r] >= 0:
+                self.wall_colour[r] = C.WALL_COLOURS[int(wall[r])].replace("-", " ")
+                self.wall_pattern[r] = C.WALL_PATTERNS[int(pat[r])]
+                self.floor_material[r] = C.FLOOR_MATERIALS[int(floor[r])]
+
     def _room_words(self):
         nr = len(self.room_type)
         self.room_kind, self.room_size, self.room_floor = [""] * nr, [""] * nr, [""] * nr
@@ -205,6 +224,11 @@ class Scene(House):
                 self.room_floor[r] = floors[rng.randrange(len(floors))]
             if name != "outdoors" and rng.random() < 0.4:
                 self.room_feature[r] = L.ROOM_FEATURES[rng.randrange(len(L.ROOM_FEATURES))]
+            if self.looks:  # the rendered walls and floor are described as they are; no invented ones
+                if self.room_floor[r] in L.FLOOR_ONLY:
+                    self.room_floor[r] = ""
+                if self.room_feature[r] not in L.ROOM_FEATURES_CEILING:
+                    self.room_feature[r] = ""
         self.door_kind = []
         for d in range(len(self.door_xy)):
             x, y = self.door_xy[d]
