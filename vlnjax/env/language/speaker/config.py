@@ -7,7 +7,7 @@ import dataclasses
 VERSIONS = ("v1", "v2")
 # v2's wording revision: bump when v2's words or choices change. It is a SpeakerConfig field, so dataset cache
 # keys built from ``dataclasses.asdict(config)`` follow it. v1 is frozen (it reproduces the earlier results).
-V2_WORDING = 1
+V2_WORDING = 2
 
 
 @dataclasses.dataclass(frozen=True)

@@ -233,7 +233,7 @@ MOVE = ("walk", "go", "head", "proceed", "move", "continue", "make your way", "t
         "carry on", "advance", "stroll", "go on", "walk on", "venture", "wander", "amble", "press on", "push on",
         "march", "stride", "trek", "saunter", "meander", "mosey", "trot", "shuffle", "tread", "roam", "hike",
         "journey", "progress", "go ahead", "move ahead", "walk ahead", "head on", "keep moving", "keep heading",
-        "continue walking", "continue moving", "keep on walking", "go forth", "make tracks", "get going")
+        "continue walking", "continue moving", "keep on walking", "make tracks", "get going")
 ENTER = ("enter", "go into", "walk into", "step into", "head into", "go inside", "move into", "come into", "proceed into",
          "walk inside", "duck into", "pass into", "make your way into", "get into", "step inside", "go on into",
          "walk on into", "stroll into", "wander into", "slip into", "pop into", "head inside", "proceed inside",
