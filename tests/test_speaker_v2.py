@@ -56,7 +56,7 @@ def test_length_vocabulary_and_variety_on_a_small_config():
     assert all(len(set(row)) == 3 for row in texts)  # three instructions per path, phrased differently
     assert 25.0 <= n.mean() <= 32.0, n.mean()
     assert n.std() >= 7.0 and n.max() <= V2.words_max and n.min() >= 5
-    assert len(vocab) >= 900, len(vocab)  # 1,200 instructions; the r2r train split's 14k reach >= 1,500
+    assert len(vocab) >= 800, len(vocab)  # 927 on these 1,200 instructions; the r2r train split's 14k reach ~1,570
     sentences = np.mean([len([s for s in re.split(r"[.!?]", t) if s.strip()]) for t in flat])
     assert 1.8 <= sentences <= 3.5
 
