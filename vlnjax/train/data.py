@@ -251,7 +251,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
 
     ``features``: "auto" (``ds.features``, else ``vlnjax.env.perception.features.compute_features``), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
     Instructions / vocabulary / tokens: ``ds.instructions`` / ``ds.vocab`` / ``ds.tokens`` when the dataset
-    has them, else generated here by ``vlnjax.env.language.attach_language`` (speaker + tokenizer).
+    has them, else generated here by ``vlnjax.env.language.attach_language`` (the dataset config's speaker unless
+    ``speaker_cfg`` is given, + tokenizer).
     """
     if isinstance(ds, str):
         ds = build_dataset(ds, features if isinstance(features, str) else "none")
@@ -260,7 +261,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
         instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
     else:
 
-        lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
+        cfg = speaker_cfg or getattr(ds.config, "speaker", None) or speaker.SpeakerConfig()  # the dataset's speaker
+        lang = language.attach_language(ds, cfg, report=report)
         instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens
     scans = synthetic_scans(houses)
     splits = {}
