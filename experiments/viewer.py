@@ -56,6 +56,9 @@ def parse_args(argv=None):
                    help="the replay source selected at start and used by --export")
     p.add_argument("--export", nargs=2, metavar=("DIR", "EPISODE"), default=None,
                    help="write DIR/<EPISODE>_<source>.html/.gif/.mp4 of one episode (an instr_id) and exit")
+    p.add_argument("--screenshot", default=None, type=cli.output_file, metavar="PNG",
+                   help="no server left running: open the page in headless Chromium, step the replay, save a PNG")
+    p.add_argument("--screenshot-steps", type=cli.nonneg_int, default=3, help="replay steps before --screenshot")
     p.add_argument("--verbose", action="store_true", help="log every request")
     return p.parse_args(argv)
 
@@ -134,6 +137,8 @@ def run(args) -> int:
         if paths["note"]:
             print(f"  mp4: not written: {paths['note']}")
         return 0
+    if args.screenshot:
+        return screenshot(app, args.screenshot, args.screenshot_steps)
     server = server_lib.make_server(app, args.host, args.port, log=print if args.verbose else (lambda s: None),
                                     debug=cli.debug_enabled(sys.argv))
     print(f"vlnjax viewer: {server_lib.url_of(server)}  (Ctrl-C to stop)", flush=True)
@@ -142,6 +147,40 @@ def run(args) -> int:
     except KeyboardInterrupt:
         print("stopped")
     finally:
+        server.server_close()
+    return 0
+
+
+def screenshot(app, out: str, steps: int) -> int:
+    """Serve on a free port in a thread, open the page's default state in headless Chromium, take ``steps`` replay
+    steps (or none in walk mode) and save the window as a PNG."""
+    import threading
+    import urllib.parse
+
+    from vlnjax import fileio
+    from vlnjax.viewer import browser
+
+    why = browser.missing()
+    if why:
+        raise ValueError(f"--screenshot: {why}")
+    server = server_lib.make_server(app, "127.0.0.1", 0)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    driver = browser.start(1600, 1010)
+    try:
+        driver.get(server_lib.url_of(server) + "#" + urllib.parse.urlencode(app.default))
+        browser.wait_views(driver, 600)
+        if app.default.get("mode") == "replay":
+            for _ in range(steps):
+                driver.execute_script("document.getElementById('step-next').click()")  # clears #fpv's ready
+                browser.wait_views(driver, 120)
+        err = driver.execute_script("const e = document.getElementById('error'); return e.hidden ? '' : e.textContent")
+        if err:
+            raise ValueError(f"--screenshot: the page shows an error: {err}")
+        fileio.write_bytes(out, driver.get_screenshot_as_png(), "screenshot")
+        print(f"wrote {out}")
+    finally:
+        driver.quit()
+        server.shutdown()
         server.server_close()
     return 0
 

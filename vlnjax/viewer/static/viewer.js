@@ -108,6 +108,8 @@ function writeHash() {
   if (S.split) p.set("split", S.split);
   if (S.episode) p.set("episode", S.episode.instr_id);
   p.set("mode", S.mode);
+  if (S.view.size === "sharp") p.set("size", "sharp");
+  if (S.view.mode === "depth") p.set("view", "depth");
   if (S.mode === "replay" && S.replay.source) { p.set("source", S.replay.source); p.set("robot", S.replay.robot ? 1 : 0); }
   history.replaceState(null, "", "#" + p.toString());
 }
@@ -326,6 +328,7 @@ async function drawViews() {
   const pose = currentPose();
   if (!pose) return;
   const seq = ++S.loadSeq;
+  $("fpv").dataset.ready = "";
   const base = {dataset: S.dataset, house: S.house.index, elevation: deg(pose.elevation).toFixed(2)};
   const at = pose.free ? {x: pose.x.toFixed(3), y: pose.y.toFixed(3)} : {node: pose.node};
   const key = (kind) => BUNDLE ? `${kind}:${kind === "pano" ? "rgb" : S.view.mode}:${S.replay.step}`
@@ -747,6 +750,8 @@ function bind() {
   $("view-sharp").addEventListener("click", () => {
     S.view.size = S.view.size === "sharp" ? "small" : "sharp";
     $("view-sharp").classList.toggle("on", S.view.size === "sharp");
+    writeHash();
+    drawAgentLayers();
     drawViews();
   });
   $("step-first").addEventListener("click", () => { stopPlaying(); showStep(0); });
@@ -790,6 +795,7 @@ function setViewMode(m) {
   S.view.mode = m;
   $("view-rgb").classList.toggle("on", m === "rgb");
   $("view-depth").classList.toggle("on", m === "depth");
+  writeHash();
   drawViews();
 }
 
@@ -816,6 +822,8 @@ async function main() {
     S.info = await api("info");
   } catch (e) { showError(e.message); return; }
   const want = {...S.info.default, ...readHash()};
+  if (want.size === "sharp") { S.view.size = "sharp"; $("view-sharp").classList.add("on"); }
+  if (want.view === "depth") setViewMode("depth");
   fillSelect($("pick-dataset"), S.info.datasets.map((d) => [d.name, d.name]), want.dataset);
   S.replay.source = want.source || null;
   try {
