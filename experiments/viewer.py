@@ -26,6 +26,7 @@ default the results file, else the checkpoint, else tier 1). Exit status 2 on ba
 from __future__ import annotations
 
 import sys
+import threading
 
 from vlnjax import cli
 from vlnjax.env import r2r
@@ -141,6 +142,7 @@ def run(args) -> int:
         return screenshot(app, args.screenshot, args.screenshot_steps)
     server = server_lib.make_server(app, args.host, args.port, log=print if args.verbose else (lambda s: None),
                                     debug=cli.debug_enabled(sys.argv))
+    threading.Thread(target=app.warm, args=(ds.name,), daemon=True).start()  # compile while the browser opens
     print(f"vlnjax viewer: {server_lib.url_of(server)}  (Ctrl-C to stop)", flush=True)
     try:
         server.serve_forever()
@@ -154,7 +156,6 @@ def run(args) -> int:
 def screenshot(app, out: str, steps: int) -> int:
     """Serve on a free port in a thread, open the page's default state in headless Chromium, take ``steps`` replay
     steps (or none in walk mode) and save the window as a PNG."""
-    import threading
     import urllib.parse
 
     from vlnjax import fileio

@@ -74,6 +74,16 @@ class App:
         self._replays: dict = {}
         self._replay_lock = threading.Lock()
 
+    def warm(self, name: str) -> None:
+        """Compile what the first page load needs (the small view, the strip, the metrics) for dataset ``name``;
+        run it in a thread at start so the first request does not wait for the compiler."""
+        ds = self.catalog.get(name)
+        t = threading.Thread(target=replay_lib.prefix_metrics, args=(ds, next(iter(ds.data.splits)), 0, [0]),
+                             daemon=True)
+        t.start()
+        self.views.warm(ds)
+        t.join()
+
     # -- sources ---------------------------------------------------------------------------------
 
     def sources(self) -> list[dict]:
