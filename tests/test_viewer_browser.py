@@ -56,7 +56,8 @@ def page(tmp_path_factory):
     driver = browser.start(1500, 1000)
     warm.join()
     driver.set_script_timeout(60)
-    yield {"driver": driver, "url": server_lib.url_of(srv), "ds": ds, "results": results, "iid": iid, "row": row}
+    yield {"driver": driver, "url": server_lib.url_of(srv), "ds": ds, "results": results, "iid": iid, "row": row,
+           "app": app}
     driver.quit()
     srv.shutdown()
     srv.server_close()
@@ -189,3 +190,39 @@ def test_bad_episode_id_shows_an_error(page):
     msg = _js(d, "document.getElementById('error').textContent")
     assert "unknown episode 'no_such_episode'" in msg
     assert d.find_element("id", "error").is_displayed()
+
+
+def test_export_is_a_self_contained_replay(page, tmp_path):
+    """--export's HTML opens from disk (file://, no server) and replays the same viewpoints; the GIF has a frame per
+    step; the MP4 is written exactly when ffmpeg is installed."""
+    import shutil
+
+    from PIL import Image
+
+    from vlnjax.viewer import export
+
+    iid, ds = page["iid"], page["ds"]
+    paths = export.export_episode(page["app"], ds, SPLIT, page["row"], "results", False, tmp_path / "out")
+    want = [vp for vp, _, _ in page["results"][iid]]
+    html = paths["html"].read_text()
+    for ref in ('src="/', "src='/", 'href="/', 'src="http', 'href="http', "url(http", "@import"):
+        assert ref not in html, ref
+    assert "window.VLNJAX_BUNDLE" in html and html.count("data:image/png;base64,") == 3 * len(want)
+    with Image.open(paths["gif"]) as gif:
+        assert gif.n_frames == len(want) == paths["steps"]
+    if shutil.which("ffmpeg"):
+        assert paths["mp4"] is not None and paths["mp4"].stat().st_size > 1000
+    else:
+        assert paths["mp4"] is None and "ffmpeg is not installed" in paths["note"]
+    d = page["driver"]
+    d.get("about:blank")
+    d.get(paths["html"].as_uri())
+    browser.wait_views(d)
+    seen = []
+    for i in range(len(want)):
+        browser.wait_for(d, f"document.getElementById('step-index').dataset.step === '{i}'")
+        browser.wait_views(d)
+        seen.append(_js(d, "document.getElementById('pose').dataset.id"))
+        d.find_element("id", "step-next").click()
+    assert seen == want
+    assert _severe(d) == []

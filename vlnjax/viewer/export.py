@@ -30,6 +30,7 @@ from vlnjax import fileio
 from vlnjax.viewer import scene
 from vlnjax.viewer import views as views_lib
 
+SCRIPTS = ("viewer-map.js", "viewer.js")  # the page's scripts, inlined in this order
 FRAME_MS = 900  # per step in the GIF / MP4 (the last frame is held three times as long)
 
 
@@ -60,14 +61,15 @@ def bundle(app, ds, split: str, row: int, replay: dict) -> dict:
 
 def html_page(static: dict, data: dict, title: str) -> str:
     page = static["index.html"].decode()
-    css = static["viewer.css"].decode()
-    js = static["viewer.js"].decode()
     page = page.replace("<title>vlnjax viewer</title>", f"<title>{_escape(title)}</title>")
-    page = page.replace('<link rel="stylesheet" href="viewer.css">', f"<style>\n{css}\n</style>")
-    page = page.replace('<script src="viewer.js"></script>',
-                        f"<script>window.VLNJAX_BUNDLE = {_script_json(data)};</script>\n<script>\n"
-                        f"{js.replace('</script', '<' + chr(92) + '/script')}\n</script>")
-    return page
+    page = page.replace('<link rel="stylesheet" href="viewer.css">',
+                        f"<style>\n{static['viewer.css'].decode()}\n</style>")
+    for name in SCRIPTS:
+        js = static[name].decode().replace("</script", "<\\/script")
+        page = page.replace(f'<script src="{name}"></script>', f"<script>\n{js}\n</script>")
+    bundle_js = f"<script>window.VLNJAX_BUNDLE = {_script_json(data)};</script>\n"
+    i = page.index("<script>")
+    return page[:i] + bundle_js + page[i:]
 
 
 def _escape(text: str) -> str:
@@ -90,10 +92,9 @@ def frames(app, ds, split: str, row: int, replay: dict, dpi: int = 90) -> list[b
     out = []
     steps = replay["steps"]
     for i, st in enumerate(steps):
-        fig = Figure(figsize=(12.8, 5.4), dpi=dpi)
+        fig = Figure(figsize=(12.8, 5.6), dpi=dpi, facecolor="white")
         FigureCanvasAgg(fig)
-        ax_map = fig.add_axes((0.04, 0.12, 0.46, 0.76))
-        ax_fpv = fig.add_axes((0.53, 0.12, 0.45, 0.76))
+        ax_map, ax_fpv = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1.0]})
         nodes = [s["node"] for s in steps[: i + 1]]
         tracks = None
         if robot:
@@ -101,7 +102,8 @@ def frames(app, ds, split: str, row: int, replay: dict, dpi: int = 90) -> list[b
             hit = np.array([s["collided"] for s in steps[: i + 1]])
             tracks = [(xy, "tab:blue", "robot (driven)", hit)]
         maps_lib.top_down_map(house, path=[(ref, "tab:green", "reference"), (nodes, "tab:red", "agent")],
-                              ax=ax_map, tracks=tracks)
+                              ax=ax_map, tracks=tracks)  # (lays the figure out: tight_layout)
+        fig.subplots_adjust(top=0.84, bottom=0.17)  # room for the two-line title and the legend
         x, y, hd, el = st["pose"]
         rgb, _ = app.views.arrays(ds, h, x, y, hd, el, "sharp")
         ax_fpv.imshow(rgb, interpolation="bilinear")
@@ -116,9 +118,9 @@ def frames(app, ds, split: str, row: int, replay: dict, dpi: int = 90) -> list[b
         fig.suptitle(f"{iid} · {replay['label']}\nstep {i} / {len(steps) - 1}: {what}  ·  {ne}"
                      + (f"  ·  {replay['collisions']} collision(s)" if robot and replay.get("collisions") is not None
                         else ""), fontsize=10)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
-        out.append(buf.getvalue())
+        canvas = fig.canvas
+        canvas.draw()
+        out.append(views_lib.png(np.asarray(canvas.buffer_rgba())[..., :3]))
     return out
 
 

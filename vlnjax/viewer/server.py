@@ -36,6 +36,7 @@ from vlnjax.viewer import views as views_lib
 from vlnjax.viewer.catalog import Catalog, RequestError, parse_choice, parse_float
 
 STATIC = {"/": ("index.html", "text/html; charset=utf-8"), "/viewer.js": ("viewer.js", "text/javascript; charset=utf-8"),
+          "/viewer-map.js": ("viewer-map.js", "text/javascript; charset=utf-8"),
           "/viewer.css": ("viewer.css", "text/css; charset=utf-8")}
 CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; "
        "base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
