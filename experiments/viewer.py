@@ -3,15 +3,15 @@
     python -m experiments.viewer                                   # http://127.0.0.1:8765/ on the tiny dataset
     python -m experiments.viewer --dataset small tiny --port 8000
     python -m experiments.viewer --results runs/smna/results/val_unseen_greedy.json --dataset small
-    python -m experiments.viewer --checkpoint runs/smna            # live rollouts of a trained agent
+    python -m experiments.viewer --checkpoint runs/smna            # live rollouts of a trained agent (its dataset)
     python -m experiments.viewer --export out/ 48_0 --source tier3  # HTML + GIF (+ MP4 with ffmpeg) of one episode
     python -m experiments.viewer --export out/ 48_0 --source oracle --robot
 
 Serves one page (plain HTML / CSS / JavaScript from ``vlnjax/viewer/static``, nothing fetched from the network) from
 the standard library's threaded HTTP server, bound to 127.0.0.1 unless ``--host`` says otherwise; prints the URL.
 
-``--dataset``: the synthetic dataset configs the picker offers (built and cached on first use; the first one is the
-one ``--results`` and ``--export`` refer to). ``--results FILE``: a leaderboard results file of that dataset, checked
+``--dataset``: the synthetic dataset configs the picker offers (built and cached on first use; default the
+checkpoint's dataset, else ``tiny``; the first one is the one ``--results`` and ``--export`` refer to). ``--results FILE``: a leaderboard results file of that dataset, checked
 at start by the same code and with the same messages as ``experiments.r2r_eval`` (``--allow-missing`` /
 ``--allow-extra`` as there; the splits are those its instr_ids belong to, or ``--split``). ``--checkpoint DIR``: a
 training workdir or checkpoint (as ``experiments.eval``); its dataset is offered with its own vocabulary. Tier 1,
@@ -44,8 +44,9 @@ def parse_args(argv=None):
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=cli.number(0, 65535, integer=True), default=DEFAULT_PORT,
                    help=f"port (default {DEFAULT_PORT}; 0 picks a free one)")
-    p.add_argument("--dataset", nargs="+", default=["tiny"], metavar="NAME",
-                   help="synthetic dataset configs to offer (default tiny); the first is the results file's")
+    p.add_argument("--dataset", nargs="+", default=None, metavar="NAME",
+                   help="synthetic dataset configs to offer (default: the checkpoint's, else tiny); the first is the "
+                        "one --results and --export refer to")
     p.add_argument("--results", default=None, type=cli.nonempty, help="a leaderboard results JSON to replay")
     p.add_argument("--split", default=None, help="the results file's split (default: from its instr_ids)")
     p.add_argument("--allow-missing", action="store_true", help="as r2r_eval: accept a results file missing ids")
@@ -53,6 +54,7 @@ def parse_args(argv=None):
     p.add_argument("--checkpoint", default=None, type=cli.nonempty, help="a training workdir or checkpoint")
     p.add_argument("--seed-index", type=cli.nonneg_int, default=0, help="which seed's model (multi-seed checkpoints)")
     p.add_argument("--robot", action="store_true", help="replays run on the MJX robot by default")
+    p.add_argument("--sharp", action="store_true", help="first-person views at 320 x 240 by default (else 160 x 120)")
     p.add_argument("--source", default=None, choices=("results",) + agents_lib.AGENT_KEYS,
                    help="the replay source selected at start and used by --export")
     p.add_argument("--export", nargs=2, metavar=("DIR", "EPISODE"), default=None,
@@ -92,7 +94,8 @@ def load_results(path: str, ds, split=None, allow_missing=False, allow_extra=Fal
 
 def build_app(args):
     """(App, the dataset of --results / --export) from the parsed arguments."""
-    _check_datasets(args.dataset)
+    names = list(args.dataset or [])
+    _check_datasets(names)
     agents = {"tier1": agents_lib.Tier1Agent(), "tier3": agents_lib.Tier3Agent(), "oracle": agents_lib.OracleAgent()}
     preloaded = {}
     if args.checkpoint:
@@ -100,8 +103,10 @@ def build_app(args):
         agents = {"checkpoint": ck, **agents}
         preloaded[ck.dataset] = ck.data
         print(f"checkpoint: {ck.label}")
-    catalog = catalog_lib.Catalog(args.dataset, preloaded=preloaded)
-    main_name = args.dataset[0]
+    if not names:
+        names = [next(iter(preloaded))] if preloaded else ["tiny"]
+    catalog = catalog_lib.Catalog(names, preloaded=preloaded)
+    main_name = names[0]
     ds = catalog.get(main_name)
     results = None
     if args.results:
@@ -112,7 +117,8 @@ def build_app(args):
         raise ValueError("--source checkpoint needs --checkpoint DIR")
     source = args.source or ("results" if results else "checkpoint" if args.checkpoint else "tier1")
     default = {"dataset": main_name, "split": results.splits[0] if results else None, "source": source,
-               "robot": "1" if args.robot else "0", "mode": "replay" if (results or args.checkpoint) else "walk"}
+               "robot": "1" if args.robot else "0", "mode": "replay" if (results or args.checkpoint) else "walk",
+               "size": "sharp" if args.sharp else None}
     if results:
         first = next(iter(results.entries))
         if first in ds.rows[default["split"]]:
@@ -166,7 +172,7 @@ def screenshot(app, out: str, steps: int) -> int:
         raise ValueError(f"--screenshot: {why}")
     server = server_lib.make_server(app, "127.0.0.1", 0)
     threading.Thread(target=server.serve_forever, daemon=True).start()
-    driver = browser.start(1600, 1010)
+    driver = browser.start(1600, 1150)
     try:
         driver.get(server_lib.url_of(server) + "#" + urllib.parse.urlencode(app.default))
         browser.wait_views(driver, 600)

@@ -115,8 +115,9 @@ class Agent:
     label = ""
     outputs: list[str] = []
     notes = ""
-    dataset: Optional[str] = None  # the dataset it is tied to (a checkpoint's); None: any synthetic dataset
+    dataset: Optional[str] = None  # the dataset it is tied to (a checkpoint's); None: any dataset
     robot_capable = True
+    needs_floor_plan = False  # tiers 1 / 3 detect landmarks in rendered views: synthetic houses only
 
     def __init__(self):
         self._programs: dict = {}
@@ -131,8 +132,8 @@ class Agent:
             raise RequestError(409, f"{self.label} runs on dataset {self.dataset!r}, not {ds.name!r}")
         if robot and not self.robot_capable:
             raise RequestError(409, f"{self.label} does not run on the robot")
-        if ds.data.source != "synthetic":
-            raise RequestError(409, "live agents run on synthetic houses here")
+        if (self.needs_floor_plan or robot) and ds.data.source != "synthetic":
+            raise RequestError(409, f"{self.label} needs floor plans (synthetic houses); {ds.name} has graphs only")
 
     def program(self, ds, robot: bool) -> Program:
         key = (ds.name, robot)
@@ -168,7 +169,6 @@ class CheckpointAgent(Agent):
 
     def __init__(self, path: str, seed_index: int = 0):
         super().__init__()
-        from vlnjax.train import checkpoint as ckpt_lib
         from vlnjax.train import train as train_lib
 
         cfg, data, fns, agent_cfg, state, meta = train_lib.load_run(path)
@@ -184,8 +184,7 @@ class CheckpointAgent(Agent):
         self.robot_capable = cfg.env == "robot" or (agent_cfg.action_space == "panoramic" and
                                                     agent_cfg.obs_mode == "features")
         it = meta.get("iteration")
-        self.label = (f"{cfg.name} ({cfg.model}) from {ckpt_lib.locate(path)[0]}, iteration {it}, "
-                      f"seed {cfg.seeds[seed_index]}")
+        self.label = f"{cfg.name} ({cfg.model}) from {path}, iteration {it}, seed {cfg.seeds[seed_index]}"
         has = ["action probabilities", "textual attention"]
         missing = []
         m = agent_cfg
@@ -240,6 +239,7 @@ class OracleAgent(Agent):
 
 class Tier1Agent(Agent):
     key = "tier1"
+    needs_floor_plan = True
     label = "tier 1: modular navigator (ground-truth detector, pre-explored map)"
     outputs = ["parse and sub-goal", "candidate scores", "visited set"]
     notes = "Tier 1 scores candidates (not probabilities); it has no attention, progress monitor or room head."
@@ -268,6 +268,7 @@ class Tier1Agent(Agent):
 
 class Tier3Agent(Agent):
     key = "tier3"
+    needs_floor_plan = True
     label = "tier 3: zero-shot navigator (symbolic encoder: ground-truth detector tables, upper bound)"
     outputs = ["plan and sub-goal", "candidate scores", "memory graph (visited, frontier, backtrack target)"]
     notes = ("Tier 3 scores candidates by view-text similarity (not probabilities); parser planner, default "
