@@ -5,11 +5,9 @@ the navigator remembers (tier 3's memory graph). Tiny dataset, an untrained Seq2
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vlnjax.agents.policy import FlaxPolicy
 from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.viewer import agents as agents_lib
@@ -38,13 +36,15 @@ def test_traced_rollout_is_the_rollout():
     b = 4
     ep = jax.tree_util.tree_map(lambda x: x[:b], arrays.episodes)
     ins = api.Instruction(tokens=arrays.tokens[:b])
-    obs0, _ = jax.jit(env.reset)(world, ep, None)  # jitted: one compile, not one per eager op
-    params = jax.jit(fns.init)(jax.random.PRNGKey(3), ins.tokens, obs0)  # untrained: real outputs, arbitrary actions
+    shapes = jax.eval_shape(lambda: env.reset(world, ep, None)[0])  # init needs shapes only (no extra compile)
+    zeros = jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), shapes)
+    params = jax.jit(fns.init)(jax.random.PRNGKey(3), ins.tokens, zeros)  # untrained: real outputs, arbitrary actions
     rcfg = rollout_lib.RolloutConfig(mode="policy", labels=True)
 
     @jax.jit
     def traced_rollout(params, world, ep, ins, key):
         traced = rollout_lib.rollout(trace.PoseRecorder(env), world, trace.Traced(policy), params, ep, ins, key, rcfg)
+        obs0, _ = env.reset(world, ep, None)
         ctx, carry = policy.init(params, key, ins, obs0)
         _, first = fns.step(params, carry[0], ctx, obs0, carry[1])  # the model's own step 0
         return traced, first.text_attn

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 
 from vlnjax.env import metrics as metrics_lib
-from vlnjax.env import r2r
+from tests import viewerlib
 from vlnjax.viewer import browser
-from vlnjax.viewer import catalog as catalog_lib
 from vlnjax.viewer import scene
 from vlnjax.viewer import server as server_lib
 
@@ -32,25 +31,9 @@ EPISODE_METRICS = jax.jit(metrics_lib.episode_metrics)
 
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
-    from experiments import viewer as viewer_cli
-
-    tmp = tmp_path_factory.mktemp("viewer_browser")
-    cat = catalog_lib.Catalog(["tiny"])
-    ds = cat.get("tiny")
-    sp = ds.data.split(SPLIT)
-    results = r2r.shortest_path_results(ds.data.houses, ds.data.scans, sp.tasks)
     row = 1  # its replay: a detour to a neighbour and back, a turn on the spot, then the shortest path
-    iid = sp.instr_ids[row]
-    h, start = int(sp.episodes.house[row]), int(sp.episodes.start[row])
-    ids = ds.data.scans.viewpoint_ids[h]
-    nb = scene.neighbours(ds.data.houses, h, start)[0][1]
-    results[iid] = [results[iid][0], (ids[nb], 0.5, 0.0), (ids[start], 3.0, 0.0), (ids[start], 4.0, 0.0)] + \
-        results[iid][1:]
-    path = tmp / "results.json"
-    r2r.write_results(path, results)
-    app = server_lib.App(cat, {}, viewer_cli.load_results(str(path), ds), {"dataset": "tiny", "split": SPLIT})
-    srv = server_lib.make_server(app, "127.0.0.1", 0)
-    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    app, ds, results, iid, _ = viewerlib.results_app(tmp_path_factory.mktemp("viewer_browser"), SPLIT, row)
+    srv = viewerlib.serve(app)
     warm = threading.Thread(target=app.warm, args=("tiny",), daemon=True)
     warm.start()  # compile the renderer and the metrics while the browser starts
     driver = browser.start(1500, 1000)
@@ -65,6 +48,7 @@ def page(tmp_path_factory):
 
 def _open(p, hash_: str):
     d = p["driver"]
+    d.get_log("browser")  # drain: each test reads only its own page's console
     d.get("about:blank")
     d.get(p["url"] + "#" + hash_)
     return d
@@ -165,19 +149,24 @@ def test_clicking_a_neighbour_moves_the_agent(page):
     assert _severe(d) == []
 
 
+def _step_through(d, n: int) -> list[str]:
+    """The viewpoint id shown at each of the first n replay steps, pressing "next" in between."""
+    seen = []
+    for i in range(n):
+        browser.wait_for(d, f"document.getElementById('step-index').dataset.step === '{i}'")
+        browser.wait_views(d)
+        seen.append(_js(d, "document.getElementById('pose').dataset.id"))
+        d.find_element("id", "step-next").click()
+    return seen
+
+
 def test_replay_visits_the_results_files_viewpoints_in_order(page):
     iid = page["iid"]
     d = _open(page, f"dataset=tiny&split={SPLIT}&episode={iid}&mode=replay&source=results")
     browser.wait_views(d)
     want = [vp for vp, _, _ in page["results"][iid]]
     assert _js(d, "Number(document.getElementById('slider').max)") == len(want) - 1
-    seen = []
-    for i in range(len(want)):
-        browser.wait_for(d, f"document.getElementById('step-index').dataset.step === '{i}'")
-        browser.wait_views(d)
-        seen.append(_js(d, "document.getElementById('pose').dataset.id"))
-        d.find_element("id", "step-next").click()
-    assert seen == want
+    assert _step_through(d, len(want)) == want
     heading = _js(d, "Number(document.getElementById('pose').dataset.heading)")
     assert heading == pytest.approx(page["results"][iid][-1][1] % (2 * np.pi), abs=1e-3)
     assert _js(d, "document.getElementById('metric-SR').dataset.value") == "1"
@@ -215,14 +204,9 @@ def test_export_is_a_self_contained_replay(page, tmp_path):
     else:
         assert paths["mp4"] is None and "ffmpeg is not installed" in paths["note"]
     d = page["driver"]
+    d.get_log("browser")
     d.get("about:blank")
     d.get(paths["html"].as_uri())
     browser.wait_views(d)
-    seen = []
-    for i in range(len(want)):
-        browser.wait_for(d, f"document.getElementById('step-index').dataset.step === '{i}'")
-        browser.wait_views(d)
-        seen.append(_js(d, "document.getElementById('pose').dataset.id"))
-        d.find_element("id", "step-next").click()
-    assert seen == want
+    assert _step_through(d, len(want)) == want
     assert _severe(d) == []

@@ -6,18 +6,17 @@ from __future__ import annotations
 
 import http.client
 import json
-import threading
 
 import jax
 import numpy as np
 import pytest
 
 from experiments import r2r_eval
+from tests import viewerlib
 from experiments import viewer as viewer_cli
 from vlnjax import fileio
 from vlnjax.env import metrics as metrics_lib
 from vlnjax.env import r2r
-from vlnjax.viewer import catalog as catalog_lib
 from vlnjax.viewer import scene
 from vlnjax.viewer import server as server_lib
 
@@ -28,23 +27,8 @@ EPISODE_METRICS = jax.jit(metrics_lib.episode_metrics)
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("viewer")
-    cat = catalog_lib.Catalog(["tiny"])
-    ds = cat.get("tiny")
-    sp = ds.data.split(SPLIT)
-    results = r2r.shortest_path_results(ds.data.houses, ds.data.scans, sp.tasks)
-    # episode 0 wanders: a detour to a neighbour and back, then a turn on the spot, then the shortest path
-    iid0 = sp.instr_ids[0]
-    h, start = int(sp.episodes.house[0]), int(sp.episodes.start[0])
-    nb = scene.neighbours(ds.data.houses, h, start)[-1][1]
-    ids = ds.data.scans.viewpoint_ids[h]
-    best = results[iid0]
-    results[iid0] = [best[0], (ids[nb], 1.0, 0.0), (ids[start], 2.0, 0.0), (ids[start], 2.5, 0.1)] + best[1:]
-    path = tmp / "results.json"
-    r2r.write_results(path, results)
-    res = viewer_cli.load_results(str(path), ds)
-    app = server_lib.App(cat, {}, res, {"dataset": "tiny", "split": SPLIT})
-    srv = server_lib.make_server(app, "127.0.0.1", 0)
-    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    app, ds, results, _, path = viewerlib.results_app(tmp, SPLIT, 0)  # row 0: a detour, a turn, the shortest path
+    srv = viewerlib.serve(app)
     yield {"app": app, "ds": ds, "port": srv.server_address[1], "results": results, "path": path, "tmp": tmp}
     srv.shutdown()
     srv.server_close()

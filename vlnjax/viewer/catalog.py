@@ -17,7 +17,6 @@ from typing import Callable, Optional
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from vlnjax.env.perception import render as render_lib
 from vlnjax.viewer import scene

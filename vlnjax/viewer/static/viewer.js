@@ -459,6 +459,7 @@ async function selectDataset(name, want = {}) {
   setStatus("");
   $("pick-dataset").value = name;
   let info;
+  $("map-foot").textContent = `loading dataset ${name}… (its first use builds and caches it)`;
   try {
     info = await api("dataset", {dataset: name});
   } catch (e) { showError(e.message); return; }
@@ -560,6 +561,9 @@ async function applyMode() {
 // ------------------------------------------------------------------------------------------ events
 
 function bind() {
+  for (const id of ["pick-dataset", "pick-split", "pick-house", "pick-episode", "pick-source"]) {
+    $(id).addEventListener("change", (e) => e.target.blur());  // the arrow keys turn the agent again
+  }
   $("pick-dataset").addEventListener("change", (e) => selectDataset(e.target.value));
   $("pick-split").addEventListener("change", (e) => selectSplit(e.target.value));
   $("pick-house").addEventListener("change", (e) => {
