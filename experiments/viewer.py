@@ -148,6 +148,9 @@ def run(args) -> int:
         return screenshot(app, args.screenshot, args.screenshot_steps)
     server = server_lib.make_server(app, args.host, args.port, log=print if args.verbose else (lambda s: None),
                                     debug=cli.debug_enabled(sys.argv))
+    if not server_lib.is_loopback(args.host):
+        print(f"warning: --host {args.host} is not a loopback address: anyone who can reach this machine can use the "
+              "viewer (it serves only its page and the data named on the command line)", file=sys.stderr)
     threading.Thread(target=app.warm, args=(ds.name,), daemon=True).start()  # compile while the browser opens
     print(f"vlnjax viewer: {server_lib.url_of(server)}  (Ctrl-C to stop)", flush=True)
     try:

@@ -214,3 +214,29 @@ def test_bad_results_file_same_error_as_r2r_eval(setup, capsys):
         got = capsys.readouterr().err.strip().splitlines()[-1]
         assert rc == 2, name
         assert got == want and got.startswith("error: ") and str(path) in got, (name, got, want)
+
+
+def test_the_cli_serves_the_page_on_loopback():
+    """``python -m experiments.viewer --port 0`` binds 127.0.0.1, prints the URL and serves the page."""
+    import re
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.viewer", "--port", "0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        url = None
+        for line in proc.stdout:
+            m = re.match(r"vlnjax viewer: (http://127\.0\.0\.1:\d+/) ", line)
+            if m:
+                url = m.group(1)
+                break
+        assert url, "the viewer printed no URL"
+        with urllib.request.urlopen(url, timeout=60) as r:
+            body = r.read().decode()
+            assert r.status == 200 and "<title>vlnjax viewer</title>" in body
+            assert "default-src 'none'" in r.headers["Content-Security-Policy"]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)

@@ -40,6 +40,7 @@ STATIC = {"/": ("index.html", "text/html; charset=utf-8"), "/viewer.js": ("viewe
           "/viewer.css": ("viewer.css", "text/css; charset=utf-8")}
 CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; "
        "base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
+MAX_REPLAYS = 256  # replays kept (each a few kB of JSON): replaying one again is instant
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]", "::1")
 
 
@@ -118,6 +119,8 @@ class App:
             out = agent.replay(ds, split, row, text, words, robot)
         with self._replay_lock:
             self._replays[key] = out
+            while len(self._replays) > MAX_REPLAYS:
+                self._replays.pop(next(iter(self._replays)))
         return out
 
     # -- routes ----------------------------------------------------------------------------------
@@ -244,7 +247,7 @@ def parse_query(query: str, allowed) -> dict:
     return out
 
 
-def _is_loopback(host: str) -> bool:
+def is_loopback(host: str) -> bool:
     try:
         return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
@@ -279,11 +282,11 @@ def make_handler(app: App, log: Callable[[str], None] = lambda s: None, debug: b
 
         def _host_ok(self) -> bool:
             bound = self.server.server_address[0]
-            if not _is_loopback(bound):
+            if not is_loopback(bound):
                 return True
             host = (self.headers.get("Host") or "").strip()
             name = host.rsplit(":", 1)[0] if not host.endswith("]") else host
-            return name.lower() in LOOPBACK_NAMES or _is_loopback(name)
+            return name.lower() in LOOPBACK_NAMES or is_loopback(name)
 
         def do_HEAD(self):
             self._handle(head_only=True)
