@@ -242,13 +242,14 @@ function drawInstruction(attn = null, parse = null, subgoal = null) {
   const p = $("instruction");
   p.replaceChildren();
   const words = S.episode.words;
-  const max = attn ? Math.max(...attn.slice(0, words.length), 1e-9) : 1;
+  // shade by attention relative to uniform: 1 / n (uniform) is light, 4 / n or more is full
+  const n = words.length;
   words.forEach((w, i) => {
     const special = w.w.startsWith("<");
     const s = el("span", {class: "w" + (w.known ? "" : " unk") + (special ? " special" : ""), "data-i": i}, w.w);
     if (attn && i < attn.length) {
-      const a = attn[i] / max;
-      s.style.backgroundColor = `rgba(255, 146, 43, ${(0.85 * a).toFixed(3)})`;
+      const a = Math.min(1, attn[i] * n / 4);
+      s.style.backgroundColor = `rgba(255, 146, 43, ${(0.9 * a).toFixed(3)})`;
       s.title = `attention ${attn[i].toFixed(3)}`;
     }
     if (!w.known) s.title = (s.title ? s.title + " · " : "") + "not in the vocabulary (<unk>)";
