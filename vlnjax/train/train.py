@@ -56,7 +56,6 @@ from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
-from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import data as data_lib
@@ -146,8 +145,21 @@ def policy_and_env(cfg: configs_lib.TrainConfig, fns, agent_cfg=None):
     return FlaxPolicy(fns), make_env(cfg, agent_cfg)
 
 
+def learning_rate(cfg: configs_lib.TrainConfig):
+    """The config's learning rate: the constant ``lr``, or a schedule of the iteration (``warmup`` linear steps from
+    0, then constant or a cosine decay to ``lr / 10`` at ``iterations``)."""
+    if cfg.warmup == 0 and cfg.lr_schedule == "constant":
+        return cfg.lr
+    rest = max(cfg.iterations - cfg.warmup, 1)
+    after = (optax.constant_schedule(cfg.lr) if cfg.lr_schedule == "constant"
+             else optax.cosine_decay_schedule(cfg.lr, rest, alpha=0.1))
+    if cfg.warmup == 0:
+        return after
+    return optax.join_schedules([optax.linear_schedule(0.0, cfg.lr, cfg.warmup), after], [cfg.warmup])
+
+
 def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation:
-    adam = optax.adam(cfg.lr)
+    adam = optax.adam(learning_rate(cfg))
     return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
 
 
@@ -501,7 +513,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 if spl > best_spl:
                     best_spl = spl
                     ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
-                                            "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                                            "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
@@ -512,7 +524,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         ck.close()
     if final_eval is not None and not interrupted:
         ckpt_lib.write_json(workdir / "final_metrics.json",
-                            tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
+                            eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
     return {"state": state, "final_eval": final_eval, "best_spl": best_spl, "iterations": it,
             "interrupted": interrupted, "workdir": workdir, "history": history, "data": data}
 
