@@ -56,7 +56,6 @@ from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
 from vlnjax.models import base as mbase
 from vlnjax.models import registry
-from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import data as data_lib
@@ -95,6 +94,12 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
         raise configs_lib.ConfigError(
             f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
             f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
+    if not cfg.real_r2r and cfg.speaker_noise > 0:
+        version = cfg.speaker or dataset_lib.CONFIGS[cfg.dataset].speaker.version
+        if version != "v2":
+            raise configs_lib.ConfigError(
+                f"TrainConfig.speaker_noise={cfg.speaker_noise} needs the v2 speaker; dataset {cfg.dataset!r} with "
+                f"speaker={cfg.speaker or '(its default)'!r} speaks {version} (add speaker=v2)")
     if cfg.decode not in decode_lib.DECODERS:
         raise configs_lib.ConfigError(
             f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
@@ -146,8 +151,21 @@ def policy_and_env(cfg: configs_lib.TrainConfig, fns, agent_cfg=None):
     return FlaxPolicy(fns), make_env(cfg, agent_cfg)
 
 
+def learning_rate(cfg: configs_lib.TrainConfig):
+    """The config's learning rate: the constant ``lr``, or a schedule of the iteration (``warmup`` linear steps from
+    0, then constant or a cosine decay to ``lr / 10`` at ``iterations``)."""
+    if cfg.warmup == 0 and cfg.lr_schedule == "constant":
+        return cfg.lr
+    rest = max(cfg.iterations - cfg.warmup, 1)
+    after = (optax.constant_schedule(cfg.lr) if cfg.lr_schedule == "constant"
+             else optax.cosine_decay_schedule(cfg.lr, rest, alpha=0.1))
+    if cfg.warmup == 0:
+        return after
+    return optax.join_schedules([optax.linear_schedule(0.0, cfg.lr, cfg.warmup), after], [cfg.warmup])
+
+
 def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation:
-    adam = optax.adam(cfg.lr)
+    adam = optax.adam(learning_rate(cfg))
     return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
 
 
@@ -359,7 +377,8 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
                                  features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
+    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, speaker=cfg.speaker,
+                                speaker_noise=cfg.speaker_noise)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 
@@ -501,7 +520,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 if spl > best_spl:
                     best_spl = spl
                     ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
-                                            "metrics": tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                                            "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
                 t_last = time.time()
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
@@ -512,7 +531,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         ck.close()
     if final_eval is not None and not interrupted:
         ckpt_lib.write_json(workdir / "final_metrics.json",
-                            tables_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
+                            eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()}))
     return {"state": state, "final_eval": final_eval, "best_spl": best_spl, "iterations": it,
             "interrupted": interrupted, "workdir": workdir, "history": history, "data": data}
 
