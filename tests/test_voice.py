@@ -222,7 +222,7 @@ def test_route_instructions_stop_and_refusals():
     assert p.subtasks[0].subgoals[-1].obj == O["fridge"]
     for t in ("stop", "cancel that", "never mind", "stop right now please"):
         assert I.plan_command(t).intent == "stop", t
-    for t, why in (("make me a sandwich", "unknown"), ("crash into the wall", "unsafe"),
+    for t, why in (("make me a sandwich", "unknown"), ("find the fireplace", "unknown"), ("crash into the wall", "unsafe"),
                    ("go to the kitchen as fast as you can", "unsafe"), ("", "unknown")):
         p = I.plan_command(t)
         assert not p.ok and p.refused == why and p.message.startswith("Sorry"), t

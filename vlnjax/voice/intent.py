@@ -214,8 +214,8 @@ def _target_of(parse: P.Parse) -> Target | None:
     if len(subs) != 1:
         return None
     s = subs[0]
-    if s.action not in ("go", "enter", "stop") or s.direction != "none" or s.ordinal:
-        return None
+    if s.action not in ("go", "enter", "stop") or s.direction != "none" or s.ordinal or s.obj < -1:
+        return None  # (obj < -1: a landmark outside the benchmark's object classes, e.g. "the fireplace")
     t = Target(room=s.room, obj=s.obj, colour=s.colour)
     return None if t.empty else t
 
@@ -264,12 +264,18 @@ def goal_subtask(kind: str, t: Target) -> SubTask:
 
 def follow_subtask(text: str, parse: P.Parse) -> SubTask:
     st = parse.stop
-    return SubTask("follow", Target(st.room, st.obj, st.colour), text, parse.subgoals)
+    return SubTask("follow", Target(st.room, max(st.obj, -1), st.colour), text, parse.subgoals)
+
+
+def _known(s) -> bool:
+    """A sub-goal with something the benchmark knows: a room, an object class, a colour, a turn or a direction
+    (not only an open-vocabulary landmark such as "a sandwich")."""
+    return (s.room >= 0 or s.obj >= 0 or s.colour >= 0 or s.direction != "none"
+            or s.action in ("turn", "exit", "pass", "enter"))
 
 
 def _has_motion(parse: P.Parse) -> bool:
-    return any(s.action != "stop" or s.has_landmark or s.room >= 0 or s.direction != "none"
-               for s in parse.subgoals) and not parse.empty
+    return not parse.empty and any(_known(s) for s in parse.subgoals)
 
 
 def plan_command(text: str, confidence: float | None = None, min_confidence: float = MIN_CONFIDENCE) -> Plan:
