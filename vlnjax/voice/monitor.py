@@ -23,8 +23,8 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True)
 class MonitorConfig:
-    threshold: float = 0.10  # metres: halt before the predicted clearance falls below this
-    lookahead_s: float = 0.3  # seconds of closing speed the prediction extrapolates
+    threshold: float = 0.06  # metres: halt before the predicted clearance falls below this
+    lookahead_s: float = 0.15  # seconds of closing speed extrapolated (0.3 s / 0.10 m halted it at door frames)
     settle_ticks: int = 3  # ticks of zero command after a halt
     enabled: bool = True  # False: drive unmonitored (the physics still ends a motion on contact)
 
