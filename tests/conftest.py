@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vlnjax.env.world import graph, types
+from vlnjax.env.world.appearance import APPEARANCE_FIELDS
 
 
 def make_graph_houses(graphs, max_nodes: int | None = None, max_nbrs: int | None = None) -> types.Houses:
@@ -35,6 +36,7 @@ def make_graph_houses(graphs, max_nodes: int | None = None, max_nbrs: int | None
         room_box=np.zeros((h, 1, 4), f32),
         room_type=np.zeros((h, 1), i32),
         room_mask=np.zeros((h, 1), bool),
+        **{k: np.zeros((h, 1) + shape, dt) for k, (dt, shape) in APPEARANCE_FIELDS.items()},
         wall_seg=np.zeros((h, 1, 4), f32),
         wall_room=np.zeros((h, 1), i32),
         wall_mask=np.zeros((h, 1), bool),

@@ -304,7 +304,7 @@ def _compare(a, b):
     return bad
 
 
-@pytest.mark.parametrize("method", ["cells", "brute"])
+@pytest.mark.parametrize("method", ["cells", "brute", "scan"])
 def test_matches_numpy_reference(generated, method):
     cfg = R.RenderConfig(height=9, width=9, method=method)
     rng = np.random.default_rng(0)
@@ -320,6 +320,24 @@ def test_matches_numpy_reference(generated, method):
         ref = render_ref.render_reference(one, poses[n], cfg)
         bad += _compare(jax.tree_util.tree_map(lambda x: x[n], v), ref).sum()
     assert bad == 0, f"{bad} of {v.kind.size} pixels differ from the reference"
+
+
+@pytest.mark.parametrize("method", ["cells", "scan"])
+def test_v2_appearance_matches_numpy_reference(method):
+    """Appearance v2 (colours per room instance, striped / panelled walls, plank / tile floors) against the
+    reference's own pattern code; "scan" is brute force as running minima."""
+    hs = house_lib.pad_houses([house_lib.generate_house((7, 0, 1), appearance="v2")])
+    assert set(np.asarray(hs.room_wall_pattern[0])[np.asarray(hs.room_mask[0])]) != {0}
+    cfg = R.RenderConfig(height=12, width=12, method=method)
+    one = jax.tree_util.tree_map(lambda x: x[0], hs)
+    poses = _random_poses(hs, np.random.default_rng(2), BATCH)
+    v = _render(hs, 0, poses, cfg)
+    bad = 0
+    for n in range(len(poses)):
+        ref = render_ref.render_reference(one, poses[n], cfg)
+        bad += _compare(jax.tree_util.tree_map(lambda x: x[n], v), ref).sum()
+    assert bad == 0, f"{bad} of {v.kind.size} pixels differ from the reference"
+    assert len(np.unique(v.rgb[v.kind == R.WALL].round(3), axis=0)) > 4  # several colours and pattern shades
 
 
 def test_fallback_exact_with_one_candidate(generated):

@@ -21,6 +21,24 @@ def _house_np(house):
     return {k: np.asarray(getattr(house, k)) for k in R.Scene._fields}
 
 
+def _wall_pattern(pattern: int, p) -> float:
+    """Brightness factor of a wall pattern at hit point p (appearance v2): stripes along the wall, panel below."""
+    if pattern == 1 and int(math.floor((p[0] + p[1]) / C.STRIPE_PERIOD)) % 2 == 1:
+        return C.WALL_PATTERN_SHADE[1]
+    if pattern == 2 and p[2] < C.PANEL_HEIGHT:
+        return C.WALL_PATTERN_SHADE[2]
+    return 1.0
+
+
+def _floor_pattern(pattern: int, p) -> float:
+    """The same for floors: planks across x, a checkerboard of tiles."""
+    if pattern == 1 and int(math.floor(p[0] / C.PLANK_WIDTH)) % 2 == 1:
+        return C.FLOOR_PATTERN_SHADE[1]
+    if pattern == 2 and int(math.floor(p[0] / C.TILE_SIZE) + math.floor(p[1] / C.TILE_SIZE)) % 2 == 1:
+        return C.FLOOR_PATTERN_SHADE[2]
+    return 1.0
+
+
 def render_reference(house, pose, cfg: R.RenderConfig = R.RenderConfig()) -> R.View:
     """One view of one house (unbatched leaves) at ``pose = (x, y, z, heading, elevation)``; NumPy leaves."""
     s = _house_np(house)
@@ -37,7 +55,6 @@ def render_reference(house, pose, cfg: R.RenderConfig = R.RenderConfig()) -> R.V
     p0 = s["wall_seg"][wm, :2].astype(np.float64)
     e = (s["wall_seg"][wm, 2:] - s["wall_seg"][wm, :2]).astype(np.float64)
     wall_ids = np.nonzero(wm)[0]
-    room_rgb = np.array(C.ROOM_RGB)
     col_rgb = np.array(C.COLOUR_RGB)
     objs = [o for o in np.nonzero(s["obj_mask"])[0]]
     ceil = C.CEILING_HEIGHT
@@ -120,12 +137,14 @@ def render_reference(house, pose, cfg: R.RenderConfig = R.RenderConfig()) -> R.V
                 continue
             depth[j, i] = min(best, cfg.far)
             tag, k = what
+            hit = cam + best * d
             if tag == "wall":
                 kind[j, i] = R.WALL
-                t = int(s["room_type"][s["wall_room"][k]])
+                wr = int(s["wall_room"][k])
+                t = int(s["room_type"][wr])
                 ev = s["wall_seg"][k, 2:] - s["wall_seg"][k, :2]
                 shade = R.WALL_SHADE_X + (1 - R.WALL_SHADE_X) * abs(ev[0]) / max(math.hypot(*ev), 1e-12)
-                rgb[j, i] = room_rgb[t] * shade
+                rgb[j, i] = s["room_wall_rgb"][wr] * shade * _wall_pattern(int(s["room_wall_pattern"][wr]), hit)
                 room[j, i] = t
             elif tag in ("side", "cap"):
                 kind[j, i] = R.OBJECT
@@ -137,7 +156,10 @@ def render_reference(house, pose, cfg: R.RenderConfig = R.RenderConfig()) -> R.V
                 if k >= 0:
                     t = int(s["room_type"][k])
                     room[j, i] = t
-                    rgb[j, i] = room_rgb[t] * shade
+                    if tag == "floor":
+                        rgb[j, i] = s["room_floor_rgb"][k] * shade * _floor_pattern(int(s["room_floor_pattern"][k]), hit)
+                    else:
+                        rgb[j, i] = s["room_ceiling_rgb"][k] * shade
                 else:
                     rgb[j, i] = np.array(R.VOID_RGB) * shade
     return R.View(rgb=rgb, depth=depth, kind=kind, room=room, obj=obj)

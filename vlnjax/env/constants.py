@@ -76,6 +76,56 @@ ROOM_RGB = (
     (0.80, 0.80, 0.80),  # other room
 )
 
+# Appearance v2 (``appearance="v2"``): wall, floor and ceiling colours and patterns are drawn per room *instance*
+# from these palettes, shared by every room type, so the colour says nothing about the category (the room is
+# known by its furniture, size and neighbours). Every shade the renderer makes of them (wall / floor / ceiling
+# shading times the pattern factors) stays >= 0.04 per channel from every object colour and its cap shade, so
+# colour thresholding of objects is not fooled by a wall (tests/test_appearance.py checks it). Index -1 in the
+# house's name fields means v1 (colour by room type).
+APPEARANCES = ("v1", "v2")
+WALL_COLOURS = ("off-white", "cream", "beige", "light gray", "pale blue", "pale green", "pale yellow", "peach",
+                "lavender", "sage", "terracotta", "slate blue")
+WALL_RGB = (
+    (0.92, 0.90, 0.80),
+    (0.93, 0.87, 0.72),
+    (0.82, 0.74, 0.62),
+    (0.76, 0.78, 0.86),
+    (0.70, 0.80, 0.88),
+    (0.74, 0.84, 0.70),
+    (0.98, 0.93, 0.62),
+    (0.93, 0.76, 0.64),
+    (0.78, 0.74, 0.88),
+    (0.64, 0.72, 0.58),
+    (0.76, 0.50, 0.40),
+    (0.44, 0.52, 0.68),
+)
+WALL_PATTERNS = ("plain", "striped", "panelled")  # panelled: a darker band below 0.9 m (wainscot)
+FLOOR_MATERIALS = ("oak", "walnut", "light tile", "dark tile", "gray carpet", "blue carpet", "beige carpet",
+                   "terracotta tile", "concrete", "marble")
+FLOOR_RGB = (
+    (0.70, 0.52, 0.34),
+    (0.42, 0.30, 0.22),
+    (0.92, 0.86, 0.76),
+    (0.36, 0.38, 0.42),
+    (0.62, 0.62, 0.66),
+    (0.38, 0.44, 0.64),
+    (0.80, 0.72, 0.58),
+    (0.74, 0.44, 0.32),
+    (0.68, 0.66, 0.62),
+    (0.98, 0.90, 0.84),
+)
+FLOOR_PATTERNS = ("plain", "planks", "tiles")
+FLOOR_PATTERN = (1, 1, 2, 2, 0, 0, 0, 2, 0, 2)  # per FLOOR_MATERIALS entry
+CEILING_COLOURS = ("white", "off-white", "cream", "light gray")
+CEILING_RGB = ((0.99, 0.97, 0.86), (0.92, 0.90, 0.80), (0.93, 0.87, 0.72), (0.76, 0.78, 0.86))
+# Brightness factor of the darker half of each pattern (1.0 on the lighter half and on plain surfaces).
+WALL_PATTERN_SHADE = (1.0, 0.92, 0.86)
+FLOOR_PATTERN_SHADE = (1.0, 0.90, 0.86)
+STRIPE_PERIOD = 0.4  # metres (wall stripes: dark / light halves of 0.2 m)
+PANEL_HEIGHT = 0.9  # metres (wainscot)
+PLANK_WIDTH = 0.25  # metres
+TILE_SIZE = 0.6  # metres
+
 # Panorama layout (R2R): 12 headings x 3 elevations; views 0-11 look down, 12-23 level, 24-35 up.
 NUM_HEADINGS = 12
 NUM_ELEVATIONS = 3

@@ -12,9 +12,11 @@ Outputs (``View``): ``rgb`` float32 ``[h, w, 3]`` in [0, 1]; ``depth`` float32 `
 ``cfg.far`` and everything clipped to ``cfg.far``; ``kind`` int32 surface kind (``SKY``, ``WALL``,
 ``FLOOR``, ``CEILING``, ``OBJECT``); ``room`` int32 room *category* (index into ROOM_TYPES) of the wall,
 floor or ceiling hit (-1 for objects, sky and floor outside every room); ``obj`` int32 object index
-(-1 where no object). Walls take ``ROOM_RGB`` of the room owning the face (faces whose normal points
-along x are a little darker), floors and ceilings the colour of the room containing the hit point,
-darker; objects ``COLOUR_RGB`` (caps a little darker than sides). Door openings are gaps in the wall
+(-1 where no object). Walls take the wall colour of the room owning the face (``Houses.room_wall_rgb``: the
+category's ``ROOM_RGB`` in appearance v1; faces whose normal points along x are a little darker), floors and
+ceilings the floor / ceiling colour of the room containing the hit point, darker; appearance v2's patterns
+(striped or panelled walls, plank or tile floors) darken half of a surface (``_pattern_shade``); objects
+``COLOUR_RGB`` (caps a little darker than sides). Door openings are gaps in the wall
 faces, so they see through; a cylinder with ``z0 > 0`` (a painting) shows the wall beneath it.
 
 How it is computed (2.5-D casting in the horizontal image coordinate xi): the horizontal part of the ray
@@ -81,8 +83,10 @@ class RenderConfig:
     cells: xi cells of the per-view candidate pass (default 2 * width).
     wall_candidates, object_candidates: candidates kept per cell (K); exact while no cell needs more.
     method: "cells" (the candidate pass, then K candidates per pixel), "brute" (every pixel against every
-      wall and object: more arithmetic, fewer passes) or "auto" (brute on CPU, where XLA runs it about 2x
-      faster at 16-32 px; cells on accelerators). All are exact; they differ only in speed.
+      wall and object: more arithmetic, fewer passes), "scan" (brute force as running minima over the walls
+      and objects: the same hits without the [pixels, W + O] intermediates; ~6x faster than brute at 64 px on
+      a CPU) or "auto" (brute on CPU, where XLA runs it about 2x faster at 16-32 px; cells on accelerators).
+      All are exact; they differ only in speed.
     """
 
     height: int = 32
@@ -95,8 +99,8 @@ class RenderConfig:
     method: str = "auto"
 
     def __post_init__(self):
-        if self.method not in ("auto", "cells", "brute"):
-            raise ValueError(f"RenderConfig.method must be 'auto', 'cells' or 'brute', got {self.method!r}")
+        if self.method not in ("auto", "cells", "brute", "scan"):
+            raise ValueError(f"RenderConfig.method must be 'auto', 'cells', 'brute' or 'scan', got {self.method!r}")
         for name in ("height", "width"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
@@ -144,6 +148,11 @@ class Scene(NamedTuple):
     room_box: jax.Array
     room_type: jax.Array
     room_mask: jax.Array
+    room_wall_rgb: jax.Array
+    room_floor_rgb: jax.Array
+    room_ceiling_rgb: jax.Array
+    room_wall_pattern: jax.Array
+    room_floor_pattern: jax.Array
     wall_seg: jax.Array
     wall_room: jax.Array
     wall_mask: jax.Array
@@ -203,15 +212,34 @@ def pose_valid(house: Houses | Scene, pose, cfg: RenderConfig = RenderConfig()):
 
 
 def _palettes(s: Scene):
-    room_rgb = jnp.asarray(np.array(C.ROOM_RGB, np.float32))
     col_rgb = jnp.asarray(np.array(C.COLOUR_RGB, np.float32))
     wall_type = s.room_type[s.wall_room]
     e = s.wall_seg[:, 2:] - s.wall_seg[:, :2]
     along_x = jnp.abs(e[:, 0]) / jnp.maximum(jnp.sqrt((e * e).sum(-1)), 1e-12)
     wall_shade = WALL_SHADE_X + (1.0 - WALL_SHADE_X) * along_x
-    wall_rgb = room_rgb[wall_type] * wall_shade[:, None]
+    wall_rgb = s.room_wall_rgb[s.wall_room] * wall_shade[:, None]
     obj_rgb = col_rgb[s.obj_colour]
-    return wall_type, wall_rgb, obj_rgb, room_rgb[s.room_type]
+    return wall_type, wall_rgb, obj_rgb, s.wall_room
+
+
+def _pattern_shade(s: Scene, kind, hit_x, hit_y, hit_z, wall_room, rid):
+    """Brightness factor of the surface patterns (appearance v2): 1 on plain surfaces and on the lighter half of a
+    pattern (so v1 houses, all plain, render exactly as before), ``*_PATTERN_SHADE`` on the darker half. Walls are
+    axis-aligned, so ``x + y`` runs along every wall."""
+    r = jnp.maximum(rid, 0)
+    wp = s.room_wall_pattern[wall_room]
+    fp = jnp.where(rid >= 0, s.room_floor_pattern[r], 0)
+    stripe = jnp.floor((hit_x + hit_y) / C.STRIPE_PERIOD) % 2 == 1
+    panel = hit_z < C.PANEL_HEIGHT
+    dark_wall = ((wp == 1) & stripe) | ((wp == 2) & panel)
+    plank = jnp.floor(hit_x / C.PLANK_WIDTH) % 2 == 1
+    tile = (jnp.floor(hit_x / C.TILE_SIZE) + jnp.floor(hit_y / C.TILE_SIZE)) % 2 == 1
+    dark_floor = ((fp == 1) & plank) | ((fp == 2) & tile)
+    wshade = jnp.asarray(C.WALL_PATTERN_SHADE, jnp.float32)[wp]
+    fshade = jnp.asarray(C.FLOOR_PATTERN_SHADE, jnp.float32)[fp]
+    one = jnp.ones(kind.shape, jnp.float32)
+    out = jnp.where((kind == WALL) & dark_wall, wshade, one)
+    return jnp.where((kind == FLOOR) & dark_floor, fshade, out)
 
 
 def _cells(cfg: RenderConfig, alpha):
@@ -409,6 +437,32 @@ def _hits_all(xi, alpha, vz, wparams, wid, oparams, oid):
     return f_wall, wall_id, f_obj, obj_id, side
 
 
+def _hits_scan(xi, alpha, vz, wparams, wid, oparams, oid):
+    """``_hits_all`` as running minima over the walls, then the objects (``lax.scan``): the same tests in the same
+    order with the same tie-break (first index), so the same hits, but no ``[pixels, W + O]`` intermediates: at
+    64 px on a CPU this is ~6x faster than the reductions."""
+    a2, inv_a2, inv_rate = _ray_terms(xi, alpha, vz)
+
+    def wall(carry, p):
+        f_best, i_best = carry
+        f = jnp.where(p[1] >= 0, _wall_f(xi, tuple(p[0][j] for j in range(5))), jnp.inf)
+        better = f < f_best
+        return (jnp.where(better, f, f_best), jnp.where(better, p[1], i_best)), None
+
+    def obj(carry, p):
+        f_best, i_best, side = carry
+        f, sd = _object_f(xi, a2, inv_a2, inv_rate, tuple(p[0][j] for j in range(5)))
+        f = jnp.where(p[1] >= 0, f, jnp.inf)
+        better = f < f_best
+        return (jnp.where(better, f, f_best), jnp.where(better, p[1], i_best), jnp.where(better, sd, side)), None
+
+    inf = jnp.full(xi.shape, jnp.inf, xi.dtype)
+    none = jnp.full(xi.shape, -1, jnp.int32)
+    (f_wall, wall_id), _ = jax.lax.scan(wall, (inf, none), (wparams, wid), unroll=2)
+    (f_obj, obj_id, side), _ = jax.lax.scan(obj, (inf, none, jnp.zeros(xi.shape, bool)), (oparams, oid), unroll=2)
+    return f_wall, wall_id, f_obj, obj_id, side
+
+
 def _surface(s: Scene, pal, cam, cz, xs, alpha, vz, hits, far):
     """Resolve the nearest of wall / object / floor / ceiling per pixel ([...] leading shape)."""
     cx, cy, hx, hy, rx, ry = cam
@@ -443,14 +497,19 @@ def _surface(s: Scene, pal, cam, cz, xs, alpha, vz, hits, far):
     kind, lam = _barrier((kind, lam))
     depth = jnp.where(kind == SKY, far, jnp.minimum(lam, far))
 
-    wall_type, wall_rgb, obj_rgb, room_rgb = pal
+    wall_type, wall_rgb, obj_rgb, wall_room = pal
     wall_id0, obj_id0 = jnp.maximum(wall_id, 0), jnp.maximum(obj_id, 0)
     is_plane = (kind == FLOOR) | (kind == CEILING)
-    floor_rgb = jnp.where(in_any[..., None], room_rgb[jnp.maximum(rid, 0)], jnp.asarray(VOID_RGB, jnp.float32))
+    r0 = jnp.maximum(rid, 0)
+    plane_rgb = jnp.where((kind == FLOOR)[..., None], s.room_floor_rgb[r0], s.room_ceiling_rgb[r0])
+    floor_rgb = jnp.where(in_any[..., None], plane_rgb, jnp.asarray(VOID_RGB, jnp.float32))
     plane_shade = jnp.where(kind == FLOOR, FLOOR_SHADE, CEILING_SHADE)[..., None]
+    lh = jnp.where(jnp.isfinite(lam), lam, 0.0)  # the hit point, for the surface patterns
+    pattern = _pattern_shade(s, kind, cx + lh * (alpha * hx + xs * rx), cy + lh * (alpha * hy + xs * ry),
+                             cz + lh * vz, wall_room[wall_id0], rid)[..., None]
     rgb = jnp.broadcast_to(jnp.asarray(SKY_RGB, jnp.float32), xs.shape + (3,))
-    rgb = jnp.where(is_plane[..., None], floor_rgb * plane_shade, rgb)
-    rgb = jnp.where((kind == WALL)[..., None], wall_rgb[wall_id0], rgb)
+    rgb = jnp.where(is_plane[..., None], floor_rgb * plane_shade * pattern, rgb)
+    rgb = jnp.where((kind == WALL)[..., None], wall_rgb[wall_id0] * pattern, rgb)
     rgb = jnp.where((kind == OBJECT)[..., None], obj_rgb[obj_id0] * jnp.where(side, 1.0, CAP_SHADE)[..., None], rgb)
     room = jnp.where(kind == WALL, wall_type[wall_id0], jnp.where(is_plane, rtype, -1))
     view = View(
@@ -485,8 +544,9 @@ def _render(s: Scene, pose, cfg: RenderConfig):
     wid_all = jnp.where(wvis, jnp.arange(wparams.shape[0]), -1)
     oid_all = jnp.where(ousable, jnp.arange(oparams.shape[0]), -1)
     method = cfg.method if cfg.method != "auto" else ("brute" if jax.default_backend() == "cpu" else "cells")
-    if method == "brute":
-        hits = _hits_all(xi.reshape(-1), alpha.reshape(-1), vz.reshape(-1), wparams, wid_all, oparams, oid_all)
+    if method in ("brute", "scan"):
+        fn = _hits_all if method == "brute" else _hits_scan
+        hits = fn(xi.reshape(-1), alpha.reshape(-1), vz.reshape(-1), wparams, wid_all, oparams, oid_all)
         hits = _barrier(tuple(x.reshape(shape) for x in hits))
         view, _ = _surface(s, pal, cam, cz, xs, alpha, vz, hits, cfg.far)
         zero = jnp.zeros((), jnp.int32)

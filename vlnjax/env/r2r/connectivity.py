@@ -22,6 +22,7 @@ from vlnjax.env.r2r.common import (
     nonempty_str,
 )
 from vlnjax.env.world import graph
+from vlnjax.env.world.appearance import APPEARANCE_FIELDS
 from vlnjax.env.world.types import Houses, to_numpy
 
 # ----------------------------------------------------------------------------- metadata
@@ -255,6 +256,7 @@ def build_graph_houses(
         room_box=np.zeros((hn, 1, 4), f32),
         room_type=np.zeros((hn, 1), i32),
         room_mask=np.zeros((hn, 1), bool),
+        **{k: np.zeros((hn, 1) + shape, dt) for k, (dt, shape) in APPEARANCE_FIELDS.items()},
         wall_seg=np.zeros((hn, 1, 4), f32),
         wall_room=np.zeros((hn, 1), i32),
         wall_mask=np.zeros((hn, 1), bool),

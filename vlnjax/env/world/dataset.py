@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vlnjax import fileio
+from vlnjax.env import constants as C
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.language import tokenizer as tok_lib
@@ -47,10 +48,15 @@ class DatasetConfig:
     max_dist: float = 20.0
     length_tilt: float = 0.22  # per metre; sampling weight exp(-tilt * distance)
     house: house_lib.HouseConfig = house_lib.HouseConfig()
+    appearance: str = "v1"  # "v1": walls coloured by room category (every earlier result); "v2": see world.appearance
     speaker: speaker_lib.SpeakerConfig = speaker_lib.SpeakerConfig()
     with_language: bool = True  # generate instructions (template speaker) and tokens
     with_features: bool = True  # precompute the [H, V, 36, F] view-feature table (perception)
     feature_dim: int = 512
+
+    def __post_init__(self):
+        if self.appearance not in C.APPEARANCES:
+            raise ValueError(f"DatasetConfig.appearance must be one of {list(C.APPEARANCES)}, got {self.appearance!r}")
 
     def key(self) -> str:
         blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str) + CACHE_VERSION
@@ -185,7 +191,7 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
         it = tqdm(it, desc=f"houses ({cfg.name})", unit="house", leave=False)
     for s, seed in it:
-        raws.append(house_lib.generate_house(seed, cfg.house))
+        raws.append(house_lib.generate_house(seed, cfg.house, cfg.appearance))
         owner.append(s)
     houses = house_lib.pad_houses(raws)
     owner = np.array(owner)

@@ -16,6 +16,7 @@ import dataclasses
 import numpy as np
 
 from vlnjax.env import constants as C
+from vlnjax.env.world import appearance as app_lib
 from vlnjax.env.world import graph
 from vlnjax.env.world.types import Houses
 
@@ -61,7 +62,8 @@ ROOM_OBJECTS = {
     "stairs": ("painting", "plant", "lamp"),
     "other room": ("cabinet", "bookshelf", "chair", "table", "plant", "piano", "painting"),
 }
-# The first object listed for a room type is its signature object and always present.
+# The first object listed for a room type is its signature object and always present (appearance v1; v2 uses
+# ``appearance.FURNITURE_V2``).
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +111,7 @@ class RawHouse:
     vp_room: np.ndarray  # [V]
     edges: np.ndarray  # [E, 2]
     edge_len: np.ndarray  # [E]
+    appearance: dict | None = None  # appearance.APPEARANCE_FIELDS -> [R, ...]; None: v1 (colour by category)
 
 
 # ----------------------------------------------------------------------------- floor plan
@@ -304,15 +307,18 @@ def _viewpoints(rng, rooms, doors, cfg: HouseConfig):
     return np.concatenate([pos, z], 1), np.array(room, np.int32)
 
 
-def _objects(rng, rooms, doors, vp_xy, cfg: HouseConfig):
+def _objects(rng, rooms, doors, vp_xy, cfg: HouseConfig, appearance: str = "v1"):
     pos, rad, zs, cls, col, own = [], [], [], [], [], []
     door_xy = np.array([d[0] for d in doors]) if doors else np.zeros((0, 2))
     for r, (box, t) in enumerate(rooms):
         area = (box[2] - box[0]) * (box[3] - box[1])
         n = max(1, int(rng.poisson(cfg.objects_per_10m2 * area / 10.0)))
         n = min(n, 7)
-        choices = ROOM_OBJECTS[t]
-        names = [choices[0]] + [choices[i] for i in rng.integers(0, len(choices), size=n - 1)]
+        if appearance == "v1":
+            choices = ROOM_OBJECTS[t]
+            names = [choices[0]] + [choices[i] for i in rng.integers(0, len(choices), size=n - 1)]
+        else:
+            names = app_lib.v2_objects(rng, t, n)
         for name in names:
             r0, z0, z1 = OBJECT_SHAPE[name]
             radius = r0 * rng.uniform(0.85, 1.15)
@@ -423,15 +429,18 @@ def _prune_unreachable(adj: np.ndarray, xy: np.ndarray, hfov_deg: float) -> np.n
     return adj & keep & keep.T
 
 
-def generate_house(seed, cfg: HouseConfig = HouseConfig()) -> RawHouse:
-    """One connected house, deterministic for ``seed`` (an int or a tuple of ints)."""
+def generate_house(seed, cfg: HouseConfig = HouseConfig(), appearance: str = "v1") -> RawHouse:
+    """One connected house, deterministic for ``seed`` (an int or a tuple of ints). ``appearance``: "v1" (walls
+    coloured by room category, signature furniture: every earlier result) or "v2" (colours per room instance from
+    one shared palette, overlapping furniture sets; see ``appearance``)."""
+    app_lib.check_version(appearance)
     seq = np.random.SeedSequence(seed)
     for sub in seq.spawn(cfg.max_tries):
         rng = np.random.default_rng(sub)
         rooms, doors, _ = _floor_plan(rng, cfg)
         walls, wall_room = _walls(rooms, doors, DOOR_WIDTH)
         vp_pos, vp_room = _viewpoints(rng, rooms, doors, cfg)
-        objs = _objects(rng, rooms, doors, vp_pos[:, :2], cfg)
+        objs = _objects(rng, rooms, doors, vp_pos[:, :2], cfg, appearance)
         obj_pos, obj_radius, obj_z = objs[0], objs[1], objs[2]
         xy = vp_pos[:, :2]
         los = line_of_sight(xy, xy, walls, obj_pos, obj_radius, obj_z[:, 1])
@@ -446,9 +455,12 @@ def generate_house(seed, cfg: HouseConfig = HouseConfig()) -> RawHouse:
         edges = np.stack([i, j], 1)
         if not _connected(len(xy), edges):
             continue
+        room_type = np.array([C.ROOM_INDEX[t] for _, t in rooms], np.int32)
+        # its own stream, so drawing colours never moves the floor plan's or the objects' draws
+        app_rng = np.random.default_rng([int(w) for w in sub.generate_state(4)] + [0xA99E])
         return RawHouse(
             room_box=np.array([b for b, _ in rooms], np.float32),
-            room_type=np.array([C.ROOM_INDEX[t] for _, t in rooms], np.int32),
+            room_type=room_type,
             wall_seg=walls,
             wall_room=wall_room,
             door_pos=np.array([c for c, _ in doors], np.float32),
@@ -463,6 +475,7 @@ def generate_house(seed, cfg: HouseConfig = HouseConfig()) -> RawHouse:
             vp_room=vp_room,
             edges=edges.astype(np.int32),
             edge_len=d[i, j].astype(np.float32),
+            appearance=app_lib.room_appearance(app_rng, room_type, appearance),
         )
     raise RuntimeError(f"house seed {seed}: no connected layout in {cfg.max_tries} tries")
 
@@ -507,6 +520,9 @@ def pad_houses(raws: list[RawHouse], sizes: PadSizes | None = None) -> Houses:
         cols["room_box"].append(_pad(h.room_box, sizes.rooms))
         cols["room_type"].append(_pad(h.room_type, sizes.rooms))
         cols["room_mask"].append(_pad(np.ones(len(h.room_type), bool), sizes.rooms, False))
+        app = h.appearance if h.appearance is not None else app_lib.v1_appearance(h.room_type)
+        for k in app_lib.APPEARANCE_FIELDS:
+            cols[k].append(_pad(np.asarray(app[k]), sizes.rooms, -1 if k.endswith(("colour", "material")) else 0))
         cols["wall_seg"].append(_pad(h.wall_seg, sizes.walls))
         cols["wall_room"].append(_pad(h.wall_room, sizes.walls))
         cols["wall_mask"].append(_pad(np.ones(len(h.wall_room), bool), sizes.walls, False))

@@ -19,6 +19,7 @@ from typing import Iterable
 import numpy as np
 from tqdm import tqdm
 
+from vlnjax.env import constants as C
 from vlnjax.env.world import dataset as D
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import Houses
@@ -37,11 +38,14 @@ class PretrainConfig:
     train_houses: int = 24
     heldout_houses: int = 6
     house: house_lib.HouseConfig = house_lib.HouseConfig()
+    appearance: str = "v1"  # world.appearance version of the houses
 
     def __post_init__(self):
         if self.train_houses < 1 or self.heldout_houses < 1:
             raise ValueError(f"PretrainConfig: train_houses and heldout_houses must be >= 1, got "
                              f"{self.train_houses}, {self.heldout_houses}")
+        if self.appearance not in C.APPEARANCES:
+            raise ValueError(f"PretrainConfig.appearance must be one of {list(C.APPEARANCES)}, got {self.appearance!r}")
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"PretrainConfig.seed must be in [0, 2**32), got {self.seed}")
 
@@ -105,7 +109,7 @@ def check_disjoint_generated(pretrain_houses: Houses, vln_configs: Iterable[D.Da
     for vc in vln_configs:
         seeds = D.house_seeds(vc)
         for split, s in tqdm(seeds, desc=f"check vs {vc.name}", unit="house", leave=False, disable=not progress):
-            raw = house_lib.generate_house(s, vc.house)
+            raw = house_lib.generate_house(s, vc.house, vc.appearance)
             f = fingerprint(raw.room_box, raw.obj_pos, raw.vp_pos)
             n += 1
             if f in mine:
@@ -131,5 +135,5 @@ def build(cfg: PretrainConfig = PretrainConfig(), progress: bool = False) -> Pre
     check_disjoint(cfg)
     seeds = house_seeds(cfg)
     it = tqdm(seeds, desc="pretraining houses", unit="house", leave=False) if progress else seeds
-    raws = [house_lib.generate_house(s, cfg.house) for _, s in it]
+    raws = [house_lib.generate_house(s, cfg.house, cfg.appearance) for _, s in it]
     return PretrainHouses(cfg, house_lib.pad_houses(raws), np.array([p for p, _ in seeds]))

@@ -24,6 +24,15 @@ class Houses:
     room_box: jax.Array  # [H, R, 4] float32 (x0, y0, x1, y1) metres
     room_type: jax.Array  # [H, R] int32 index into ROOM_TYPES
     room_mask: jax.Array  # [H, R] bool
+    # Room appearance (world.appearance; v1: the category's colour, plain, names -1; v2: drawn per room instance).
+    room_wall_rgb: jax.Array  # [H, R, 3] float32 in [0, 1]
+    room_floor_rgb: jax.Array  # [H, R, 3] float32
+    room_ceiling_rgb: jax.Array  # [H, R, 3] float32
+    room_wall_pattern: jax.Array  # [H, R] int32 index into WALL_PATTERNS
+    room_floor_pattern: jax.Array  # [H, R] int32 index into FLOOR_PATTERNS
+    room_wall_colour: jax.Array  # [H, R] int32 index into WALL_COLOURS (-1: v1)
+    room_floor_material: jax.Array  # [H, R] int32 index into FLOOR_MATERIALS (-1: v1)
+    room_ceiling_colour: jax.Array  # [H, R] int32 index into CEILING_COLOURS (-1: v1)
     # Walls: 2-D segments, each the face of one room (walls have thickness, faces are distinct).
     wall_seg: jax.Array  # [H, W, 4] float32 (x0, y0, x1, y1)
     wall_room: jax.Array  # [H, W] int32 room index whose face this is
