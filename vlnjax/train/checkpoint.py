@@ -70,7 +70,8 @@ def leaf_names(tree) -> list[tuple[str, Any]]:
 def _host_array(x) -> np.ndarray:
     if isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
         x = jax.random.key_data(x)
-    return np.ascontiguousarray(jax.device_get(x))
+    a = np.asarray(jax.device_get(x))
+    return np.ascontiguousarray(a).reshape(a.shape)  # ascontiguousarray alone makes a 0-d leaf 1-d
 
 
 def array_manifest(state) -> dict[str, dict]:

@@ -10,8 +10,11 @@ model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwarg
                 weights), softmaxes, logits, LSTM cell state and losses (``AgentConfig.dtype``; default float32).
 dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
-                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
-                visual features: candidates carry only angle features), "random" (noise; benchmarks only).
+                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "semantic" /
+                "cnn" (the synthetic dataset's table of that kind: the frozen random MLP of what a view shows, or
+                rendered pixels through the view CNN pretrained on objects), "none" (no visual features:
+                candidates carry only angle features), "random" (noise; benchmarks only). ``appearance``: "v1" /
+                "v2" overrides the synthetic dataset's (world.appearance); "" keeps it.
 max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
 env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
                 low-level models imitate the continuous teacher; panoramic models drive by waypoints);
@@ -63,7 +66,8 @@ from vlnjax import fileio
 from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
-FEATURES = ("auto", "none", "random")
+FEATURES = ("auto", "none", "random", "semantic", "cnn")
+APPEARANCES = ("", "v1", "v2")  # "": the dataset config's own
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
@@ -86,6 +90,7 @@ class TrainConfig:
     # data
     dataset: str = "small"
     features: str = "auto"
+    appearance: str = ""
     r2r_connectivity: str = ""
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
@@ -221,6 +226,7 @@ def _validate(c: TrainConfig) -> None:
     choice("env", ENVS)
     choice("robot_layout", ROBOT_LAYOUTS)
     choice("features", FEATURES)
+    choice("appearance", APPEARANCES)
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
     positive("rl_start", allow_zero=True)
@@ -255,6 +261,9 @@ def _validate(c: TrainConfig) -> None:
         if not c.r2r_tasks:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
+        if c.features in ("semantic", "cnn") or c.appearance:
+            raise ConfigError(f"TrainConfig.features={c.features!r} / appearance={c.appearance!r} describe the "
+                              f"synthetic houses; real R2R mode takes its features from r2r_features (features=auto)")
     elif c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
         raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
                           "(real R2R mode)")

@@ -44,7 +44,7 @@ from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
-FEATURE_MODES = ("auto", "none", "random")
+FEATURE_MODES = ("auto", "none", "random", "semantic", "cnn")  # semantic / cnn: the dataset's table of that kind
 RANDOM_FEATURE_DIM = 512
 
 
@@ -216,6 +216,13 @@ def _synthetic_features(ds, mode):
         return None
     if mode == "random":
         return random_features(ds.houses)
+    have = getattr(ds.config, "features", "semantic")
+    if mode in dataset_lib.FEATURE_KINDS and mode != have:
+        raise ValueError(f"from_synthetic: features={mode!r} but dataset {ds.config.name!r} was built with "
+                         f"features={have!r} (build it with build_dataset(name, {mode!r}))")
+    if have == "cnn" and getattr(ds, "features", None) is None:
+        raise ValueError(f"from_synthetic: dataset {ds.config.name!r} has features='cnn' but no table (built with "
+                         f"with_features=False)")
     if getattr(ds, "features", None) is not None:
         return _check_features(ds.features, ds.houses, f"dataset {ds.config.name!r}.features")
     fcfg = feat_lib.FeatureConfig(dim=getattr(ds.config, "feature_dim", RANDOM_FEATURE_DIM), seed=ds.config.seed)
@@ -224,11 +231,15 @@ def _synthetic_features(ds, mode):
 
 
 def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
-    """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
-    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all."""
+    """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table of the
+    config's kind is computed by the dataset (``with_features``, so it is cached with it); "semantic" / "cnn" the
+    same with that kind; otherwise ("none", "random") it is not computed at all. ``overrides``: DatasetConfig
+    fields (e.g. ``appearance="v1"``)."""
+    if features in dataset_lib.FEATURE_KINDS:
+        overrides.setdefault("features", features)
     cfg = dataset_lib.get_config(name, **overrides)
     if "with_features" not in overrides:
-        cfg = dataclasses.replace(cfg, with_features=features == "auto")
+        cfg = dataclasses.replace(cfg, with_features=features in ("auto",) + dataset_lib.FEATURE_KINDS)
     return dataset_lib.build(cfg, progress=progress)
 
 
@@ -308,8 +319,9 @@ def from_r2r(connectivity_dir, task_files: Sequence, features_tsv=None, *, vocab
         _, ids, texts, _ = t.per_instruction()
         tok, _ = vocab.encode(texts, name=t.split, report=report)
         splits[t.split] = _split_data(t, tok)
-    if features not in FEATURE_MODES:
-        raise ValueError(f"from_r2r: features must be one of {FEATURE_MODES}, got {features!r}")
+    if features not in ("auto", "none", "random"):
+        raise ValueError(f"from_r2r: features must be one of ['auto', 'none', 'random'] (real scans have no floor "
+                         f"plans to render), got {features!r}")
     feats = None
     if features == "random":
         feats = random_features(houses)

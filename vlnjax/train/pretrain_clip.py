@@ -62,6 +62,7 @@ class ClipRunConfig:
     seeds: int = 3  # encoders trained at once (vmapped); seed s uses PRNGKey(seed + s)
     seed: int = 0
     house_seed: int = 0  # PretrainConfig.seed
+    appearance: str = "v1"  # of the pretraining houses (world.appearance): match the benchmark's ("v2" for r2r / small)
     train_houses: int = 16
     heldout_houses: int = 4
     resolution: int = 24
@@ -105,7 +106,7 @@ class ClipRunConfig:
     @property
     def pretrain(self) -> pre_lib.PretrainConfig:
         return pre_lib.PretrainConfig(seed=self.house_seed, train_houses=self.train_houses,
-                                      heldout_houses=self.heldout_houses)
+                                      heldout_houses=self.heldout_houses, appearance=self.appearance)
 
     @property
     def captions(self) -> cap_lib.CaptionConfig:

@@ -359,7 +359,8 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
                                  features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
+    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
+    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, **extra)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 

@@ -19,8 +19,12 @@ The three detectors, so that errors can be attributed (ground truth > classical 
   depth (iterated min-label propagation), then each blob's metric size from depth and the camera geometry (radius from
   its angular width and range, bottom and top heights from its rows) matched against the catalogue of nominal object
   sizes (``house.OBJECT_SHAPE``: radius, z0, z1; a side cut by the image border only bounds the size). Classes of equal
-  nominal size (chair / sink, table / desk) share the probability. The room is the floor colour under the camera
-  (bottom rows of the 12 downward views) matched against the floor palette.
+  nominal size (chair / sink, table / desk) share the probability. The room (``DetectorConfig.room_cue``): "floor",
+  the floor colour under the camera (bottom rows of the 12 downward views) matched against the category palette
+  (appearance v1, where floors are coloured by category); "objects", the category whose typical furniture
+  (``appearance.FURNITURE_V2``: what a classical system knows of houses) best explains the object classes it detected
+  in the panorama (appearance v2, where colours say nothing). ``default_config(houses)`` picks the cue by the houses'
+  appearance.
 - ``learned``: a small MLP trained supervised on the view features (``features.py``) of train houses only, with the
   ground-truth detector's per-view labels (not navigation data): per-view key presence and nearness, plus class and
   colour presence heads, and the viewpoint's room from the pooled 36 views.
@@ -50,6 +54,7 @@ from tqdm import tqdm
 from vlnjax import fileio
 from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
+from vlnjax.env.world import appearance as app_lib
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.dataset import default_cache_dir
 from vlnjax.env.world.types import Houses
@@ -88,6 +93,7 @@ class DetectorConfig:
     depth_jump: metres (+ 10% of the depth) between neighbouring pixels that still join one blob.
     max_blobs: the largest blobs of a view that are classified.
     size_sigma: scale of the size tolerances (radius, heights) when matching a blob to the catalogue.
+    room_cue: how the classical detector tells the room (module docstring).
     """
 
     resolution: int = 32
@@ -100,6 +106,11 @@ class DetectorConfig:
     depth_jump: float = 0.25
     max_blobs: int = 12
     size_sigma: float = 0.4
+    room_cue: str = "floor"  # classical room: "floor" (colour, appearance v1) or "objects" (furniture, v2)
+
+    def __post_init__(self):
+        if self.room_cue not in ("floor", "objects"):
+            raise ValueError(f"DetectorConfig.room_cue must be 'floor' or 'objects', got {self.room_cue!r}")
 
     @property
     def render_config(self) -> R.RenderConfig:
@@ -283,11 +294,40 @@ def classical_room(views: R.View, cfg: DetectorConfig = DetectorConfig()):
     return jnp.where(tot > 0, hit / jnp.maximum(tot, 1.0), jnp.full((C.NUM_ROOM_TYPES,), 1.0 / C.NUM_ROOM_TYPES))
 
 
+def _furniture_presence() -> np.ndarray:
+    """[NUM_ROOM_TYPES, NUM_OBJECT_CLASSES]: the chance that a v2 room of each type holds a class (core items with
+    their probabilities, ~3 uniform extras), clipped to [0.02, 0.98]: the classical detector's house knowledge."""
+    q = np.zeros((C.NUM_ROOM_TYPES, C.NUM_OBJECT_CLASSES))
+    for t, name in enumerate(C.ROOM_TYPES):
+        core, extra = app_lib.FURNITURE_V2[name]
+        for c, cls in enumerate(C.OBJECT_CLASSES):
+            miss = np.prod([1 - p for n, p in core if n == cls]) * (1 - extra.count(cls) / len(extra)) ** 3
+            q[t, c] = 1 - miss
+    return np.clip(q, 0.02, 0.98).astype(np.float32)
+
+
+def classical_room_from_objects(present):
+    """Room category probabilities [11] from the object classes detected anywhere in the panorama (``present``
+    [36, KEYS]): a Bernoulli naive Bayes over ``_furniture_presence`` with a uniform prior."""
+    q = jnp.asarray(_furniture_presence())
+    seen = present.reshape(C.NUM_VIEWS, C.NUM_OBJECT_CLASSES, C.NUM_COLOURS).max((0, 2))  # [21] in [0, 1]
+    ll = seen @ jnp.log(q).T + (1.0 - seen) @ jnp.log(1.0 - q).T
+    return jax.nn.softmax(ll)
+
+
 def classical(view: R.View, cam_z, cfg: DetectorConfig = DetectorConfig()) -> PanoDetections:
     """The classical detector on a 36-view panorama (leaves [36, h, w]) at camera height ``cam_z``."""
     elev = jnp.radians(jnp.asarray(C.ELEVATIONS_DEG, jnp.float32))[jnp.arange(C.NUM_VIEWS) // C.NUM_HEADINGS]
     present, near = jax.vmap(lambda v, e: classical_view(v, e, cam_z, cfg))(view, elev)
-    return PanoDetections(present=present, near=near, room=classical_room(view, cfg))
+    room = classical_room(view, cfg) if cfg.room_cue == "floor" else classical_room_from_objects(present)
+    return PanoDetections(present=present, near=near, room=room)
+
+
+def default_config(houses: Houses) -> DetectorConfig:
+    """The detector settings for these houses: the classical room cue by their appearance (v2 rooms have named,
+    per-instance colours: the floor says nothing about the category there)."""
+    names = np.asarray(houses.room_wall_colour)[np.asarray(houses.room_mask, bool)]
+    return DetectorConfig(room_cue="objects" if (names >= 0).any() else "floor")
 
 
 # ----------------------------------------------------------------------------- tables (render once)
@@ -358,17 +398,20 @@ def compute_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), chunk
 
 def _cache_key(houses: Houses, cfg: DetectorConfig) -> str:
     h = hashlib.sha256()
-    for k in ("vp_pos", "vp_mask", "obj_pos", "obj_class", "obj_colour", "wall_seg", "room_box", "room_type"):
+    for k in ("vp_pos", "vp_mask", "obj_pos", "obj_class", "obj_colour", "wall_seg", "room_box", "room_type",
+              "room_wall_rgb", "room_floor_rgb", "room_ceiling_rgb", "room_wall_pattern", "room_floor_pattern"):
         h.update(np.ascontiguousarray(np.asarray(getattr(houses, k))).tobytes())
     h.update(json.dumps(dataclasses.asdict(cfg), sort_keys=True).encode())
     h.update(TABLE_VERSION.encode())
     return h.hexdigest()[:16]
 
 
-def build_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), cache_dir: Path | None = None,
+def build_tables(houses: Houses, cfg: DetectorConfig | None = None, cache_dir: Path | None = None,
                  name: str = "houses", progress: bool = True) -> dict:
-    """``compute_tables`` with an on-disk cache keyed by the houses' content and the config: {"ground_truth",
-    "classical": DetectionMaps, "labels_near_view": [H, V, 36, KEYS] uint8 (ground-truth nearness per view)}."""
+    """``compute_tables`` with an on-disk cache keyed by the houses' content and the config (default
+    ``default_config(houses)``): {"ground_truth", "classical": DetectionMaps, "labels_near_view": [H, V, 36, KEYS]
+    uint8 (ground-truth nearness per view)}."""
+    cfg = default_config(houses) if cfg is None else cfg
     path = (cache_dir or default_cache_dir()) / f"detections-{name}-{_cache_key(houses, cfg)}.npz"
     if path.exists():
         try:

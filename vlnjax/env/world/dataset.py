@@ -22,12 +22,14 @@ from vlnjax.env import constants as C
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import cnn_features as cnn_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import graph
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import Episodes, Houses
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
+FEATURE_KINDS = ("semantic", "cnn")
 CACHE_VERSION = "2"  # bump when generation changes so stale caches are not reused
 
 
@@ -53,13 +55,25 @@ class DatasetConfig:
     with_language: bool = True  # generate instructions (template speaker) and tokens
     with_features: bool = True  # precompute the [H, V, 36, F] view-feature table (perception)
     feature_dim: int = 512
+    # the table's kind: "semantic" (a frozen random MLP of what the view shows, incl. the room category of its
+    # walls; every earlier result) or "cnn" (rendered pixels through the view CNN pretrained on objects only)
+    features: str = "semantic"
+    cnn: cnn_lib.CnnConfig = cnn_lib.CnnConfig()  # the view CNN's recipe (part of the key only for features="cnn")
 
     def __post_init__(self):
         if self.appearance not in C.APPEARANCES:
             raise ValueError(f"DatasetConfig.appearance must be one of {list(C.APPEARANCES)}, got {self.appearance!r}")
+        if self.features not in FEATURE_KINDS:
+            raise ValueError(f"DatasetConfig.features must be one of {list(FEATURE_KINDS)}, got {self.features!r}")
+        if self.features == "cnn" and self.feature_dim != self.cnn.feature_dim:
+            raise ValueError(f"DatasetConfig.feature_dim={self.feature_dim} but the view CNN's features are "
+                             f"{self.cnn.feature_dim}-d (cnn.feature_dim)")
 
     def key(self) -> str:
-        blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str) + CACHE_VERSION
+        d = dataclasses.asdict(self)
+        if self.features != "cnn":
+            d.pop("cnn")  # the CNN's recipe does not touch a semantic table (and old keys stay)
+        blob = json.dumps(d, sort_keys=True, default=str) + CACHE_VERSION
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -217,7 +231,8 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
 
 def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
-
+    if cfg.features == "cnn":
+        return cnn_lib.table_for(houses, cfg.cnn, progress=progress)
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)
 
