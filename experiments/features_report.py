@@ -18,7 +18,9 @@ import argparse
 import dataclasses
 import datetime
 import functools
+import os
 import platform
+import resource
 import sys
 import time
 from pathlib import Path
@@ -109,11 +111,17 @@ def time_table(config: str, cnn_cfg: CF.CnnConfig, progress: bool = True) -> dic
     params = CF.load_params(cnn_cfg)
     n = int(np.asarray(ds.houses.vp_mask).sum())
     CF.compute_features(jax.tree_util.tree_map(lambda x: x[:1], ds.houses), params, cnn_cfg, progress=False)
-    t0 = time.time()
+    t0, c0 = time.time(), _cpu()
     CF.compute_features(ds.houses, params, cnn_cfg, progress=progress, desc=f"cnn table ({config})")
-    dt = time.time() - t0
+    dt, dc = time.time() - t0, _cpu() - c0
     return {"config": config, "houses": int(ds.houses.num_houses), "viewpoints": n, "views": n * C.NUM_VIEWS,
-            "seconds": dt, "views_per_second": n * C.NUM_VIEWS / dt}
+            "seconds": dt, "views_per_second": n * C.NUM_VIEWS / dt, "cpu_seconds": dc}
+
+
+def _cpu() -> float:
+    """CPU seconds of this process (all threads): on a shared machine the wall-clock overstates the cost."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def markdown(res: dict) -> str:
@@ -139,6 +147,15 @@ def markdown(res: dict) -> str:
         f"{pre['config']['train_houses']} pretraining houses (disjoint from every VLN split), {pre['steps']} steps "
         f"of batch {pre['config']['batch']} ({pre['train_seconds']:.0f} s here). Weights: "
         f"`vlnjax/env/perception/weights/view_cnn.msgpack`, made by `{pre.get('command', '')}`.",
+        "",
+        "Choices: multi-label \"which classes are visible\" rather than \"the class under the crop centre\" "
+        "(most views of a room have a wall or the floor at their centre, so that label would be empty for most "
+        "views and silent about the rest of the view; the VLN feature must carry landmarks anywhere in it); 512-d "
+        "rather than 2048-d (the size of the project's other tables and of the agents' inputs; 4x the table and the "
+        "agents' first layer would buy nothing at 21 classes); the weights are bundled because pretraining takes "
+        "about half an hour of a 2-core CPU, far beyond the quickstart's budget; the run is deterministic for its "
+        "seed (tests/test_cnn_features.py checks a run and a resumed run bit for bit at test scale; the full run was "
+        "not repeated), so the command above should remake the same file on the same software (compare the SHA-256).",
         "",
         f"Held-out pretraining houses ({pre['config']['heldout_houses']} houses, {h['views']} views at the 36 "
         "panorama directions; baselines are the best constant predictions on these same labels):",
@@ -166,12 +183,17 @@ def markdown(res: dict) -> str:
         f"| visible object colours, mAP | {pct(p['cnn']['colours']['mAP'])} | {pct(p['semantic']['colours']['mAP'])} | {pct(p['cnn']['colours']['mAP_chance'])} |",
         "",
     ]
+    b = res["dataset_build"]
+    lines += [f"Building the `{b['config']}` dataset (houses, episodes, instructions and the cnn table; weights "
+              f"loaded) took {b['seconds']:.0f} s wall-clock, {b['cpu_seconds']:.0f} CPU seconds, in this run"
+              + (" (from the cache)" if b["from_cache"] else "") + ".", ""]
     if res.get("timing"):
-        lines += ["## Cost of the cnn table", "", "| config | houses | views | wall-clock (s) | views/s | device |",
-                  "|---|---:|---:|---:|---:|---|"]
+        lines += ["## Cost of the cnn table", "",
+                  "| config | houses | views | wall-clock (s) | views/s | CPU seconds (all threads) | device |",
+                  "|---|---:|---:|---:|---:|---:|---|"]
         for t in res["timing"]:
             lines.append(f"| {t['config']} | {t['houses']} | {t['views']:,} | {t['seconds']:.0f} | "
-                         f"{t['views_per_second']:.0f} | {res['device']} |")
+                         f"{t['views_per_second']:.0f} | {t.get('cpu_seconds', float('nan')):.0f} | {res['device']} |")
         lines += ["", "Render (64 px, method `scan` on CPU / `cells` on GPU) and CNN in jitted chunks of 8 viewpoints "
                   "x 36 views; the weights are loaded, not trained. On a GPU: `python -m experiments.features_report "
                   "--time small r2r --out docs/results_features_gpu.md`.", ""]
@@ -188,11 +210,14 @@ def main(argv=None):
     p.add_argument("--time", nargs="*", default=[], choices=sorted(D.CONFIGS), help="configs whose cnn table to time")
     args = p.parse_args(argv)
     t0 = time.time()
-    load = " ".join(f"{x:.1f}" for x in __import__("os").getloadavg())
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     cfg = D.get_config(args.config)
     if (cfg.appearance, cfg.features) != ("v2", "cnn"):  # the benchmark's own config when it is already this
         cfg = dataclasses.replace(cfg, appearance="v2", features="cnn")
+    cached = (D.default_cache_dir() / f"{cfg.name}-{cfg.key()}.npz").exists()
+    tb, cb = time.time(), _cpu()
     ds = D.build(cfg, progress=True)
+    build = {"config": args.config, "seconds": time.time() - tb, "cpu_seconds": _cpu() - cb, "from_cache": cached}
     sem = feat_lib.compute_features(ds.houses, feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed),
                                     progress=True)
     tables = {"cnn": ds.features, "semantic": np.asarray(sem, np.float16)}
@@ -201,10 +226,10 @@ def main(argv=None):
     lab_f, lab_t = view_labels(ds.houses, fit, cfg.cnn), view_labels(ds.houses, test, cfg.cnn)
     res = {"command": "python -m experiments.features_report " + " ".join(argv if argv is not None else sys.argv[1:]),
            "device": f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}, "
-                     f"{__import__('os').cpu_count()} cores)",
+                     f"{os.cpu_count()} cores)",
            "date": datetime.date.today().isoformat(), "load_average": load, "dataset": args.config,
            "appearance": cfg.appearance, "fit_viewpoints": int(len(fit)), "test_viewpoints": int(len(test)),
-           "probes": probe_table(tables, ds, fit, test, lab_f, lab_t)}
+           "probes": probe_table(tables, ds, fit, test, lab_f, lab_t), "dataset_build": build}
     meta = fileio.read_json(CF.BUNDLED_META, "CNN weights meta") if CF.BUNDLED_META.exists() else {}
     if meta.get("key") != cfg.cnn.key():
         meta = fileio.read_json(CF.run_dir(cfg.cnn) / CF.META_FILE, "CNN weights meta")

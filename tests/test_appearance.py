@@ -112,3 +112,24 @@ def test_every_surface_shade_is_clear_of_the_object_palette():
     assert len(C.WALL_RGB) == len(C.WALL_COLOURS) and len(C.FLOOR_RGB) == len(C.FLOOR_MATERIALS)
     assert len(C.FLOOR_PATTERN) == len(C.FLOOR_MATERIALS) and len(C.CEILING_RGB) == len(C.CEILING_COLOURS)
     assert set(A.FURNITURE_V2) == set(C.ROOM_TYPES)
+
+
+def test_tier1_classical_room_from_furniture():
+    """Tier 1 on v2 houses names the room from the classes it detects (the floor colour says nothing there)."""
+    from vlnjax.agents.modular import detectors as Det
+
+    def room_of(*names):
+        present = np.zeros((C.NUM_VIEWS, C.NUM_OBJECT_CLASSES, C.NUM_COLOURS), np.float32)
+        for n in names:
+            present[3, C.OBJECT_INDEX[n], 2] = 1.0
+        p = np.asarray(Det.classical_room_from_objects(present.reshape(C.NUM_VIEWS, -1)))
+        assert abs(p.sum() - 1) < 1e-5
+        return C.ROOM_TYPES[int(p.argmax())]
+
+    assert room_of("bed", "lamp") == "bedroom"
+    assert room_of("toilet", "sink") == "bathroom"
+    assert room_of("stove", "fridge", "sink") == "kitchen"
+    assert room_of("desk", "chair", "bookshelf") == "office"
+    v1 = house_lib.pad_houses([house_lib.generate_house((3, 7, 0))])
+    v2 = house_lib.pad_houses([house_lib.generate_house((3, 7, 0), appearance="v2")])
+    assert Det.default_config(v1).room_cue == "floor" and Det.default_config(v2).room_cue == "objects"

@@ -65,15 +65,9 @@ def test_pretraining_step_lowers_loss_on_a_fixed_batch_and_compiles_once(ph):
         params, state, loss = update(params, state)
         losses.append(float(loss))
     assert losses[-1] < 0.6 * losses[0] and losses[-1] < min(losses[:5]), losses
-    # the run's own step: one compile for every call
-    init, step = P.make_fns(CFG)
-    st = init(jax.random.PRNGKey(0))
-    for _ in range(3):
-        st, loss = step(st, data)
-    assert step._cache_size() == 1 and np.isfinite(float(loss))
 
 
-def test_run_is_deterministic_and_resumes_bit_for_bit(ph, tmp_path):
+def test_run_is_deterministic_resumes_bit_for_bit_and_compiles_once(ph, tmp_path):
     data = P.make_data(ph, "train")
     full, _ = P.train(CFG, data, tmp_path / "a", progress=False)
     P.train(CFG, data, tmp_path / "b", progress=False, until=3)  # interrupted after step 3 (a checkpoint) ...
@@ -81,6 +75,9 @@ def test_run_is_deterministic_and_resumes_bit_for_bit(ph, tmp_path):
     for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert int(resumed.step) == CFG.steps
+    # the run's own step: one executable for the fresh states of two runs, at most one more for restored arrays
+    # (jit's cache keys their placement), never one per step
+    assert P.make_fns(CFG)[1]._cache_size() <= 2
 
 
 def test_feature_table_shapes_dtype_determinism_padding(houses, tmp_path):
@@ -138,3 +135,18 @@ def test_v1_semantic_reproduces_the_features_of_before():
         assert tuple(z["shape"]) == ds.features.shape
         np.testing.assert_array_equal(ds.features[:, :1, :, :64], z["features"])
         assert float(np.abs(ds.features.astype(np.float64)).sum()) == float(z["abs_total"])
+
+
+def test_linear_probes():
+    from vlnjax.report import probes
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((600, 5)).astype(np.float32)
+    y = (x[:, 0] + 0.5 * x[:, 1] > 0).astype(np.int32) + 2 * (x[:, 2] > 1.0)
+    lg = probes.fit_softmax(x[:400], y[:400], x[400:], 4)
+    assert (lg.argmax(1) == y[400:]).mean() > 0.9
+    multi = np.stack([x[:, 0] > 0, x[:, 3] < -0.5], 1)
+    ml = probes.multilabel_scores(probes.fit_sigmoid(x[:400], multi[:400], x[400:]), multi[400:])
+    assert ml["mAP"] > 0.9 and ml["micro_f1"] > 0.85 and ml["labels_scored"] == 2
+    # AP by hand: ranking [+, -, +] -> precisions at the positives 1 and 2/3
+    assert abs(probes.average_precision(np.array([3.0, 2.0, 1.0]), np.array([1, 0, 1])) - (1 + 2 / 3) / 2) < 1e-9

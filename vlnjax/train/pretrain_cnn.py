@@ -1,7 +1,8 @@
 """Pretraining of the view CNN (``features="cnn"``) on object recognition only, its held-out evaluation and export.
 
 Task: multi-label "which object classes are visible" (``cnn_features.visible_classes``: a class counts when its
-objects cover >= ``min_pixels`` pixels of the view), sigmoid cross-entropy over the 21 classes. Chosen over "the
+objects cover >= ``min_pixels`` pixels of the view), sigmoid cross-entropy over the 21 classes with the positive
+terms weighted ``pos_weight``. Chosen over "the
 class of the object under the crop centre" because most R2R-style views have a wall or floor at their centre (that
 label would be empty for most views and says nothing about the rest of the view), while every view has a
 well-defined set of visible classes, which is also what the VLN feature must carry (landmarks anywhere in the view).
@@ -39,6 +40,7 @@ from vlnjax.env.perception import render as R
 from vlnjax.env.world import pretraining as pre_lib
 from vlnjax.models import view_cnn
 from vlnjax.train import checkpoint as ckpt_lib
+from vlnjax.train.pretrain_clip import make_optimizer  # AdamW, warm-up + cosine decay (reads lr, warmup, steps, ...)
 
 RUN_FILE = "cnn_run.json"
 
@@ -77,12 +79,6 @@ def make_data(ph: pre_lib.PretrainHouses, part: str) -> Data:
                 jnp.asarray(hs.obj_class), jnp.asarray(pairs[:, 0]), jnp.asarray(pairs[:, 1]))
 
 
-def make_optimizer(cfg: CF.CnnConfig) -> optax.GradientTransformation:
-    sched = optax.warmup_cosine_decay_schedule(0.0, cfg.lr, max(cfg.warmup, 1), max(cfg.steps, cfg.warmup + 1),
-                                               end_value=cfg.lr * 0.05)
-    return optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(sched, weight_decay=cfg.weight_decay))
-
-
 def sample_batch(cfg: CF.CnnConfig, data: Data, key):
     """(pixels [B, h, w, 4], labels [B, 21] bool) of ``cfg.batch`` random views of ``data`` (jittable)."""
     k1, k2, k3 = jax.random.split(key, 3)
@@ -96,9 +92,12 @@ def sample_batch(cfg: CF.CnnConfig, data: Data, key):
     return CF.rgbd(view), CF.visible_classes(view.obj, data.obj_class[h], cfg.min_pixels)
 
 
-def loss_fn(model, params, pixels, labels):
+def loss_fn(model, params, pixels, labels, pos_weight: float = 1.0):
+    """Sigmoid cross-entropy over the 21 classes, the positive terms weighted ``pos_weight`` (visible classes are
+    rare: unweighted, the network learns "nothing is visible" first and recalls little)."""
     _, logits = model.apply({"params": params}, pixels)
-    return optax.sigmoid_binary_cross_entropy(logits, labels.astype(jnp.float32)).mean()
+    y = labels.astype(jnp.float32)
+    return (pos_weight * y * jax.nn.softplus(-logits) + (1.0 - y) * jax.nn.softplus(logits)).mean()
 
 
 @functools.lru_cache(maxsize=4)
@@ -117,7 +116,7 @@ def make_fns(cfg: CF.CnnConfig):
     def step(state: TrainState, data: Data):
         key, kb = jax.random.split(state.key)
         pixels, labels = sample_batch(cfg, data, kb)
-        loss, grads = jax.value_and_grad(lambda p: loss_fn(model, p, pixels, labels))(state.params)
+        loss, grads = jax.value_and_grad(lambda p: loss_fn(model, p, pixels, labels, cfg.pos_weight))(state.params)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
         return TrainState(optax.apply_updates(state.params, updates), opt_state, key, state.step + 1), loss
 

@@ -55,10 +55,11 @@ class CnnConfig:
     train_houses: int = 48
     heldout_houses: int = 8
     min_pixels: int = 16  # a class is "visible" in a view when its objects cover at least this many pixels
+    pos_weight: float = 4.0  # weight of the positive terms of the cross-entropy (a class is visible in ~7% of views)
     seed: int = 0
     steps: int = 2000
     batch: int = 64
-    lr: float = 2e-3
+    lr: float = 3e-3
     warmup: int = 100
     weight_decay: float = 1e-4
     log_every: int = 25
@@ -74,9 +75,9 @@ class CnnConfig:
             raise ValueError(f"CnnConfig.resolution must be >= 64 (objects are a few pixels at 24), got {self.resolution}")
         if self.appearance not in C.APPEARANCES:
             raise ValueError(f"CnnConfig.appearance must be one of {list(C.APPEARANCES)}, got {self.appearance!r}")
-        if not self.lr > 0 or self.warmup < 0 or self.weight_decay < 0:
-            raise ValueError(f"CnnConfig: lr > 0, warmup >= 0, weight_decay >= 0 (got {self.lr}, {self.warmup}, "
-                             f"{self.weight_decay})")
+        if not self.lr > 0 or self.warmup < 0 or self.weight_decay < 0 or not self.pos_weight > 0:
+            raise ValueError(f"CnnConfig: lr > 0, warmup >= 0, weight_decay >= 0, pos_weight > 0 (got {self.lr}, "
+                             f"{self.warmup}, {self.weight_decay}, {self.pos_weight})")
 
     @property
     def model(self) -> view_cnn.ViewCNNConfig:
