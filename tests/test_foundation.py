@@ -88,7 +88,7 @@ def test_house_geometry_is_consistent():
 
 def test_r2r_like_statistics():
     # ~25 houses is enough for the means to settle within these bands (R2R: degree ~4, edge ~2.2 m)
-    cfg = dataset.get_config("small", train_houses=16, unseen_houses=4, test_houses=4,
+    cfg = dataset.get_config("small", train_houses=16, unseen_houses=4, test_houses=4, with_features=False,
                              train_episodes=400, val_seen_episodes=50, val_unseen_episodes=80, test_episodes=80)
     ds = dataset.build(cfg, cache=False)
     s = ds.stats()

@@ -82,11 +82,14 @@ CONFIGS = {
         name="tiny", train_houses=3, unseen_houses=2, test_houses=1,
         train_episodes=48, val_seen_episodes=16, val_unseen_episodes=16, test_episodes=8,
     ),
-    "small": DatasetConfig(name="small"),
+    # The benchmarks: rooms known by their contents (appearance v2) and view features from pixels through the view
+    # CNN pretrained on objects only; appearance="v1" / features="semantic" give back every earlier result.
+    "small": DatasetConfig(name="small", appearance="v2", features="cnn"),
     # R2R: 61 train / 11 val_unseen / 18 test scans; 14,025 / 1,020 / 2,349 / 4,173 instructions (x3 per path).
     "r2r": DatasetConfig(
         name="r2r", train_houses=61, unseen_houses=11, test_houses=18,
         train_episodes=4675, val_seen_episodes=340, val_unseen_episodes=783, test_episodes=1391,
+        appearance="v2", features="cnn",
     ),
     "large": DatasetConfig(
         name="large", train_houses=1000, unseen_houses=50, test_houses=50,
