@@ -167,6 +167,12 @@ def markdown(res: dict) -> str:
         f"| micro F1 | {pct(h['micro_f1'])} | 0.0 (all absent) |",
         f"| top-1 class is visible (views with an object) | {pct(h['top1_visible'])} | {pct(h['top1_majority'])} (most often visible class) |",
         "",
+        f"The positive terms of the loss weigh {pre['config'].get('pos_weight', 1.0)}x (a class is visible in ~7% of "
+        "views; unweighted, a first run learned \"nothing is visible\" and recalled 16% of the visible classes, micro "
+        "F1 26%), so the 0.5 threshold leans to \"visible\": per-label accuracy is traded for recall "
+        f"({pct(h['micro_recall'])}% recall, {pct(h['micro_precision'])}% precision). Equal-sized classes (chair / sink, "
+        "table / desk) differ only by context, which bounds what any view classifier can reach here.",
+        "",
         "## Linear probes (fitted on train-house views, scored on val_unseen-house views)",
         "",
         f"{res['fit_viewpoints']} train viewpoints x 36 views to fit, {res['test_viewpoints']} val_unseen "
@@ -181,6 +187,17 @@ def markdown(res: dict) -> str:
         f"| visible object classes, mAP | {pct(p['cnn']['objects']['mAP'])} | {pct(p['semantic']['objects']['mAP'])} | {pct(p['cnn']['objects']['mAP_chance'])} |",
         f"| visible object classes, micro F1 | {pct(p['cnn']['objects']['micro_f1'])} | {pct(p['semantic']['objects']['micro_f1'])} | 0.0 |",
         f"| visible object colours, mAP | {pct(p['cnn']['colours']['mAP'])} | {pct(p['semantic']['colours']['mAP'])} | {pct(p['cnn']['colours']['mAP_chance'])} |",
+        "",
+        f"Reading: a linear read-out of the semantic features names the room ({pct(p['semantic']['room_viewpoint'])}%: "
+        "their descriptor holds the share of each room category's walls and floor, an oracle whatever the pixels "
+        f"look like); of the cnn features it does {pct(p['cnn']['room_viewpoint'])}% against a majority of "
+        f"{pct(p['room_majority_viewpoint'])}%: room knowledge is no longer in the features, only what the furniture "
+        "suggests, as the thesis' premise needs. The cnn features also carry the objects and their colours far above "
+        "chance, well below the semantic oracle.",
+        "",
+        "Tiers on v2: tier 1's classical detector (docs/results_tier1_appearance.md) finds the objects as on v1 and "
+        "now tells the room by the furniture it detected; tier 3's encoder must be pretrained on v2 houses "
+        "(`python -m experiments.pretrain_clip appearance=v2 ...`).",
         "",
     ]
     b = res["dataset_build"]

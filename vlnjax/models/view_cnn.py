@@ -17,7 +17,7 @@ Architecture (``ViewCNNConfig`` defaults, 64 x 64 x 4 input):
 A basic block is two 3x3 convolutions with a ReLU between, added to the input (a 1x1 strided projection when the
 shape changes), then a ReLU. No normalisation layers: the function is the same in training and use (no batch
 statistics), and the second convolution of each block starts at zero so every block starts as its shortcut.
-About 20 MFLOP per 64 x 64 view (``flops``: 2 x the convolutions' multiply-adds); 0.77 M parameters. Sized for
+About 20 MFLOP per 64 x 64 view (``flops``: 2 x the convolutions' multiply-adds); 0.80 M parameters. Sized for
 the 2-core CPU the quickstart runs on: render + CNN of one view cost about as much as each other there.
 """
 
