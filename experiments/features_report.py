@@ -211,7 +211,9 @@ def markdown(res: dict) -> str:
         for t in res["timing"]:
             lines.append(f"| {t['config']} | {t['houses']} | {t['views']:,} | {t['seconds']:.0f} | "
                          f"{t['views_per_second']:.0f} | {t.get('cpu_seconds', float('nan')):.0f} | {res['device']} |")
-        lines += ["", "Render (64 px, method `scan` on CPU / `cells` on GPU) and CNN in jitted chunks of 8 viewpoints "
+        lines += ["", "On a shared machine the wall-clock overstates the cost (this one ran at a load average of ~10-15 "
+                  "on its 2 cores); the CPU seconds / 2 estimate an idle 2-core machine.",
+                  "", "Render (64 px, method `scan` on CPU / `cells` on GPU) and CNN in jitted chunks of 8 viewpoints "
                   "x 36 views; the weights are loaded, not trained. On a GPU: `python -m experiments.features_report "
                   "--time small r2r --out docs/results_features_gpu.md`.", ""]
     return "\n".join(lines)
