@@ -10,12 +10,15 @@ model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwarg
                 weights), softmaxes, logits, LSTM cell state and losses (``AgentConfig.dtype``; default float32).
 dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
-                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
-                visual features: candidates carry only angle features), "random" (noise; benchmarks only).
+                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "semantic" /
+                "cnn" (the synthetic dataset's table of that kind: the frozen random MLP of what a view shows, or
+                rendered pixels through the view CNN pretrained on objects), "none" (no visual features:
+                candidates carry only angle features), "random" (noise; benchmarks only). ``appearance``: "v1" /
+                "v2" overrides the synthetic dataset's (world.appearance); "" keeps it.
                 ``speaker``: which speaker writes the synthetic instructions, "" (the dataset config's: v2 for small
                 and r2r, v1 for tiny), "v1" (the template speaker of the earlier results) or "v2" (the grammar
                 speaker, R2R-sized language); ``speaker_noise``: v2's annotator-error rate (wrong left / right and
-                wrong landmark class, each at this rate; 0 for the benchmark). Both are part of the dataset cache key.
+                wrong landmark class, each at this rate; 0 for the benchmark). All are part of the dataset cache key.
 max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
 env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
                 low-level models imitate the continuous teacher; panoramic models drive by waypoints);
@@ -70,8 +73,9 @@ from vlnjax import fileio
 from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
-FEATURES = ("auto", "none", "random")
+FEATURES = ("auto", "none", "random", "semantic", "cnn")
 SPEAKERS = ("", "v1", "v2")  # vlnjax.env.language.speaker.VERSIONS, "" = the dataset config's
+APPEARANCES = ("", "v1", "v2")  # "": the dataset config's own
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
@@ -95,6 +99,7 @@ class TrainConfig:
     # data
     dataset: str = "small"
     features: str = "auto"
+    appearance: str = ""
     r2r_connectivity: str = ""
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
@@ -237,6 +242,7 @@ def _validate(c: TrainConfig) -> None:
     choice("speaker", SPEAKERS)
     if not isinstance(c.speaker_noise, (int, float)) or isinstance(c.speaker_noise, bool) or not 0.0 <= c.speaker_noise <= 1.0:
         raise ConfigError(f"TrainConfig.speaker_noise must be in [0, 1], got {c.speaker_noise!r}")
+    choice("appearance", APPEARANCES)
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
     choice("lr_schedule", LR_SCHEDULES)
@@ -276,6 +282,9 @@ def _validate(c: TrainConfig) -> None:
         if c.speaker or c.speaker_noise:
             raise ConfigError("TrainConfig.speaker / speaker_noise choose the synthetic speaker; real R2R mode reads "
                               "its instructions from r2r_tasks")
+        if c.features in ("semantic", "cnn") or c.appearance:
+            raise ConfigError(f"TrainConfig.features={c.features!r} / appearance={c.appearance!r} describe the "
+                              f"synthetic houses; real R2R mode takes its features from r2r_features (features=auto)")
     elif c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
         raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
                           "(real R2R mode)")
