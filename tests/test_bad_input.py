@@ -18,7 +18,9 @@ import os
 import re
 import shutil
 import signal
+import subprocess
 import sys
+import types
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -433,6 +435,132 @@ def test_resume_with_no_usable_checkpoint_or_a_bad_vocab_says_what_to_do(run, tm
     (wd / "vocab.json").write_text('{"format": ')
     line = one_error(capsys, train_cli.main(TRAIN + ["--workdir", str(wd), "iterations=6"]))
     assert "vocab.json: malformed JSON (vocabulary file)" in line and "--no-resume" in line
+
+
+def run_tool(args) -> subprocess.Popen:
+    """``python -m experiments.<tool> ...`` in a fresh process from the repository root (stderr as a tool's user
+    sees it: no pytest hooks)."""
+    env = {k: v for k, v in os.environ.items() if k != cli.DEBUG_ENV}
+    return subprocess.Popen([sys.executable, "-m", *args], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_damaged_checkpoints_put_one_line_on_stderr(run, tmp_path):
+    """The four cases of the reliability issue, each in its own process (run in parallel): evaluating a checkpoint
+    whose data file is truncated, emptied, or whose ocdbt folder is gone, and resuming from a truncated latest one.
+    stderr holds the error (or the fallback warning) and nothing else (the late reads Orbax abandons, which printed
+    4-290 tracebacks here, are filtered: see the next test)."""
+    procs = {}
+    for kind in ("truncated", "emptied", "no_ocdbt"):
+        wd = copy_run(run, tmp_path / kind)
+        corrupt(kind, wd)
+        procs[kind] = run_tool(["experiments.eval", "--checkpoint", str(wd), "--split", "val_unseen"])
+    wd = copy_run(run, tmp_path / "resume")
+    corrupt("truncated", wd)
+    procs["resume"] = run_tool(["experiments.train"] + TRAIN + ["--workdir", str(wd), "iterations=2"])
+    out = {k: (p.communicate(timeout=300), p.returncode) for k, p in procs.items()}
+    for kind in ("truncated", "emptied", "no_ocdbt"):
+        (_, err), rc = out[kind]
+        assert rc == 2, err
+        lines = err.splitlines()
+        assert len(lines) == 1 and re.search(EVAL_CASES[kind], lines[0]), err
+    (_, err), rc = out["resume"]
+    assert rc == 0, err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("warning: checkpoint ") and "Resuming from the previous good " \
+        "checkpoint, step 2" in lines[0], err
+
+
+def test_debug_shows_the_traceback_of_a_damaged_checkpoint(run, tmp_path, capsys):
+    wd = copy_run(run, tmp_path)
+    corrupt("truncated", wd)
+    assert eval_cli.main(["--checkpoint", str(wd), "--split", "val_unseen", "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err, err
+    *orbax_errors, ours = err.split("The above exception was the direct cause of the following exception:")
+    assert 'Error reading "params.' in orbax_errors[0] and "CheckpointError" in ours, err  # Orbax's error chained
+    assert re.search(EVAL_CASES["truncated"], [ln for ln in err.splitlines() if ln.startswith("error:")][0]), err
+
+
+ABANDONED_READS = r"""
+import asyncio, sys, time
+import tensorstore as ts
+from orbax.checkpoint._src import asyncio_utils
+from vlnjax.train import checkpoint as ck
+
+def failed_restore():
+    # Orbax's restore in miniature: its run_sync on a private loop, the first read failing while another (a real
+    # TensorStore future) is in flight; the loop is closed, then the read completes
+    promise, future = ts.Promise.new()
+    async def fails():
+        raise ValueError("a read failed")
+    async def in_flight():
+        return await future
+    async def restore():
+        await asyncio.gather(fails(), in_flight())
+    try:
+        asyncio_utils.run_sync(restore())
+    except ValueError:
+        pass
+    ck._ignore_abandoned_reads()  # what Checkpoints.restore does on a failure
+    promise.set_result(1)
+    time.sleep(0.3)
+
+class Suspend:
+    def __await__(self):
+        yield
+
+async def not_orbax():
+    try:
+        await Suspend()
+    finally:
+        raise RuntimeError("an unrelated error in a coroutine being finalised")
+
+failed_restore()
+print("--", file=sys.stderr, flush=True)
+failed_restore()
+c = not_orbax()
+c.send(None)
+del c
+print("-- done", file=sys.stderr, flush=True)
+"""
+
+
+def test_late_reads_of_a_failed_orbax_restore_are_filtered_and_nothing_else():
+    """The source of the noise, reproduced deterministically: without the filter (``VLNJAX_DEBUG=1``) each late read
+    prints an "Event loop is closed" traceback; with it, nothing; an unrelated unraisable error still prints."""
+    env = {k: v for k, v in os.environ.items() if k != cli.DEBUG_ENV}
+    procs = {debug: subprocess.Popen([sys.executable, "-c", ABANDONED_READS], cwd=REPO, text=True,
+                                     env=dict(env, **({cli.DEBUG_ENV: "1"} if debug else {})),
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE) for debug in (False, True)}
+    for debug, p in procs.items():
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        first, second, tail = err.split("--")
+        assert first.count("RuntimeError: Event loop is closed") == (1 if debug else 0), err
+        assert second.count("RuntimeError: Event loop is closed") == (1 if debug else 0), err
+        assert "RuntimeError: an unrelated error in a coroutine being finalised" in second, err
+        assert tail.strip() == "done", err
+
+
+def test_the_filter_knows_orbax_coroutines_from_others():
+    import asyncio as aio
+
+    from orbax.checkpoint._src.serialization import serialization as orbax_serialization
+
+    def args(exc, obj):  # as sys.unraisablehook gets them
+        return types.SimpleNamespace(exc_type=type(exc), exc_value=exc, exc_traceback=None, err_msg=None, object=obj)
+
+    ours = orbax_serialization.async_deserialize(None, None)  # a coroutine of Orbax's (never started)
+    theirs = aio.sleep(0)  # asyncio's
+    try:
+        assert ckpt_lib._is_abandoned_read(args(Exception("Encountered error while reading array index"), ours))
+        assert not ckpt_lib._is_abandoned_read(args(Exception("x"), theirs))
+        assert not ckpt_lib._is_abandoned_read(args(RuntimeError("Event loop is closed"), None))  # no traceback
+        assert not ckpt_lib._is_abandoned_read(args(RuntimeError("another"), None))
+    finally:
+        ours.close()
+        theirs.close()
 
 
 def test_train_workdir_and_data_errors(tmp_path, capsys):

@@ -21,6 +21,7 @@ message naming the option.
 from __future__ import annotations
 
 import argparse
+import contextvars
 import dataclasses
 import math
 import os
@@ -38,8 +39,14 @@ EXIT_INTERRUPTED = 130
 DEBUG_ENV = "VLNJAX_DEBUG"
 
 
+# whether the tool that run_main is running was given --debug (library code asks ``debug_enabled()``)
+_DEBUG = contextvars.ContextVar("vlnjax_debug", default=False)
+
+
 def debug_enabled(argv: Sequence[str] = ()) -> bool:
-    return "--debug" in argv or os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no")
+    """``--debug`` in ``argv``, ``VLNJAX_DEBUG=1``, or (no ``argv``) inside a ``run_main`` given ``--debug``."""
+    return ("--debug" in argv or _DEBUG.get()
+            or os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no"))
 
 
 def _one_line(text: str, limit: int = 2000) -> str:
@@ -81,6 +88,7 @@ def run_main(main: Callable[[list[str]], int | None], argv: Sequence[str] | None
     returned."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = debug_enabled(argv)
+    token = _DEBUG.set(debug)
     try:
         rc = main(argv)
         return rc if isinstance(rc, int) and not isinstance(rc, bool) else 0
@@ -103,6 +111,8 @@ def run_main(main: Callable[[list[str]], int | None], argv: Sequence[str] | None
         sys.stdout.flush()
         print(f"error: {msg}", file=sys.stderr)
         return code
+    finally:
+        _DEBUG.reset(token)
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -18,14 +18,26 @@ checkpoint, its step, and the file or the first bad array. ``Checkpoints.restore
 falls back to the newest checkpoint that verifies, says so, and moves the unusable ones to
 ``checkpoints/unusable/``. Checkpoints written before checksums existed restore with a note that they are not
 verified.
+
+Damage visible in the files (an empty file, malformed JSON metadata, a missing array-data folder) is found before
+Orbax is asked. Damage only a read finds (a truncated data file) fails inside Orbax, which reads the arrays
+concurrently on a private event loop and closes that loop at the first error; TensorStore then completes the reads
+still in flight, and each completion's callback (``loop.call_soon_threadsafe`` from a TensorStore thread) raises
+"Event loop is closed" as an unraisable exception, and the read coroutines it abandoned raise again when they are
+finalised: dozens to hundreds of tracebacks on stderr, from run to run a different number, after the real error.
+Once a restore has failed, ``_ignore_abandoned_reads`` filters exactly those (that exception from that frame, and
+exceptions of Orbax's own coroutines being finalised; nothing else) out of ``sys.unraisablehook``; with ``--debug`` /
+``VLNJAX_DEBUG=1`` nothing is filtered.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import shutil
 import sys
+import traceback
 from pathlib import Path
 from typing import Any, Callable
 
@@ -33,7 +45,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from vlnjax import fileio
+from vlnjax import cli, fileio
 from vlnjax.env.language import tokenizer
 from vlnjax.train import configs as configs_lib
 
@@ -133,6 +145,46 @@ def _root_cause(e: BaseException, limit: int = 300) -> str:
     return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
+_ORBAX_DIR = Path(ocp.__file__).resolve().parent
+
+
+def _is_abandoned_read(u) -> bool:
+    """Whether an unraisable exception (``sys.UnraisableHookArgs``) is left-over work of an Orbax restore that
+    already failed: a TensorStore read completing for the closed loop ("Event loop is closed" raised by asyncio's
+    ``call_soon_threadsafe`` called from outside Python, i.e. the TensorStore thread, no object attached), or one of
+    Orbax's abandoned read coroutines raising as it is finalised."""
+    obj = u.object
+    if inspect.iscoroutine(obj):
+        return _ORBAX_DIR in Path(obj.cr_code.co_filename).resolve().parents
+    if u.exc_type is not RuntimeError or str(u.exc_value) != "Event loop is closed" or obj is not None:
+        return False
+    frames = traceback.extract_tb(u.exc_traceback)
+    return (bool(frames) and frames[0].name == "call_soon_threadsafe"
+            and Path(frames[0].filename).parts[-2:] == ("asyncio", "base_events.py"))
+
+
+class _AbandonedReadFilter:
+    """``sys.unraisablehook`` that drops abandoned reads (``_is_abandoned_read``), counted, and passes everything
+    else to the hook it replaced."""
+
+    def __init__(self, previous):
+        self.previous = previous
+        self.dropped = 0
+
+    def __call__(self, u):
+        if _is_abandoned_read(u):
+            self.dropped += 1
+            return
+        self.previous(u)
+
+
+def _ignore_abandoned_reads() -> None:
+    """After a failed Orbax restore (see the module docstring); idempotent; not with --debug / VLNJAX_DEBUG=1."""
+    if cli.debug_enabled() or isinstance(sys.unraisablehook, _AbandonedReadFilter):
+        return
+    sys.unraisablehook = _AbandonedReadFilter(sys.unraisablehook)
+
+
 def step_problem(step_dir: Path) -> str | None:
     """Why a step folder is not a checkpoint at all (before Orbax is asked), or None."""
     if not step_dir.exists():
@@ -147,22 +199,29 @@ def step_problem(step_dir: Path) -> str | None:
     return None
 
 
-def diagnose(step_dir: Path) -> str | None:
-    """Which file of a step folder is damaged (empty, malformed JSON, missing array data), or None."""
+def diagnose(step_dir: Path) -> tuple[str, str] | None:
+    """(the part at fault, ``"meta"`` or ``"arrays"``; which file of a step folder is damaged and how: empty,
+    malformed JSON, missing array data), or None. Checked before Orbax reads the step (cheap: file sizes and a few
+    small JSON files)."""
+
+    def part(rel: str) -> str:
+        return "meta" if rel.startswith("meta/") else "arrays"
+
     empty = sorted(str(p.relative_to(step_dir)) for p in step_dir.rglob("*") if p.is_file() and p.stat().st_size == 0
                    and p.name != "commit_success.txt")
     if empty:
-        return f"file {empty[0]} is empty (0 bytes){f' (and {len(empty) - 1} more)' if len(empty) > 1 else ''}"
+        more = f" (and {len(empty) - 1} more)" if len(empty) > 1 else ""
+        return part(empty[0]), f"file {empty[0]} is empty (0 bytes){more}"
     for rel in _JSON_FILES:
         p = step_dir / rel
         if p.is_file():
             try:
                 json.loads(p.read_text(encoding="utf-8"))
             except (ValueError, RecursionError) as e:
-                return f"metadata file {rel} is not valid JSON (truncated?): {e}"
+                return part(rel), f"metadata file {rel} is not valid JSON (truncated?): {e}"
     state = step_dir / "state"
     if (state / "manifest.ocdbt").exists() and not any(state.glob("ocdbt.process_*")):
-        return "its array data folder state/ocdbt.process_0/ is missing"
+        return "arrays", "its array data folder state/ocdbt.process_0/ is missing"
     return None
 
 
@@ -221,20 +280,25 @@ class Checkpoints:
         problem = step_problem(d)
         if problem:
             raise CheckpointError(f"{where} {problem}{self._others(kind, step, hint)}")
+        damage = diagnose(d)  # before Orbax: a damaged file is named without a failed (noisy) concurrent read
+        if damage:
+            raise CheckpointError(f"{where}: cannot read its {damage[0]}: {damage[1]}{self._others(kind, step, hint)}")
         m = self._mngr(kind)
         try:
             meta = dict(m.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta)
         except Exception as e:  # noqa: BLE001 - any Orbax/TensorStore failure is a damaged checkpoint
-            raise CheckpointError(f"{where}: cannot read its meta: {diagnose(d) or _root_cause(e)}"
-                                  f"{self._others(kind, step, hint)}") from None
+            _ignore_abandoned_reads()
+            raise CheckpointError(f"{where}: cannot read its meta: {_root_cause(e)}"
+                                  f"{self._others(kind, step, hint)}") from e
         manifest = meta.pop(MANIFEST_KEY, None)
         if manifest:
             check_shapes(template, manifest, where)
         try:
             state = m.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(template))).state
         except Exception as e:  # noqa: BLE001
-            why = diagnose(d) or f"{_root_cause(e)} (a damaged or truncated file)"
-            raise CheckpointError(f"{where}: cannot read its arrays: {why}{self._others(kind, step, hint)}") from None
+            _ignore_abandoned_reads()
+            raise CheckpointError(f"{where}: cannot read its arrays: {_root_cause(e)} (a damaged or truncated file)"
+                                  f"{self._others(kind, step, hint)}") from e
         if manifest:
             verify_arrays(state, manifest, where)
         else:
