@@ -3,14 +3,13 @@
 Prints (Markdown) the vocabulary size, instruction length statistics, the shares of instructions
 naming a room / a coloured landmark / the goal's room in the final clause, words per path metre,
 five example instructions with their paths, and saves a top-down map PNG of one house with one
-episode's path (via ``vlnjax.env.maps.top_down_map`` when that module is available).
+episode's path (``vlnjax.report.maps.top_down_map``; ``--no-map`` skips it).
 Writes ``report.md`` (+ ``map.png``) under ``--out`` (default ``runs/dataset_report/<config>``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from vlnjax.env.language import speaker
 from vlnjax.env.language import tokenizer as tok_lib
 from vlnjax.env.language.lexicon import encode_nested
 from vlnjax.env.world import dataset
+from vlnjax.report import maps
 
 R2R_REFERENCE = "R2R (Anderson et al. 2018): vocabulary ~3.1k words, mean 29 words per instruction, 3 per path"
 
@@ -88,24 +88,12 @@ def path_description(ds, ep, i: int) -> str:
 
 
 def save_map(ds, ep, i: int, path: Path) -> str:
-    """Top-down map PNG of episode i's house and path; returns a Markdown line saying what happened."""
-    try:
-        maps = importlib.import_module("vlnjax.env.maps")
-    except ImportError as e:
-        return f"_No map: `vlnjax.env.maps` is not available ({e})._"
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Top-down map PNG of episode i's house and path; returns the Markdown line that shows it."""
     h = int(ep.house[i])
-    house = ds.houses.index(h)
     nodes = np.asarray(ep.path[i, : ep.path_len[i]])
-    fig, ax = plt.subplots(figsize=(9, 7))
-    maps.top_down_map(house, path=nodes, ax=ax)
-    ax.set_title(f"{ds.config.name}: house {h} ({ds.house_split[h]}), path {int(ep.path_id[i])}")
+    fig = maps.top_down_map(ds.houses.index(h), path=nodes, figsize=(9, 7),
+                            title=f"{ds.config.name}: house {h} ({ds.house_split[h]}), path {int(ep.path_id[i])}")
     fileio.save_figure(fig, path, "map", dpi=120, bbox_inches="tight")
-    plt.close(fig)
     return f"![top-down map]({path.name}) — house {h}, path {int(ep.path_id[i])} (example 1)."
 
 

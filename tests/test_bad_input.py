@@ -147,6 +147,9 @@ def _raiser(exc):
     (RuntimeError("boom"), 1, r"^error: unexpected RuntimeError: boom \(at test_bad_input.py:\d+ in main\)\. "
                               r"This is probably a bug.*--debug"),
     (KeyboardInterrupt(), 130, r"^error: interrupted$"),
+    (ModuleNotFoundError("No module named 'tensorboardX'", name="tensorboardX"), 1,
+     r"^error: a required package is missing: No module named 'tensorboardX' \(at .*\)\. Install vlnjax with its "
+     r"requirements: pip install -e \.$"),
 ])
 def test_run_main_reports_one_line_and_an_exit_status(capsys, monkeypatch, exc, rc, match):
     monkeypatch.delenv(cli.DEBUG_ENV, raising=False)

@@ -54,3 +54,16 @@ def test_curve_panels_draw_one_line_per_run_and_split(tmp_path, kind):
     runs = plots.read_runs([_run(tmp_path, "a")], ["A"])
     plots.curve_panels(runs, [(kind, "SR", "SR")], tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 3000
+
+
+def test_a_torn_line_or_a_missing_log_is_left_out_with_a_warning(tmp_path, capsys):
+    d = _run(tmp_path, "a")
+    with open(d / "metrics.jsonl", "a") as f:
+        f.write('{"kind": "train", "iter')  # torn by a crash mid-write
+    (tmp_path / "empty").mkdir()
+    runs = plots.read_runs([d, tmp_path / "empty"], ["A", "E"])
+    assert list(runs) == ["A"] and len(runs["A"]) == 9
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2
+    assert err[0] == f"warning: {tmp_path / 'empty'} has no metrics.jsonl: left out of the plot"
+    assert err[1].startswith(f"warning: {d / 'metrics.jsonl'}: line 10 is not JSON (torn by an interrupted run?)")

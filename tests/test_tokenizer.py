@@ -121,9 +121,14 @@ def test_attach_language_reports_once_per_dataset(capsys):
 def test_dataset_report_smoke(tmp_path, capsys):
     from experiments import dataset_report
 
-    stats = dataset_report.main(["--config", "tiny", "--out", str(tmp_path), "--no-map"])
+    stats = dataset_report.main(["--config", "tiny", "--out", str(tmp_path)])
     md = (tmp_path / "report.md").read_text()
     assert "Vocabulary" in md and "| train |" in md and md.count("   - ") == 15
+    # the map is written (a guarded import once turned a moved module into a silently missing map)
+    assert "![top-down map](map.png)" in md and "No map" not in md
+    png = (tmp_path / "map.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert f"and {tmp_path / 'map.png'}" in capsys.readouterr().out
     assert 15 <= stats["splits"]["train"]["words_mean"] <= 40
     assert tok_vocab_loads(tmp_path / "vocab.json")
 

@@ -75,6 +75,9 @@ def describe(exc: BaseException) -> tuple[int, str]:
         return EXIT_BAD_INPUT, _one_line(f"{name}{extra}: {what}" if name else what)
     if isinstance(exc, ValueError):
         return EXIT_BAD_INPUT, _one_line(exc) or type(exc).__name__
+    if isinstance(exc, ModuleNotFoundError) and exc.name and not exc.name.startswith(("vlnjax", "experiments")):
+        return EXIT_INTERNAL, (f"a required package is missing: {_one_line(exc)}{_where(exc)}. Install vlnjax with "
+                               f"its requirements: pip install -e .")
     msg = _one_line(exc)
     return EXIT_INTERNAL, (f"unexpected {type(exc).__name__}{': ' + msg if msg else ''}{_where(exc)}. This is "
                            f"probably a bug in vlnjax: rerun with --debug (or {DEBUG_ENV}=1) for the traceback and "

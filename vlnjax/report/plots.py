@@ -12,6 +12,7 @@ the official metrics), which the tests check directly.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -43,9 +44,13 @@ def series(records, kind: str, key: str):
 
 
 def read_runs(workdirs, labels=None) -> dict:
-    """{label: metrics.jsonl records} of run folders (folders without a metrics.jsonl are skipped)."""
+    """{label: metrics.jsonl records} of run folders (a folder without a metrics.jsonl is left out, with a warning
+    on stderr)."""
     workdirs = [Path(w) for w in workdirs]
     labels = labels or [w.name for w in workdirs]
+    for w in workdirs:
+        if not (w / "metrics.jsonl").exists():
+            print(f"warning: {w} has no metrics.jsonl: left out of the plot", file=sys.stderr)
     return {lab: logger_lib.read_jsonl(w / "metrics.jsonl") for w, lab in zip(workdirs, labels)
             if (w / "metrics.jsonl").exists()}
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 from vlnjax import fileio
@@ -29,17 +30,20 @@ def _clean(v):
 
 
 def read_jsonl(path) -> list[dict]:
+    """The records of a metrics log ([] if there is none). A line that is not JSON (torn by a crash mid-write) is
+    left out with a warning on stderr naming the file and line."""
     path = Path(path)
     if not path.exists():
         return []
     out = []
-    for line in path.read_text().splitlines():
+    for k, line in enumerate(path.read_text().splitlines(), 1):
         line = line.strip()
         if line:
             try:
                 out.append(json.loads(line))
-            except json.JSONDecodeError:  # a torn last line from a crash
-                pass
+            except json.JSONDecodeError as e:
+                print(f"warning: {path}: line {k} is not JSON (torn by an interrupted run?), left out: {e}",
+                      file=sys.stderr)
     return out
 
 
@@ -56,11 +60,8 @@ class MetricsLogger:
         self._f = open(self.path, "a", encoding="utf-8")
         self._tb = None
         if tensorboard:
-            try:
-                from tensorboardX import SummaryWriter
-            except ImportError:  # a declared dependency, but keep training where it is missing (say so once)
-                print("MetricsLogger: tensorboardX is not installed; writing metrics.jsonl only", flush=True)
-                return
+            from tensorboardX import SummaryWriter  # a declared requirement: missing, it is an error, not a skip
+
             kw = {} if resume_from is None else {"purge_step": resume_from + 1}
             self._tb = SummaryWriter(str(self.workdir / "tb"), **kw)
 

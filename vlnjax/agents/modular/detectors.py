@@ -37,6 +37,7 @@ import functools
 import hashlib
 import json
 import math
+import sys
 from pathlib import Path
 
 import flax.linen as nn
@@ -378,7 +379,7 @@ def build_tables(houses: Houses, cfg: DetectorConfig = DetectorConfig(), cache_d
                 out["labels_near_view"] = z["labels_near_view"]
                 return out
         except (OSError, KeyError, ValueError, EOFError) as e:
-            print(f"vlnjax: ignoring unreadable detection cache {path}: {e}")
+            print(f"warning: unreadable detection cache {path} ({e}): rebuilding it", file=sys.stderr)
     tables = compute_tables(houses, cfg, progress=progress)
     fileio.save_npz(path, {"labels_near_view": tables["labels_near_view"],
                            **{f"{d}.{f}": getattr(tables[d], f) for d in ("ground_truth", "classical")

@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -263,7 +264,7 @@ def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None =
         try:
             return _load(cfg, path)
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:  # corrupt or stale: rebuild
-            print(f"vlnjax: ignoring unreadable dataset cache {path}: {e}")
+            print(f"warning: unreadable dataset cache {path} ({e}): rebuilding it", file=sys.stderr)
     ds = _generate(cfg, progress)
     _save(ds, path)
     return ds
