@@ -4,7 +4,8 @@
 
 Prints scans, viewpoints, edges and degree statistics of the graphs, episodes / instructions per task
 file, and how many episodes' ``distance`` field equals the geodesic start-goal distance on the graph
-within ``--tolerance`` metres (listing the ones that do not). Exit status: 0 if everything loads
+within ``--tolerance`` metres (listing the ones that do not, and those whose goal is unknown, each by file, entry,
+``path_id`` and scan). Exit status: 0 if everything loads
 (with ``--strict``: and every distance matches), 1 on distance mismatches under ``--strict``, 2 on
 bad input (one ``error:`` line naming the file, field and value; ``--debug`` for the traceback). A connectivity file
 whose ``unobstructed`` matrix is not symmetric is an error (``--allow-asymmetric`` accepts it, counted).
@@ -66,8 +67,16 @@ def check(args) -> int:
         print(f"  episodes: {t.size}, instructions: {t.num_instructions}, scans used: {len(set(t.scans))}")
         if known.any():
             print(f"  path length: {plen[known].min()}-{plen[known].max()} nodes (mean {plen[known].mean():.2f})")
-        if (~known).any():
-            print(f"  episodes with unknown goal (start-only path, not scored): {int((~known).sum())}")
+        unknown = np.nonzero(~known)[0]
+        if len(unknown):
+            print(f"  episodes with unknown goal (start-only path, not scored): {len(unknown)}")
+            for i in unknown[: args.list]:
+                d = float(np.asarray(ep.distance)[i])
+                why = "no 'distance'" if not np.isfinite(d) else f"'distance' {d:.3f} m"
+                print(f"    {t.file}: entry {i} (path_id {t.path_ids[i]}, scan {t.scans[i]}): 'path' has one viewpoint "
+                      f"and {why}: goal unknown")
+            if len(unknown) > args.list:
+                print(f"    ... and {len(unknown) - args.list} more")
         h, s, g = np.asarray(ep.house), np.asarray(ep.start), np.asarray(ep.goal)
         idx = np.nonzero(known)[0]
         geo = dist[h[idx], s[idx], g[idx]]
@@ -77,7 +86,8 @@ def check(args) -> int:
         bad = idx[~ok]
         mismatched_total += len(bad)
         for i, d_file, d_geo in list(zip(bad, fd[~ok], geo[~ok]))[: args.list]:
-            print(f"    path_id {t.path_ids[i]} (scan {t.scans[i]}): distance {d_file:.3f} m, geodesic {d_geo:.3f} m")
+            print(f"    {t.file}: entry {i} (path_id {t.path_ids[i]}, scan {t.scans[i]}): distance {d_file:.3f} m, "
+                  f"geodesic {d_geo:.3f} m")
         if len(bad) > args.list:
             print(f"    ... and {len(bad) - args.list} more")
     return 1 if (args.strict and mismatched_total) else 0

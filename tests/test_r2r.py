@@ -293,8 +293,9 @@ def test_bad_connectivity_inputs(data, tmp_path):
 
     case('[{"image_id": "a", ', r"scanX_connectivity.json: malformed JSON")
     case("{}", r"scanX_connectivity.json: expected a JSON list")
-    case(lambda o: o[2].pop("pose"), r"scanX_connectivity.json: entry 2: missing field 'pose'")
-    case(lambda o: o[1].pop("unobstructed"), r"entry 1: missing field 'unobstructed'")
+    case(lambda o: o[2].pop("pose"), r"scanX_connectivity.json: entry 2 \(image_id 'scanA_vp002'\): missing field 'pose'")
+    case(lambda o: o[1].pop("unobstructed"), r"entry 1 \(image_id 'scanA_vp001'\): missing field 'unobstructed'")
+    case(lambda o: o[1].pop("image_id"), r"entry 1: missing field 'image_id'")
     case(lambda o: o[3]["pose"].pop(), r"entry 3 \(image_id 'scanA_vp003'\): field 'pose': expected 16 numbers.*got 15")
     case(lambda o: o[3]["pose"].__setitem__(7, "1.0"), r"entry 3 .*field 'pose': element 7 is '1.0'")
     case(lambda o: o[0].__setitem__("included", "yes"), r"entry 0 .*field 'included'.*'yes'")
@@ -322,8 +323,9 @@ def test_bad_task_inputs(data, tmp_path):
             r2r.load_tasks(f, h, meta, **kw)
 
     case('[{"scan": ]', r"R2R_bad.json: malformed JSON .*line 1")
-    case(lambda o: o[0].pop("scan"), r"R2R_bad.json: entry 0: missing field 'scan'")
-    case(lambda o: o[0].pop("instructions"), r"entry 0: missing field 'instructions'")
+    case(lambda o: o[0].pop("scan"), rf"R2R_bad.json: entry 0 \(path_id {pid}\): missing field 'scan'")
+    case(lambda o: o[0].pop("instructions"), rf"entry 0 \(path_id {pid}\): missing field 'instructions'")
+    case(lambda o: o[0].pop("path_id"), r"R2R_bad.json: entry 0: missing field 'path_id'")
     case(lambda o: o[0].__setitem__("scan", "scanQ"), rf"entry 0 \(path_id {pid}\): field 'scan': unknown scan id 'scanQ'.*{data.conn}")
     case(lambda o: o[0]["path"].__setitem__(1, "vpX"), rf"entry 0 \(path_id {pid}\): field 'path' element 1: unknown viewpoint id 'vpX' in scan '{e0['scan']}'")
     case(lambda o: o[0].pop("distance"), rf"entry 0 \(path_id {pid}\): missing field 'distance'")
@@ -364,7 +366,7 @@ def test_bad_results_inputs(data, tmp_path):
             r2r.read_results(f)
 
     read_case("[{", r"res_bad.json: malformed JSON")
-    read_case('[{"instr_id": "1_0"}]', r"res_bad.json: entry 0: missing field 'trajectory'")
+    read_case('[{"instr_id": "1_0"}]', r"res_bad.json: entry 0 \(instr_id '1_0'\): missing field 'trajectory'")
     read_case('[{"trajectory": [["a", 0, 0]]}]', r"entry 0: missing field 'instr_id'")
     read_case('[{"instr_id": "1_0", "trajectory": [["a", 0]]}]', r"entry 0 \(instr_id '1_0'\): field 'trajectory' element 0: expected \[viewpoint_id")
     read_case('[{"instr_id": "1_0", "trajectory": [["a", "up", 0]]}]', r"element 0: heading/elevation 'up'")
@@ -477,8 +479,16 @@ def test_r2r_check_cli(data, tmp_path, capsys):
     n = data.eps.size
     assert f"tasks {data.val} (split val_seen)\n  episodes: {n}, instructions: {3 * n}," in out
     assert f"(within 0.01 m): {n} / {n}\n" in out
-    assert f"(within 0.01 m): {n - 1} / {n}\n    path_id {raw[2]['path_id']} (scan {raw[2]['scan']}): distance" in out
+    assert (f"(within 0.01 m): {n - 1} / {n}\n    {bad}: entry 2 (path_id {raw[2]['path_id']}, scan {raw[2]['scan']}): "
+            f"distance") in out
     assert f"episodes with unknown goal (start-only path, not scored): {data.eps_test.size}" in out
+    # each one-viewpoint path is named by file, entry and path_id (up to --list of them)
+    test_raw = json.loads(data.test.read_text())
+    e0 = test_raw[0]
+    assert (f"    {data.test}: entry 0 (path_id {e0['path_id']}, scan {e0['scan']}): 'path' has one viewpoint and no "
+            f"'distance': goal unknown\n") in out
+    listed = [ln for ln in out.splitlines() if ln.startswith(f"    {data.test}: entry ")]
+    assert len(listed) == min(20, data.eps_test.size)
     assert r2r_check.main(["--connectivity", str(data.conn), "--tasks", str(bad), "--strict"]) == 1
     capsys.readouterr()
     # --only-used-scans loads just the scans the task files name

@@ -43,6 +43,8 @@ def entry_id(path, i: int, item: Any, fields: Sequence[str], id_field: str, seen
     where = f"{path}: entry {i}"
     if not isinstance(item, dict):
         raise R2RFormatError(f"{where}: expected an object, got {_short(item)}")
+    if id_field in item and id_ok(item[id_field]):  # name the id in a missing-field message too
+        where = f"{where} ({id_field} {show(item[id_field])})"
     for field in fields:
         if field not in item:
             raise R2RFormatError(f"{where}: missing field {field!r}")

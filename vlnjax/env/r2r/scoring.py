@@ -150,7 +150,7 @@ def score_results(
         if nodes[0] != start:
             raise R2RFormatError(
                 f"{rf}: instr_id {iid!r}: field 'trajectory' starts at {results[iid][0][0]!r}, but the episode "
-                f"({t.file}, scan {scan!r}) starts at {scans.viewpoint_ids[int(t.episodes.house[i])][start]!r}"
+                f"({t.file}, path_id {t.path_ids[i]}, scan {scan!r}) starts at {scans.viewpoint_ids[int(t.episodes.house[i])][start]!r}"
             )
         traj[r, : len(nodes)] = nodes
         traj[r, len(nodes) :] = nodes[-1]
