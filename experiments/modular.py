@@ -84,7 +84,7 @@ class StudyConfig:
 
 def parse_overrides(argv) -> StudyConfig:
     """key=value arguments -> StudyConfig (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
-    kw = cli.dataclass_overrides(StudyConfig, argv, "modular")
+    kw = cli.dataclass_overrides(StudyConfig, argv, "modular", __doc__)
     if kw.get("quick"):
         kw = {"datasets": ("tiny",), "seeds": 2, "learned_steps": 50, "out": "runs/modular_quick/results_modular.md",
               **{k: v for k, v in kw.items() if k != "quick"}, "quick": True}
@@ -385,14 +385,7 @@ def study(cfg: StudyConfig) -> dict:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    try:
-        cfg = parse_overrides(argv)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    study(cfg)
-    return 0
+    return cli.run_main(lambda a: study(parse_overrides(a)), argv)
 
 
 if __name__ == "__main__":

@@ -100,7 +100,7 @@ class Config:
 
 def parse(argv) -> Config:
     """key=value arguments -> Config (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
-    return Config(**cli.dataclass_overrides(Config, argv, "robot_results"))
+    return Config(**cli.dataclass_overrides(Config, argv, "robot_results", __doc__))
 
 
 # ----------------------------------------------------------------------------- decoding and scoring

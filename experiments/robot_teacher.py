@@ -72,7 +72,7 @@ class Config:
 
 def parse(argv) -> Config:
     """key=value arguments -> Config (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
-    return Config(**cli.dataclass_overrides(Config, argv, "robot_teacher"))
+    return Config(**cli.dataclass_overrides(Config, argv, "robot_teacher", __doc__))
 
 
 # ----------------------------------------------------------------------------- the split's robot world

@@ -99,7 +99,7 @@ class TiersConfig:
 
 def parse_overrides(argv) -> TiersConfig:
     """key=value arguments -> TiersConfig (tuples comma-separated; vlnjax.cli.dataclass_overrides)."""
-    kw = cli.dataclass_overrides(TiersConfig, argv, "tiers")
+    kw = cli.dataclass_overrides(TiersConfig, argv, "tiers", __doc__)
     if kw.get("quick"):
         kw = {"dataset": "tiny", "out": "runs/tiers_quick/results_tiers.md", "stop_grid": (0.5, 0.6),
               "advance_grid": (0.5,), "results_json": "", "modular_json": "",

@@ -598,7 +598,7 @@ def test_checkpoint_without_checksums_restores_with_a_note(run, tmp_path, capsys
     assert ckpt_lib.array_manifest(restored) == manifest(run, 4)
 
 
-def test_study_overrides_are_typed_by_the_defaults_and_bad_ones_are_named():
+def test_study_overrides_are_typed_by_the_defaults_and_bad_ones_are_named(capsys):
     @dataclasses.dataclass(frozen=True)
     class Study:
         seeds: int = 5
@@ -619,3 +619,12 @@ def test_study_overrides_are_typed_by_the_defaults_and_bad_ones_are_named():
                       (["grid=0.1,x"], "study: grid='x' is not a valid float")):
         with pytest.raises(ValueError, match=re.escape(msg)):
             cli.dataclass_overrides(Study, argv, "study")
+    assert cli.dataclass_overrides(Study, ["seeds=3", "--debug"], "study") == dict(seeds=3)  # --debug is run_main's
+    with pytest.raises(SystemExit) as e:
+        cli.dataclass_overrides(Study, ["seeds=3", "--help"], "study", "A study.\n\nMore.")
+    assert e.value.code == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "usage: python -m experiments.study [key=value ...] [--debug]" and "A study." in out
+    assert out[out.index("keys (default):") + 1:] == ["  seeds=5", "  radius=3.0", "  quick=false",
+                                                      "  splits=val_seen,val_unseen", "  grid=0.5,0.6",
+                                                      "  out=docs/x.md"]

@@ -213,21 +213,42 @@ def _typed(prog: str, key: str, text: str, like):
         raise ValueError(f"{prog}: {key}={text!r} is not a valid {type(like).__name__}") from None
 
 
-def dataclass_overrides(cls, argv: Sequence[str], prog: str) -> dict:
+def _default(f: dataclasses.Field):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else ""
+
+
+def _show(v) -> str:
+    return ",".join(map(str, v)) if isinstance(v, tuple) else str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def dataclass_overrides(cls, argv: Sequence[str], prog: str, doc: str = "") -> dict:
     """``key=value`` arguments -> keyword arguments for the dataclass ``cls``, typed by each field's default (bool:
     true/false/1/0; tuples: comma-separated, items typed by the default's first item). Unknown keys, arguments
-    without ``=`` and values of the wrong type are a ``ValueError`` naming ``prog``, the key and the value."""
+    without ``=`` and values of the wrong type are a ``ValueError`` naming ``prog``, the key and the value.
+    ``-h`` / ``--help`` prints ``doc`` (the tool's docstring) and every key with its default, and exits 0;
+    ``--debug`` is left to ``run_main``."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    if "-h" in argv or "--help" in argv:
+        print(f"usage: python -m experiments.{prog} [key=value ...] [--debug]\n")
+        if doc.strip():
+            print(doc.strip() + "\n")
+        print("keys (default):")
+        for name, f in fields.items():
+            print(f"  {name}={_show(_default(f))}")
+        raise SystemExit(0)
     kw = {}
     for a in argv:
+        if a == "--debug":
+            continue
         if "=" not in a:
             raise ValueError(f"{prog}: expected key=value, got {a!r} (keys: {', '.join(fields)})")
         k, v = a.split("=", 1)
         if k not in fields:
             raise ValueError(f"{prog}: unknown key {k!r} (keys: {', '.join(fields)})")
         f = fields[k]
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else "")
+        default = _default(f)
         if isinstance(default, tuple):
             kw[k] = tuple(_typed(prog, k, x, default[0]) if default else x for x in v.split(",") if x)
         else:
