@@ -91,3 +91,23 @@ def test_train_does_not_import_report():
     bad = sorted(f"{a} -> {b}" for a, bs in import_graph().items() if a.startswith("vlnjax.train")
                  for b in bs if b.startswith("vlnjax.report"))
     assert not bad, bad
+
+
+QUIET = """
+import sys
+import vlnjax.train.train
+if "mujoco.mjx" in sys.modules or "mujoco" in sys.modules:
+    sys.exit(3)  # a graph-only run loaded MuJoCo
+import vlnjax.env.robot.physics  # the robot itself: MJX's missing-Warp notice silenced
+"""
+
+
+def test_importing_training_loads_no_mujoco_and_prints_nothing():
+    import os
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", QUIET], cwd=REPO, capture_output=True, text=True, timeout=300,
+                       env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    assert r.returncode == 0, (r.returncode, r.stderr)
+    assert r.stdout == "" and r.stderr == "", (r.stdout, r.stderr)

@@ -279,3 +279,9 @@ def test_heightfield_window_matches_plain_mujoco_on_the_whole_house_map():
     # the same motion, contact and slide included (MJX and MuJoCo differ by up to ~1.1 cm here before any contact,
     # as much with the capsule walls: integration, not the heightfield)
     np.testing.assert_allclose(ours, ref, atol=0.015)
+
+
+@pytest.mark.skipif(P.mjx.warp.WARP_INSTALLED, reason="Warp is installed here")
+def test_warp_without_warp_installed_says_how_to_get_it():
+    with pytest.raises(ValueError, match=r"impl='warp' needs MJX's optional NVIDIA Warp backend.*mujoco-mjx\[warp\]"):
+        P.mjx_model(M.ModelConfig(impl="warp"))

@@ -49,8 +49,6 @@ from vlnjax.agents.policy import FlaxPolicy
 from vlnjax.env import api, r2r
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
-from vlnjax.env.robot import env as robot_env
-from vlnjax.env.robot import model as robot_model
 from vlnjax.env.perception.render import RenderConfig
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
@@ -119,7 +117,10 @@ def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
 def make_env(cfg: configs_lib.TrainConfig, agent_cfg):
     """The environment a config trains in (``cfg.env``: the graph, or the MJX robot): the model's action space and
     observation fields, the config's episode length and reward."""
-    if cfg.env == "robot":
+    if cfg.env == "robot":  # imported here: graph-only runs never load MuJoCo MJX
+        from vlnjax.env.robot import env as robot_env
+        from vlnjax.env.robot import model as robot_model
+
         return robot_env.RobotEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps,
                                   observe=agent_cfg.required_obs(), model=robot_model.ModelConfig(layout=cfg.robot_layout),
                                   success_reward=cfg.success_reward)
@@ -134,6 +135,8 @@ def make_world(cfg: configs_lib.TrainConfig, data: data_lib.NavData, agent_cfg) 
     candidates (``cfg.candidate_table``) and the rendered view table in pixels mode."""
     env = make_env(cfg, agent_cfg)
     if cfg.env == "robot":  # observations are rendered at the true pose; the robot adds its occupancy grids
+        from vlnjax.env.robot import env as robot_env
+
         return robot_env.robot_world(data.world(cfg.blank_vision), model_cfg=env.model, names=list(data.scans.scans))
     cand = cfg.candidate_table and "cand_feat" in env.observe
     return data.world(cfg.blank_vision, candidate_table=cand, pixels=env.render if env.obs_mode == "pixels" else None)

@@ -17,15 +17,33 @@ import dataclasses
 import functools
 import math
 
+import contextlib
+import io
+
 import flax.struct as struct
 import jax
 import jax.numpy as jnp
 import mujoco
-import mujoco.mjx as mjx
 import numpy as np
 
 from vlnjax.env.robot import model as M
 from vlnjax.env.world.house import WALL_HALF
+
+
+def _import_mjx():
+    """``mujoco.mjx``, imported without the notice it prints to stdout when its optional NVIDIA Warp backend
+    (``mujoco-mjx[warp]``) is not installed ("Failed to import warp: ..." and "... mujoco_warp: ..."); any other
+    output of the import passes through. Whether Warp is there is checked where it is asked for (``mjx_model``)."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        import mujoco.mjx as mjx_module
+    for line in buf.getvalue().splitlines():
+        if not line.startswith(("Failed to import warp:", "Failed to import mujoco_warp:")):
+            print(line)
+    return mjx_module
+
+
+mjx = _import_mjx()
 
 TWO_PI = 2.0 * math.pi
 CONTACT_TOL = 0.005  # metres: a chassis this close to a wall / obstacle surface touches it
@@ -35,6 +53,9 @@ CONTACT_TOL = 0.005  # metres: a chassis this close to a wall / obstacle surface
 def mjx_model(cfg: M.ModelConfig):
     """The (cached) MJX model of a config, with the slots' geom ids. Built concretely even when first asked for
     inside a trace (the cache outlives it)."""
+    if cfg.impl == "warp" and not mjx.warp.WARP_INSTALLED:
+        raise ValueError("robot impl='warp' needs MJX's optional NVIDIA Warp backend, which is not installed: "
+                         "pip install 'mujoco-mjx[warp]' (NVIDIA GPUs), or use impl='jax'")
     with jax.ensure_compile_time_eval():
         return mjx.put_model(M.mj_model(cfg), impl=cfg.impl), M.slot_ids(cfg)
 
