@@ -69,20 +69,22 @@ def check(args) -> int:
             print(f"  path length: {plen[known].min()}-{plen[known].max()} nodes (mean {plen[known].mean():.2f})")
         unknown = np.nonzero(~known)[0]
         if len(unknown):
-            print(f"  episodes with unknown goal (start-only path, not scored): {len(unknown)}")
-            for i in unknown[: args.list]:
+            every = " (every one: a test split, whose paths hold only the start)" if len(unknown) == t.size else ""
+            print(f"  episodes with unknown goal (start-only path, not scored): {len(unknown)}{every}")
+            for i in unknown[: args.list if not every else 0]:
                 d = float(np.asarray(ep.distance)[i])
                 why = "no 'distance'" if not np.isfinite(d) else f"'distance' {d:.3f} m"
                 print(f"    {t.file}: entry {i} (path_id {t.path_ids[i]}, scan {t.scans[i]}): 'path' has one viewpoint "
                       f"and {why}: goal unknown")
-            if len(unknown) > args.list:
+            if len(unknown) > args.list and not every:
                 print(f"    ... and {len(unknown) - args.list} more")
         h, s, g = np.asarray(ep.house), np.asarray(ep.start), np.asarray(ep.goal)
         idx = np.nonzero(known)[0]
         geo = dist[h[idx], s[idx], g[idx]]
         fd = np.asarray(ep.distance)[idx]
         ok = np.abs(fd - geo) <= args.tolerance
-        print(f"  distance == geodesic start-goal distance (within {args.tolerance} m): {int(ok.sum())} / {len(idx)}")
+        if len(idx):
+            print(f"  distance == geodesic start-goal distance (within {args.tolerance} m): {int(ok.sum())} / {len(idx)}")
         bad = idx[~ok]
         mismatched_total += len(bad)
         for i, d_file, d_geo in list(zip(bad, fd[~ok], geo[~ok]))[: args.list]:

@@ -1,4 +1,4 @@
-"""Hyper-parameter sweep: train every point of a grid, rank the points by val_unseen SPL (mean +- std over seeds).
+"""Hyper-parameter sweep: train every point of a grid, rank the points by val_seen SPL (mean +- std over seeds).
 
     python -m experiments.sweep --config smna --grid lr=1e-4,3e-4 model.hidden=256,512 --seeds 3 \\
         [--set iterations=2000 batch_size=32 ...] [--workdir runs/sweep_smna]
@@ -10,7 +10,8 @@ trains seeds 0..N-1 of each point together (``jax.vmap`` inside one program, ``t
 not be a grid key. Every point is a normal training run in ``workdir/<point>/`` (rerunning the sweep resumes or
 reuses them). Writes ``workdir/sweep.md`` (the table, best first, metrics of the final evaluation with greedy
 decoding; std is the sample standard deviation over seeds) and ``workdir/sweep.json`` (per-seed numbers).
-Exit status 2 on a bad grid or config.
+Exit status 2 on a bad grid or config. The ranking split is the points' ``select_split`` (default ``val_seen``: the
+grid is tuned on a split the agents are not scored on; ``--set select_split=val_unseen`` only when that is meant).
 
 Points that differ only in fields outside the compiled program (``iterations``, ``eval_every``, ...) share one
 compiled training step; any other field (``lr``, model sizes, ...) compiles its own.
@@ -31,7 +32,6 @@ from vlnjax import cli, fileio
 from vlnjax.train import configs
 from vlnjax.train import train as T
 
-RANK_SPLIT = "val_unseen"
 COLUMNS = (("SPL", True), ("SR", True), ("NE", False), ("TL", False), ("nDTW", True))  # of the ranking split
 OTHER_COLUMNS = (("SPL", True), ("SR", True))  # of the other evaluated splits
 
@@ -122,7 +122,7 @@ def run_sweep(config: str, grid, seeds: int = 1, workdir=None, fixed=(), data=No
                 "episodes": int(res.per_seed[0]["episodes"]),
             }
         rows.append(row)
-    rank = RANK_SPLIT if all(RANK_SPLIT in r["splits"] for r in rows) else next(iter(rows[0]["splits"]))
+    rank = points[0][1].select_split  # one of every point's eval_splits (TrainConfig checks it)
     def spl(r):
         v = r["splits"][rank]["mean"]["SPL"]
         return v if math.isfinite(v) else -math.inf

@@ -61,7 +61,8 @@ def _main(argv) -> int:
     if out["final_eval"]:
         print()
         print(tables_lib.markdown_table({s: r.mean for s, r in out["final_eval"].items()}))
-        print(f"\nbest {train.BEST_SPLIT} SPL {out['best_spl']:.4f}; wrote {workdir}")
+        print(f"\nbest checkpoint: {cfg.select_split} SPL {out['best_spl']:.4f} (selected on {cfg.select_split}; "
+              f"best.json); wrote {workdir}")
     return 0
 
 

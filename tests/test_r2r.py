@@ -462,7 +462,7 @@ def test_markdown_table():
     s = tables_lib.markdown_table({"val_seen": {"TL": 10.0, "NE": 1.5, "SR": 0.5, "SPL": 0.25, "episodes": 4},
                             "test": {"TL": float("nan"), "NE": float("nan"), "SR": float("nan"), "SPL": float("nan"), "episodes": 0}})
     lines = s.splitlines()
-    assert lines[0].startswith("| split | episodes | TL (m) | NE (m) | SR (%) | SPL (%)")
+    assert lines[0].startswith("| split | instructions | TL (m) | NE (m) | SR (%) | SPL (%)")
     assert lines[2] == "| val_seen | 4 | 10.00 | 1.50 | 50.0 | 25.0 |"
     assert lines[3] == "| test | 0 | - | - | - | - |"
 
@@ -481,14 +481,19 @@ def test_r2r_check_cli(data, tmp_path, capsys):
     assert f"(within 0.01 m): {n} / {n}\n" in out
     assert (f"(within 0.01 m): {n - 1} / {n}\n    {bad}: entry 2 (path_id {raw[2]['path_id']}, scan {raw[2]['scan']}): "
             f"distance") in out
-    assert f"episodes with unknown goal (start-only path, not scored): {data.eps_test.size}" in out
-    # each one-viewpoint path is named by file, entry and path_id (up to --list of them)
-    test_raw = json.loads(data.test.read_text())
-    e0 = test_raw[0]
-    assert (f"    {data.test}: entry 0 (path_id {e0['path_id']}, scan {e0['scan']}): 'path' has one viewpoint and no "
-            f"'distance': goal unknown\n") in out
-    listed = [ln for ln in out.splitlines() if ln.startswith(f"    {data.test}: entry ")]
-    assert len(listed) == min(20, data.eps_test.size)
+    assert (f"episodes with unknown goal (start-only path, not scored): {data.eps_test.size} (every one: a test "
+            f"split, whose paths hold only the start)\n") in out
+    assert not [ln for ln in out.splitlines() if ln.startswith(f"    {data.test}: entry ")]
+    # in a split with goals, a one-viewpoint path is named by file, entry and path_id
+    def one_vp(o):
+        o[5]["path"] = o[5]["path"][:1]
+        o[5].pop("distance")
+    odd = edit_json(data.val, tmp_path / "R2R_val_odd.json", one_vp)
+    e5 = json.loads(odd.read_text())[5]
+    assert r2r_check.main(["--connectivity", str(data.conn), "--tasks", str(odd)]) == 0
+    out = capsys.readouterr().out
+    assert (f"episodes with unknown goal (start-only path, not scored): 1\n    {odd}: entry 5 (path_id "
+            f"{e5['path_id']}, scan {e5['scan']}): 'path' has one viewpoint and no 'distance': goal unknown\n") in out
     assert r2r_check.main(["--connectivity", str(data.conn), "--tasks", str(bad), "--strict"]) == 1
     capsys.readouterr()
     # --only-used-scans loads just the scans the task files name

@@ -34,8 +34,9 @@ def test_sweep_cli_trains_and_ranks_the_grid(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
     res = json.loads((tmp_path / "sweep.json").read_text())
     rows = res["rows"]
-    assert sorted(r["name"] for r in rows) == ["lr-0.001", "lr-0.01"] and res["rank_split"] == "val_unseen"
-    spl = [r["splits"]["val_unseen"]["mean"]["SPL"] for r in rows]
+    # ranked on val_seen (select_split's default), not on the split the agents are scored on
+    assert sorted(r["name"] for r in rows) == ["lr-0.001", "lr-0.01"] and res["rank_split"] == "val_seen"
+    spl = [r["splits"]["val_seen"]["mean"]["SPL"] for r in rows]
     assert spl == sorted(spl, reverse=True)
     for row in rows:
         assert row["seeds"] == [0, 1] and row["iterations"] == 3

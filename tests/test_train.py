@@ -6,6 +6,7 @@ Tiny dataset, tiny follower (hidden 32), batch 8; each jitted program compiles o
 from __future__ import annotations
 
 import dataclasses
+import os
 import json
 
 import chex
@@ -216,3 +217,69 @@ def test_eval_results_file_scores_like_the_in_memory_metrics(tmp_path, setup):
     cli = json.loads(out.read_text())[split]
     for k in scored[split]:
         assert cli[k] == pytest.approx(res.mean[k], rel=1e-5, abs=1e-6), k
+
+
+def test_best_checkpoint_is_selected_on_val_seen_and_a_fresh_rerun_clears_old_events(tmp_path, setup, capsys):
+    """The best checkpoint is the one with the highest val_seen SPL (mean over seeds) unless select_split says
+    otherwise; the choice is in best.json and the checkpoint's meta. A fresh run in the same workdir leaves no
+    TensorBoard events of the earlier one; a resumed run keeps them (TensorBoard purges the redone steps)."""
+    cfg, data = dataclasses.replace(CFG, eval_every=2), setup["data"]
+
+    def evals(wd, split):
+        return {r["iteration"]: r["SPL"] for r in logger_lib.read_jsonl(wd / "metrics.jsonl")
+                if r["kind"] == f"eval/{split}"}
+
+    for select in ("val_seen", "val_unseen"):
+        wd = tmp_path / select
+        run_cfg = dataclasses.replace(cfg, select_split=select)
+        T.train_and_evaluate(run_cfg, wd, data=data, progress=False)
+        spl = evals(wd, select)
+        assert sorted(spl) == [2, 4, 6]
+        want = min((it for it in spl if spl[it] == max(spl.values())))  # the first of the best (strictly better)
+        best = json.loads((wd / "best.json").read_text())
+        assert (best["select_split"], best["metric"], best["iteration"]) == (select, "SPL", want)
+        assert best["best_spl"] == pytest.approx(spl[want]) and set(best["metrics"]) == {"val_seen", "val_unseen"}
+        ck = ckpt_lib.Checkpoints(wd)
+        assert ck.steps("best") == [want]
+        ck.close()
+        assert json.loads((wd / "config.json").read_text())["select_split"] == select
+    # fresh rerun into the same workdir (no checkpoints: resume=False removes them)
+    wd = tmp_path / "val_seen"
+    assert len(list((wd / "tb").iterdir())) == 1
+    (wd / "tb" / "events.out.tfevents.0.old").write_bytes(b"")  # stands for an older run's event file
+    capsys.readouterr()
+    T.train_and_evaluate(dataclasses.replace(cfg, iterations=2), wd, data=data, progress=True, resume=False)
+    out, err = capsys.readouterr()
+    assert "train_SR=" in err and " SR=" not in err  # the bar's SR is the training rollouts', and says so
+    assert f"a fresh run in {wd}: removed the earlier run's tb, results, final_metrics.json, best.json" in out
+    events = sorted(p.name for p in (wd / "tb").iterdir())
+    assert len(events) == 1 and not events[0].endswith(".old")
+    assert sorted(evals(wd, "val_seen")) == [2]
+    # a resumed run keeps the events (and the log) of the iterations before its checkpoint
+    T.train_and_evaluate(dataclasses.replace(cfg, iterations=4), wd, data=data, progress=False)
+    assert len(list((wd / "tb").iterdir())) == 2 and sorted(evals(wd, "val_seen")) == [2, 4]
+
+
+def test_the_progress_bar_rate_leaves_out_the_first_step(monkeypatch):
+    """A first step of 100 s (the compile) then steps of 1 s: the bar's rate is 1 it/s, its ETA 95 s; counted in,
+    the compile would make the rate a fraction of that."""
+    import tqdm.std as tqdm_std
+
+    now = [0.0]
+    monkeypatch.setattr(tqdm_std, "time", lambda: now[0])
+
+    def bar_after(restart: bool):
+        now[0] = 0.0
+        bar = tqdm_std.tqdm(total=100, initial=0, mininterval=0, file=open(os.devnull, "w"))
+        now[0] = 100.0  # the first iteration, compile included
+        T._restart_clock(bar, 1) if restart else bar.update(1)
+        for _ in range(4):
+            now[0] += 1.0
+            bar.update(1)
+        d = bar.format_dict
+        bar.close()
+        return d
+
+    d = bar_after(restart=True)
+    assert d["n"] == 5 and d["elapsed"] == pytest.approx(4.0) and d["rate"] == pytest.approx(1.0)
+    assert bar_after(restart=False)["rate"] < 0.5  # what the bar showed before

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import pytest
@@ -34,7 +35,7 @@ def test_every_named_config_is_valid_and_has_a_tiny_variant():
 def test_overrides_top_level_and_nested_model_fields():
     c = configs.get_config("smna", ["model.hidden=128", "batch_size=32", "forcing=mixed", "mixed_ratio=0.25",
                                     "seeds=0,1,2", "rl=true", "lr=3e-4", "model.room_head=img+ht",
-                                    "blank_language=yes", "eval_splits=val_unseen"])
+                                    "blank_language=yes", "eval_splits=val_unseen", "select_split=val_unseen"])
     assert c.batch_size == 32 and c.forcing == "mixed" and c.mixed_ratio == 0.25 and c.seeds == (0, 1, 2)
     assert c.rl is True and c.lr == 3e-4 and c.blank_language and c.eval_splits == ("val_unseen",)
     a = c.agent_config(vocab_size=50)
@@ -67,6 +68,23 @@ def test_overrides_top_level_and_nested_model_fields():
 def test_override_errors_name_the_field_and_value(overrides, match):
     with pytest.raises(ConfigError, match=match):  # configs checks its fields; train the dataset / decoder names
         T.check_config(configs.get_config("smna", overrides))
+
+
+def test_best_checkpoint_split_and_real_r2r_dataset_label(tmp_path):
+    c = configs.get_config("smna")
+    assert c.select_split == "val_seen" and c.to_dict()["select_split"] == "val_seen"  # model selection off val_unseen
+    assert configs.get_config("smna", ["select_split=val_unseen"]).select_split == "val_unseen"  # only when asked
+    with pytest.raises(ConfigError, match=r"select_split='val_seen' .* is not one of eval_splits=\['val_unseen'\]"):
+        configs.get_config("smna", ["eval_splits=val_unseen"])
+    # a real-R2R run is labelled as one, whatever synthetic dataset the named config had
+    ov = ["r2r_connectivity=conn", "r2r_tasks=R2R_train.json,R2R_val_seen.json,R2R_val_unseen.json"]
+    for name in ("smna", "r2r"):
+        r = configs.get_config(name, ov)
+        assert r.dataset == configs.REAL_R2R == "real_r2r" and r.to_dict()["dataset"] == "real_r2r"
+    p = tmp_path / "config.json"  # a config.json written before the label existed reads the same
+    p.write_text(json.dumps(dict(configs.get_config("smna", ov).to_dict(), dataset="small")))
+    assert configs.load_config_json(p).dataset == "real_r2r"
+    assert configs.get_config("smna").dataset == "small"
 
 
 def test_incompatible_combinations():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import chex
 import jax
 import numpy as np
@@ -10,6 +12,7 @@ import trainlib
 
 from vlnjax.env import r2r
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs
 from vlnjax.train import data as data_lib
 from vlnjax.train import train as T
@@ -96,6 +99,9 @@ def test_real_r2r_mode_trains_one_step(exported, with_tsv, tmp_path):
         ov.append(f"r2r_features={root / 'feats.tsv'}")
     cfg = configs.get_config("smna_room_ht_tiny", ov)
     data = T.build_data(cfg)
+    ckpt_lib.save_run_files(tmp_path, cfg, data.vocab)  # config.json says which data the run used
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["dataset"] == "real_r2r" and saved["r2r_connectivity"] == str(root / "connectivity")
     assert (data.features is not None) == with_tsv
     fns, agent_cfg = T.make_agent(cfg, data)
     tables, arrays = data.world(), data.arrays("train")

@@ -12,9 +12,11 @@ from vlnjax.train.evaluate import metrics_json  # noqa: F401  (defined beside th
 
 
 def markdown_table(per_split: Mapping[str, Mapping[str, float]], digits: int = 2) -> str:
-    """A Markdown table of per-split metrics; rates (SR OSR SPL nDTW SDTW CLS) shown in percent."""
+    """A Markdown table of per-split metrics; rates (SR OSR SPL nDTW SDTW CLS) shown in percent. The count column
+    (the metrics' ``episodes`` key) is headed "instructions": the evaluator scores one row per instruction (R2R:
+    three per path), unlike the dataset statistics, which count paths."""
     cols = [
-        ("episodes", "episodes", False),
+        ("episodes", "instructions", False),
         ("TL", "TL (m)", False),
         ("NE", "NE (m)", False),
         ("oracle_error", "oracle err (m)", False),

@@ -4,7 +4,8 @@
     workdir/vocab.json         the vocabulary the model was built for (tokenizer.Vocab.save)
     checkpoints/latest/<it>/   the TrainState after ``it`` iterations (saved every ``checkpoint_every`` and at the end;
                                the two newest are kept, so a damaged newest one has a fallback)
-    checkpoints/best/<it>/     the TrainState with the best val_unseen SPL so far (mean over seeds)
+    checkpoints/best/<it>/     the TrainState with the best SPL so far (mean over seeds) on the config's select_split
+                               (val_seen unless asked); workdir/best.json says which iteration, split and value
 
 Each checkpoint holds ``state`` (the whole TrainState pytree: params, optimizer state, step, key, NaN flags, with
 the leading seed axis) and ``meta`` (JSON: iteration, best SPL, eval metrics, and ``arrays``: the SHA-256, shape

@@ -10,7 +10,7 @@ model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwarg
                 weights), softmaxes, logits, LSTM cell state and losses (``AgentConfig.dtype``; default float32).
 dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
-                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
+                (TSV), and ``dataset`` reads ``"real_r2r"`` (set so; config.json records which data the run used). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
                 visual features: candidates carry only angle features), "random" (noise; benchmarks only).
 max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
 env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
@@ -46,6 +46,10 @@ num_devices     data parallelism (``vlnjax.train.parallel``): the episode batch 
                 resume. ``batch_size`` must divide by the number of batch shards.
 scan_unroll     env steps per iteration of the rollout's ``lax.scan`` (``unroll``): a speed knob only (fewer, larger
                 kernels per step on a GPU; longer compiles); the same results up to float rounding.
+select_split    the split whose SPL (mean over seeds) picks the "best" checkpoint: ``val_seen`` (default: model
+                selection on a split the agent is not scored on); ``val_unseen`` only when asked (the README's
+                caveat: selecting on the evaluation split inflates it). Must be one of ``eval_splits``; recorded
+                in config.json, the best checkpoint's meta and ``best.json``.
 eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
                 checkpoints, and evaluates unless eval_every = 0.
 """
@@ -68,6 +72,7 @@ REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
 RL_ALGOS = ("a2c", "reinforce")
+REAL_R2R = "real_r2r"  # the ``dataset`` of a real-R2R run (the files are r2r_connectivity / r2r_tasks / r2r_features)
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
                "mesh_seed_axis", "scan_unroll", "candidate_table")
@@ -126,6 +131,7 @@ class TrainConfig:
     checkpoint_every: int = 1000
     eval_batch_size: int = 256
     decode: str = "greedy"
+    select_split: str = "val_seen"  # the split whose SPL picks the best checkpoint
     seeds: tuple[int, ...] = (0,)
     # devices (data parallelism, vlnjax.train.parallel)
     num_devices: int = 0  # 0 = all of jax.devices()
@@ -135,6 +141,8 @@ class TrainConfig:
     image_size: int = 16  # pixels mode (model.obs_mode=pixels): rendered views are image_size x image_size RGB-D
 
     def __post_init__(self):
+        if self.r2r_connectivity and self.dataset != REAL_R2R:  # no synthetic dataset is read in real-R2R mode
+            object.__setattr__(self, "dataset", REAL_R2R)
         _validate(self)
 
     # -- derived -----------------------------------------------------------------------------
@@ -249,6 +257,11 @@ def _validate(c: TrainConfig) -> None:
         raise ConfigError(f"TrainConfig.seeds has duplicates: {c.seeds!r} (duplicate seeds train identical models)")
     if not c.eval_splits:
         raise ConfigError(f"TrainConfig.eval_splits must name at least one split, got {c.eval_splits!r}")
+    if c.select_split not in c.eval_splits:
+        raise ConfigError(
+            f"TrainConfig.select_split={c.select_split!r} (the split whose SPL picks the best checkpoint) is not one "
+            f"of eval_splits={list(c.eval_splits)}: add it to eval_splits, or choose select_split from them "
+            f"(select_split=val_unseen selects the model on the split it is scored on)")
     # data source (the synthetic dataset's name and the decoder's are checked where they are built:
     # ``vlnjax.train.train.check_config``)
     if c.real_r2r:

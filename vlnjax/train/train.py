@@ -25,7 +25,12 @@ see ``vlnjax.train.parallel``): the episode batch is sharded along "data", the s
 ``train_and_evaluate(cfg, workdir)`` is the whole run: tqdm progress bar, metrics every ``log_every`` iterations
 to ``workdir/metrics.jsonl`` and TensorBoard, evaluation every ``eval_every`` (greedy decoding on
 ``cfg.eval_splits``, R2R metrics, results JSON), Orbax checkpoints (latest every ``checkpoint_every``; best by
-val_unseen SPL, mean over seeds), resume from the latest checkpoint of ``workdir``.
+SPL on ``cfg.select_split``, val_seen by default, mean over seeds, recorded in ``best.json``), resume from the latest
+checkpoint of ``workdir``. A fresh run (no checkpoint to resume) first clears what an earlier run left in the workdir
+(``RUN_OUTPUTS``: TensorBoard events, results files, best / final metrics), so old and new never mix; a resumed run
+keeps them (TensorBoard and metrics.jsonl purge the steps after the checkpoint). The progress bar shows the loss and
+``train_SR`` (success of the training rollouts under the config's forcing, not a validation score); its rate and
+ETA start after the first step, which compiles.
 """
 
 from __future__ import annotations
@@ -63,7 +68,8 @@ from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses, parallel
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
-BEST_SPLIT = "val_unseen"
+SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split
+RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
 
 
 class NonFiniteError(FloatingPointError):
@@ -105,6 +111,14 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
                     f"trains on train_split={cfg.train_split!r} and evaluates on eval_splits={list(cfg.eval_splits)}: "
                     f"add the file, or set train_split / eval_splits to splits it has")
     return cfg
+
+
+def _restart_clock(bar, n: int) -> None:
+    """Show ``n`` iterations done and start the bar's clock now, so its rate and ETA leave out what came before
+    (the first step's compilation)."""
+    bar.reset()
+    bar.n = bar.last_print_n = bar.initial = n
+    bar.refresh()
 
 
 def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
@@ -211,7 +225,7 @@ def seed_keys(seeds):
 
 def _program_key(kind: str, cfg: configs_lib.TrainConfig, fns, agent_cfg, *extra):
     d = cfg.to_dict()
-    for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode"):
+    for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode", "select_split"):
         d.pop(k, None)
     return (kind, type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg),
             json.dumps(d, sort_keys=True, default=str)) + extra
@@ -437,14 +451,23 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
         best_spl = meta.get("best_spl", -math.inf)
         best_spl = -math.inf if best_spl is None else best_spl
+        if meta.get("select_split", "val_unseen") != cfg.select_split:  # runs before select_split chose on val_unseen
+            print(f"vlnjax: the best checkpoint so far was selected on {meta.get('select_split', 'val_unseen')}; "
+                  f"selecting on {cfg.select_split} from here on")
+            best_spl = -math.inf
         start = int(np.asarray(state.step).reshape(-1)[0])
     start = start or 0
+    if not start:  # a fresh run: nothing an earlier run wrote here stays to be mixed with this one's
+        old = [n for n in RUN_OUTPUTS if (workdir / n).exists()]
+        for n in old:
+            shutil.rmtree(workdir / n) if (workdir / n).is_dir() else (workdir / n).unlink()
+        if old:
+            print(f"vlnjax: a fresh run in {workdir}: removed the earlier run's {', '.join(old)}")
     ckpt_lib.save_run_files(workdir, cfg, data.vocab)
     log = logger_lib.MetricsLogger(workdir, resume_from=start if start else None)
     train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
     policy, env = policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
-    best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
 
     def last_ckpt_note():
         s = ck.latest_step("latest")
@@ -473,7 +496,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
             state, m = train_step(state, world, train_arrays)
             pending.append(m)
             it += 1
-            bar.update(1)
+            if it == start + 1:  # the first step of a process compiles: start the rate and ETA after it
+                _restart_clock(bar, it)
+            else:
+                bar.update(1)
             last = it == cfg.iterations
             do_log = last or (cfg.log_every and it % cfg.log_every == 0)
             do_ckpt = last or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
@@ -492,21 +518,25 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 t_last, it_last = now, it
                 log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
                 history.append({"iteration": it, **mean})
-                bar.set_postfix(loss=f"{mean['loss']:.3f}", SR=f"{mean['train_SR']:.2f}")
+                # train_SR: the training rollouts' success (under the config's forcing), not a validation score
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", train_SR=f"{mean['train_SR']:.2f}")
                 pending = []
             if crash:
                 interrupted = True
                 break
             if do_eval:
                 final_eval = evaluate(it, write_files=last)
-                spl = final_eval[best_split].mean["SPL"]
+                spl = final_eval[cfg.select_split].mean[SELECT_METRIC]
                 if spl > best_spl:
                     best_spl = spl
-                    ck.save("best", state, {"iteration": it, "best_spl": spl, "split": best_split,
-                                            "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                    best = {"iteration": it, "select_split": cfg.select_split, "metric": SELECT_METRIC,
+                            "best_spl": spl, "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})}
+                    ck.save("best", state, best)
+                    ckpt_lib.write_json(workdir / "best.json", best)
                 t_last = time.time()
             if do_ckpt:
-                ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
+                ck.save("latest", state, {"iteration": it, "select_split": cfg.select_split,
+                                          "best_spl": None if best_spl == -math.inf else best_spl})
                 t_last = time.time()
     finally:
         bar.close()

@@ -313,7 +313,7 @@ def stats_markdown(stats: dict) -> str:
         f"{stats['viewpoints_per_house']:.1f} (max {stats['max_viewpoints']}), mean degree {stats['mean_degree']:.2f}, "
         f"mean edge {stats['mean_edge_m']:.2f} m, objects/house {stats['objects_per_house']:.1f}",
         "",
-        "| split | houses | episodes | hops mean (min-max) | metres mean (min-max) |",
+        "| split | houses | paths | hops mean (min-max) | metres mean (min-max) |",
         "|---|---:|---:|---|---|",
     ]
     for name, s in stats["splits"].items():
