@@ -144,6 +144,8 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     if room_aux:
         doc["rows"].update(from_room_aux(room_aux))
     device = jax.devices()[0]
+    if jobs and jobs[0][1].real_r2r:  # the R2R files, not the synthetic dataset the named configs carry
+        dataset = jobs[0][1].dataset
     doc["meta"] = dict(dataset=dataset, seeds=seeds, shared=list(shared), date=time.strftime("%Y-%m-%d %H:%M"),
                        device=f"{device.platform} ({device.device_kind}, {os.cpu_count()} CPU cores)",
                        merged=[str(f) for f in merge], room_aux=str(room_aux) if room_aux else None, note=note)
@@ -236,7 +238,8 @@ def markdown(doc: dict) -> str:
     counts = {n_seeds(rows[k]) for k in keys if rows[k].get("config") is not None}
     per = (f"{meta['seeds']} seed(s) per learned agent" if counts <= {meta["seeds"]}
            else "Seeds per learned agent as in the `seeds` column")
-    L = ["# Results on the synthetic benchmark", "",
+    title = "real R2R files" if meta["dataset"] == configs.REAL_R2R else "the synthetic benchmark"
+    L = [f"# Results on {title}", "",
          f"Dataset `{meta['dataset']}`: {meta.get('data', '')}. {per}, trained "
          f"together (vmapped); shared overrides `{' '.join(meta['shared'])}`; greedy decoding; cells are mean ± sample "
          f"std over seeds (rates in %). Device: {meta['device']}; {meta['date']}.", ""]
