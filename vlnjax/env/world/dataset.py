@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -303,7 +304,7 @@ def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None =
         try:
             return _load(cfg, path)
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:  # corrupt or stale: rebuild
-            print(f"vlnjax: ignoring unreadable dataset cache {path}: {e}")
+            print(f"warning: unreadable dataset cache {path} ({e}): rebuilding it", file=sys.stderr)
     ds = _generate(cfg, progress)
     _save(ds, path)
     return ds
@@ -352,7 +353,7 @@ def stats_markdown(stats: dict) -> str:
         f"{stats['viewpoints_per_house']:.1f} (max {stats['max_viewpoints']}), mean degree {stats['mean_degree']:.2f}, "
         f"mean edge {stats['mean_edge_m']:.2f} m, objects/house {stats['objects_per_house']:.1f}",
         "",
-        "| split | houses | episodes | hops mean (min-max) | metres mean (min-max) |",
+        "| split | houses | paths | hops mean (min-max) | metres mean (min-max) |",
         "|---|---:|---:|---|---|",
     ]
     for name, s in stats["splits"].items():
