@@ -10,8 +10,16 @@ model           registry name (``vlnjax.models.registry.MODELS``); ``model_kwarg
                 weights), softmaxes, logits, LSTM cell state and losses (``AgentConfig.dtype``; default float32).
 dataset         synthetic dataset config name (``vlnjax.env.dataset.CONFIGS``), unless ``r2r_connectivity`` is set:
                 then real R2R mode on ``r2r_tasks`` (must include ``R2R_train.json``) and, if given, ``r2r_features``
-                (TSV). ``features``: "auto" (the dataset's view features / the TSV; none if absent), "none" (no
-                visual features: candidates carry only angle features), "random" (noise; benchmarks only).
+                (TSV), and ``dataset`` reads ``"real_r2r"`` (set so: config.json records which data the run used).
+                ``features``: "auto" (the dataset's view features / the TSV; none if absent), "semantic" /
+                "cnn" (the synthetic dataset's table of that kind: the frozen random MLP of what a view shows, or
+                rendered pixels through the view CNN pretrained on objects), "none" (no visual features:
+                candidates carry only angle features), "random" (noise; benchmarks only). ``appearance``: "v1" /
+                "v2" overrides the synthetic dataset's (world.appearance); "" keeps it.
+                ``speaker``: which speaker writes the synthetic instructions, "" (the dataset config's: v2 for small
+                and r2r, v1 for tiny), "v1" (the template speaker of the earlier results) or "v2" (the grammar
+                speaker, R2R-sized language); ``speaker_noise``: v2's annotator-error rate (wrong left / right and
+                wrong landmark class, each at this rate; 0 for the benchmark). All are part of the dataset cache key.
 max_steps       episode length limit (panoramic ~15; low-level needs ~40; the robot's 0.25 m / 15 deg steps ~60).
 env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX robot, vlnjax.env.robot.RobotEnv:
                 low-level models imitate the continuous teacher; panoramic models drive by waypoints);
@@ -55,6 +63,10 @@ aug_tasks       extra R2R task files of synthetic (augmented) instructions to tr
                 Speaker-Follower's pretraining), later iterations a share ``aug_ratio`` of each batch (0: fine-tune on
                 train only; 0.5: EnvDrop-style mixed batches). Entries with a ``feature_dropout`` field
                 (environmental dropout) are seen through that entry's feature-channel mask.
+select_split    the split whose SPL (mean over seeds) picks the "best" checkpoint: ``val_seen`` (default: model
+                selection on a split the agent is not scored on); ``val_unseen`` only when asked (the README's
+                caveat: selecting on the evaluation split inflates it). Must be one of ``eval_splits``; recorded
+                in config.json, the best checkpoint's meta and ``best.json``.
 eval_every, log_every, checkpoint_every: in iterations; 0 = never, except that the last iteration always logs and
                 checkpoints, and evaluates unless eval_every = 0.
 """
@@ -72,12 +84,15 @@ from vlnjax import fileio
 from vlnjax.models import configs as model_configs
 
 FORCING = ("teacher", "student", "argmax", "mixed")
-FEATURES = ("auto", "none", "random")
+FEATURES = ("auto", "none", "random", "semantic", "cnn")
+SPEAKERS = ("", "v1", "v2")  # vlnjax.env.language.speaker.VERSIONS, "" = the dataset config's
+APPEARANCES = ("", "v1", "v2")  # "": the dataset config's own
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
 ROBOT_LAYOUTS = ("capsule", "box", "nearby", "heightfield")  # vlnjax.env.robot.model.LAYOUTS
 RL_ALGOS = ("a2c", "reinforce")
 LR_SCHEDULES = ("constant", "cosine")
+REAL_R2R = "real_r2r"  # the ``dataset`` of a real-R2R run (the files are r2r_connectivity / r2r_tasks / r2r_features)
 # Fields that may differ between a checkpoint's config and the run resuming it.
 RESUME_FREE = ("name", "iterations", "eval_every", "log_every", "checkpoint_every", "eval_batch_size", "num_devices",
                "mesh_seed_axis", "scan_unroll", "candidate_table")
@@ -96,10 +111,13 @@ class TrainConfig:
     # data
     dataset: str = "small"
     features: str = "auto"
+    appearance: str = ""
     r2r_connectivity: str = ""
     r2r_tasks: tuple[str, ...] = ()
     r2r_features: str = ""
     r2r_allow_asymmetric: bool = False  # accept one-sided 'unobstructed' entries as edges (counted; see r2r)
+    speaker: str = ""  # "" (the dataset config's), "v1" or "v2"
+    speaker_noise: float = 0.0
     train_split: str = "train"
     eval_splits: tuple[str, ...] = ("val_seen", "val_unseen")
     # environment
@@ -138,6 +156,7 @@ class TrainConfig:
     checkpoint_every: int = 1000
     eval_batch_size: int = 256
     decode: str = "greedy"
+    select_split: str = "val_seen"  # the split whose SPL picks the best checkpoint
     seeds: tuple[int, ...] = (0,)
     # devices (data parallelism, vlnjax.train.parallel)
     num_devices: int = 0  # 0 = all of jax.devices()
@@ -151,6 +170,8 @@ class TrainConfig:
     aug_pretrain: int = 0  # iterations at the start that train on aug_tasks only
 
     def __post_init__(self):
+        if self.r2r_connectivity and self.dataset != REAL_R2R:  # no synthetic dataset is read in real-R2R mode
+            object.__setattr__(self, "dataset", REAL_R2R)
         _validate(self)
 
     # -- derived -----------------------------------------------------------------------------
@@ -237,6 +258,10 @@ def _validate(c: TrainConfig) -> None:
     choice("env", ENVS)
     choice("robot_layout", ROBOT_LAYOUTS)
     choice("features", FEATURES)
+    choice("speaker", SPEAKERS)
+    if not isinstance(c.speaker_noise, (int, float)) or isinstance(c.speaker_noise, bool) or not 0.0 <= c.speaker_noise <= 1.0:
+        raise ConfigError(f"TrainConfig.speaker_noise must be in [0, 1], got {c.speaker_noise!r}")
+    choice("appearance", APPEARANCES)
     choice("reward_shaping", REWARD_SHAPING)
     choice("rl_algo", RL_ALGOS)
     choice("lr_schedule", LR_SCHEDULES)
@@ -275,12 +300,23 @@ def _validate(c: TrainConfig) -> None:
                           "augmented instructions are for the follower (drop aug_tasks)")
     if not c.eval_splits:
         raise ConfigError(f"TrainConfig.eval_splits must name at least one split, got {c.eval_splits!r}")
+    if c.select_split not in c.eval_splits:
+        raise ConfigError(
+            f"TrainConfig.select_split={c.select_split!r} (the split whose SPL picks the best checkpoint) is not one "
+            f"of eval_splits={list(c.eval_splits)}: add it to eval_splits, or choose select_split from them "
+            f"(select_split=val_unseen selects the model on the split it is scored on)")
     # data source (the synthetic dataset's name and the decoder's are checked where they are built:
     # ``vlnjax.train.train.check_config``)
     if c.real_r2r:
         if not c.r2r_tasks:
             raise ConfigError("TrainConfig.r2r_connectivity is set (real R2R mode) but r2r_tasks is empty: give the "
                               "R2R_<split>.json files, e.g. r2r_tasks=R2R_train.json,R2R_val_unseen.json")
+        if c.speaker or c.speaker_noise:
+            raise ConfigError("TrainConfig.speaker / speaker_noise choose the synthetic speaker; real R2R mode reads "
+                              "its instructions from r2r_tasks")
+        if c.features in ("semantic", "cnn") or c.appearance:
+            raise ConfigError(f"TrainConfig.features={c.features!r} / appearance={c.appearance!r} describe the "
+                              f"synthetic houses; real R2R mode takes its features from r2r_features (features=auto)")
     elif c.r2r_tasks or c.r2r_features or c.r2r_allow_asymmetric:
         raise ConfigError("TrainConfig.r2r_tasks / r2r_features / r2r_allow_asymmetric need r2r_connectivity "
                           "(real R2R mode)")

@@ -45,7 +45,7 @@ from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import Episodes, Houses, to_numpy
 
-FEATURE_MODES = ("auto", "none", "random")
+FEATURE_MODES = ("auto", "none", "random", "semantic", "cnn")  # semantic / cnn: the dataset's table of that kind
 RANDOM_FEATURE_DIM = 512
 
 
@@ -228,6 +228,13 @@ def _synthetic_features(ds, mode):
         return None
     if mode == "random":
         return random_features(ds.houses)
+    have = getattr(ds.config, "features", "semantic")
+    if mode in dataset_lib.FEATURE_KINDS and mode != have:
+        raise ValueError(f"from_synthetic: features={mode!r} but dataset {ds.config.name!r} was built with "
+                         f"features={have!r} (build it with build_dataset(name, {mode!r}))")
+    if have == "cnn" and getattr(ds, "features", None) is None:
+        raise ValueError(f"from_synthetic: dataset {ds.config.name!r} has features='cnn' but no table (built with "
+                         f"with_features=False)")
     if getattr(ds, "features", None) is not None:
         return _check_features(ds.features, ds.houses, f"dataset {ds.config.name!r}.features")
     fcfg = feat_lib.FeatureConfig(dim=getattr(ds.config, "feature_dim", RANDOM_FEATURE_DIM), seed=ds.config.seed)
@@ -235,12 +242,18 @@ def _synthetic_features(ds, mode):
     return _check_features(feats, ds.houses, "features.compute_features")
 
 
-def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
-    """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
-    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all."""
-    cfg = dataset_lib.get_config(name, **overrides)
+def build_dataset(name: str, features: str = "auto", progress: bool = False, speaker: str = "",
+                  speaker_noise: float = 0.0, **overrides):
+    """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table of the
+    config's kind is computed by the dataset (``with_features``, so it is cached with it); "semantic" / "cnn" the
+    same with that kind; otherwise ("none", "random") it is not computed at all. ``speaker`` / ``speaker_noise``:
+    ``dataset.with_speaker`` ("" keeps the config's speaker); ``overrides``: DatasetConfig fields (e.g.
+    ``appearance="v1"``)."""
+    if features in dataset_lib.FEATURE_KINDS:
+        overrides.setdefault("features", features)
+    cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
     if "with_features" not in overrides:
-        cfg = dataclasses.replace(cfg, with_features=features == "auto")
+        cfg = dataclasses.replace(cfg, with_features=features in ("auto",) + dataset_lib.FEATURE_KINDS)
     return dataset_lib.build(cfg, progress=progress)
 
 
@@ -249,7 +262,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
 
     ``features``: "auto" (``ds.features``, else ``vlnjax.env.perception.features.compute_features``), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
     Instructions / vocabulary / tokens: ``ds.instructions`` / ``ds.vocab`` / ``ds.tokens`` when the dataset
-    has them, else generated here by ``vlnjax.env.language.attach_language`` (speaker + tokenizer).
+    has them, else generated here by ``vlnjax.env.language.attach_language`` (the dataset config's speaker unless
+    ``speaker_cfg`` is given, + tokenizer).
     """
     if isinstance(ds, str):
         ds = build_dataset(ds, features if isinstance(features, str) else "none")
@@ -258,7 +272,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
         instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
     else:
 
-        lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
+        cfg = speaker_cfg or getattr(ds.config, "speaker", None) or speaker.SpeakerConfig()  # the dataset's speaker
+        lang = language.attach_language(ds, cfg, report=report)
         instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens
     scans = synthetic_scans(houses)
     splits = {}
@@ -320,8 +335,9 @@ def from_r2r(connectivity_dir, task_files: Sequence, features_tsv=None, *, vocab
         _, ids, texts, _ = t.per_instruction()
         tok, _ = vocab.encode(texts, name=t.split, report=report)
         splits[t.split] = _split_data(t, tok)
-    if features not in FEATURE_MODES:
-        raise ValueError(f"from_r2r: features must be one of {FEATURE_MODES}, got {features!r}")
+    if features not in ("auto", "none", "random"):
+        raise ValueError(f"from_r2r: features must be one of ['auto', 'none', 'random'] (real scans have no floor "
+                         f"plans to render), got {features!r}")
     feats = None
     if features == "random":
         feats = random_features(houses)

@@ -18,8 +18,9 @@ Routes become the follower's inputs by walking them in the environment (``walk``
     landmark_visibility(...)                      share of the named objects that are visible on the route
 
 The training loop (``train.train_and_evaluate``) runs the speaker like any model: ``--config speaker``, the same
-workdir layout, Orbax checkpoints, resume; its evaluations report BLEU-4 (best checkpoint by val_unseen BLEU-4) and
-write ``results/<split>_speaker.json``, an R2R task file of the generated instructions (one per path).
+workdir layout, Orbax checkpoints, resume; its evaluations report BLEU-4 (best checkpoint by BLEU-4 on
+``select_split``, val_seen by default) and write ``results/<split>_speaker.json``, an R2R task file of the generated
+instructions (one per path).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import losses
 
 MODEL = "speaker"  # the registry name
-BEST_METRIC = "BLEU4"  # the training loop keeps the checkpoint with the best val_unseen BLEU-4
+BEST_METRIC = "BLEU4"  # the training loop keeps the checkpoint with the best BLEU-4 on cfg.select_split
 NEVER = (tok_lib.PAD_ID, tok_lib.UNK_ID, tok_lib.BOS_ID)  # never generated
 
 

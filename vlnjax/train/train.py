@@ -25,7 +25,12 @@ see ``vlnjax.train.parallel``): the episode batch is sharded along "data", the s
 ``train_and_evaluate(cfg, workdir)`` is the whole run: tqdm progress bar, metrics every ``log_every`` iterations
 to ``workdir/metrics.jsonl`` and TensorBoard, evaluation every ``eval_every`` (greedy decoding on
 ``cfg.eval_splits``, R2R metrics, results JSON), Orbax checkpoints (latest every ``checkpoint_every``; best by
-val_unseen SPL, mean over seeds), resume from the latest checkpoint of ``workdir``.
+SPL on ``cfg.select_split``, val_seen by default, mean over seeds, recorded in ``best.json``), resume from the latest
+checkpoint of ``workdir``. A fresh run (no checkpoint to resume) first clears what an earlier run left in the workdir
+(``RUN_OUTPUTS``: TensorBoard events, results files, best / final metrics), so old and new never mix; a resumed run
+keeps them (TensorBoard and metrics.jsonl purge the steps after the checkpoint). The progress bar shows the loss and
+``train_SR`` (success of the training rollouts under the config's forcing, not a validation score); its rate and
+ETA start after the first step, which compiles.
 """
 
 from __future__ import annotations
@@ -49,8 +54,6 @@ from vlnjax.agents.policy import FlaxPolicy
 from vlnjax.env import api, r2r
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
-from vlnjax.env.robot import env as robot_env
-from vlnjax.env.robot import model as robot_model
 from vlnjax.env.perception.render import RenderConfig
 from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
@@ -65,7 +68,8 @@ from vlnjax.train import logger as logger_lib
 from vlnjax.train import augment, losses, neural_speaker, parallel
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker")
-BEST_SPLIT = "val_unseen"
+SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split (BLEU-4 for the speaker)
+RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
 
 
 class NonFiniteError(FloatingPointError):
@@ -94,6 +98,12 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
         raise configs_lib.ConfigError(
             f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
             f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
+    if not cfg.real_r2r and cfg.speaker_noise > 0:
+        version = cfg.speaker or dataset_lib.CONFIGS[cfg.dataset].speaker.version
+        if version != "v2":
+            raise configs_lib.ConfigError(
+                f"TrainConfig.speaker_noise={cfg.speaker_noise} needs the v2 speaker; dataset {cfg.dataset!r} with "
+                f"speaker={cfg.speaker or '(its default)'!r} speaks {version} (add speaker=v2)")
     if cfg.decode not in decode_lib.DECODERS:
         raise configs_lib.ConfigError(
             f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
@@ -109,6 +119,14 @@ def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
     return cfg
 
 
+def _restart_clock(bar, n: int) -> None:
+    """Show ``n`` iterations done and start the bar's clock now, so its rate and ETA leave out what came before
+    (the first step's compilation)."""
+    bar.reset()
+    bar.n = bar.last_print_n = bar.initial = n
+    bar.refresh()
+
+
 def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
     """(AgentFns, agent config) of the config's model for the data's vocabulary."""
     agent_cfg = cfg.agent_config(vocab_size=len(data.vocab), max_len=data.max_len)
@@ -119,7 +137,10 @@ def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
 def make_env(cfg: configs_lib.TrainConfig, agent_cfg):
     """The environment a config trains in (``cfg.env``: the graph, or the MJX robot): the model's action space and
     observation fields, the config's episode length and reward."""
-    if cfg.env == "robot":
+    if cfg.env == "robot":  # imported here: graph-only runs never load MuJoCo MJX
+        from vlnjax.env.robot import env as robot_env
+        from vlnjax.env.robot import model as robot_model
+
         return robot_env.RobotEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps,
                                   observe=agent_cfg.required_obs(), model=robot_model.ModelConfig(layout=cfg.robot_layout),
                                   success_reward=cfg.success_reward)
@@ -134,6 +155,8 @@ def make_world(cfg: configs_lib.TrainConfig, data: data_lib.NavData, agent_cfg) 
     candidates (``cfg.candidate_table``) and the rendered view table in pixels mode."""
     env = make_env(cfg, agent_cfg)
     if cfg.env == "robot":  # observations are rendered at the true pose; the robot adds its occupancy grids
+        from vlnjax.env.robot import env as robot_env
+
         return robot_env.robot_world(data.world(cfg.blank_vision), model_cfg=env.model, names=list(data.scans.scans))
     cand = cfg.candidate_table and "cand_feat" in env.observe
     return data.world(cfg.blank_vision, candidate_table=cand, pixels=env.render if env.obs_mode == "pixels" else None)
@@ -221,7 +244,7 @@ def seed_keys(seeds):
 
 def _program_key(kind: str, cfg: configs_lib.TrainConfig, fns, agent_cfg, *extra):
     d = cfg.to_dict()
-    for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode"):
+    for k in configs_lib.RESUME_FREE + ("seeds", "eval_splits", "decode", "select_split"):
         d.pop(k, None)
     return (kind, type(fns.model).__qualname__, repr(fns.model.cfg), repr(agent_cfg),
             json.dumps(d, sort_keys=True, default=str)) + extra
@@ -376,7 +399,9 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     if cfg.real_r2r:
         return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
                                  features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress)
+    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
+    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, speaker=cfg.speaker,
+                                speaker_noise=cfg.speaker_noise, **extra)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 
@@ -453,16 +478,25 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
         best_spl = meta.get("best_spl", -math.inf)
         best_spl = -math.inf if best_spl is None else best_spl
+        if meta.get("select_split", "val_unseen") != cfg.select_split:  # runs before select_split chose on val_unseen
+            print(f"vlnjax: the best checkpoint so far was selected on {meta.get('select_split', 'val_unseen')}; "
+                  f"selecting on {cfg.select_split} from here on")
+            best_spl = -math.inf
         start = int(np.asarray(state.step).reshape(-1)[0])
     start = start or 0
+    if not start:  # a fresh run: nothing an earlier run wrote here stays to be mixed with this one's
+        old = [n for n in RUN_OUTPUTS if (workdir / n).exists()]
+        for n in old:
+            shutil.rmtree(workdir / n) if (workdir / n).is_dir() else (workdir / n).unlink()
+        if old:
+            print(f"vlnjax: a fresh run in {workdir}: removed the earlier run's {', '.join(old)}")
     ckpt_lib.save_run_files(workdir, cfg, data.vocab)
     log = logger_lib.MetricsLogger(workdir, resume_from=start if start else None)
     train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
     policy, env = policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
-    best_split = BEST_SPLIT if BEST_SPLIT in cfg.eval_splits else cfg.eval_splits[-1]
     speaker = neural_speaker.is_speaker(cfg)  # evaluated by BLEU on the paths of the eval splits
-    best_key = neural_speaker.BEST_METRIC if speaker else "SPL"
+    select_metric = neural_speaker.BEST_METRIC if speaker else SELECT_METRIC
 
     def last_ckpt_note():
         s = ck.latest_step("latest")
@@ -499,7 +533,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
             state, m = train_step(state, world, rows)
             pending.append(m)
             it += 1
-            bar.update(1)
+            if it == start + 1:  # the first step of a process compiles: start the rate and ETA after it
+                _restart_clock(bar, it)
+            else:
+                bar.update(1)
             last = it == cfg.iterations
             do_log = last or (cfg.log_every and it % cfg.log_every == 0)
             out_of_time = deadline is not None and not last and time.time() >= deadline
@@ -519,22 +556,26 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 t_last, it_last = now, it
                 log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
                 history.append({"iteration": it, **mean})
-                bar.set_postfix(loss=f"{mean['loss']:.3f}", **({"SR": f"{mean['train_SR']:.2f}"} if "train_SR" in mean
-                                                               else {}))
+                # train_SR: the training rollouts' success (under the config's forcing), not a validation score
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", **({"train_SR": f"{mean['train_SR']:.2f}"}
+                                                               if "train_SR" in mean else {}))
                 pending = []
             if crash:
                 interrupted = True
                 break
             if do_eval and not out_of_time:
                 final_eval = evaluate(it, write_files=last)
-                spl = final_eval[best_split].mean[best_key]
+                spl = final_eval[cfg.select_split].mean[select_metric]
                 if spl > best_spl:
                     best_spl = spl
-                    ck.save("best", state, {"iteration": it, "best_spl": spl, "metric": best_key, "split": best_split,
-                                            "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})})
+                    best = {"iteration": it, "select_split": cfg.select_split, "metric": select_metric,
+                            "best_spl": spl, "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})}
+                    ck.save("best", state, best)
+                    ckpt_lib.write_json(workdir / "best.json", best)
                 t_last = time.time()
             if do_ckpt:
-                ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
+                ck.save("latest", state, {"iteration": it, "select_split": cfg.select_split,
+                                          "best_spl": None if best_spl == -math.inf else best_spl})
                 t_last = time.time()
             if out_of_time:
                 interrupted = True

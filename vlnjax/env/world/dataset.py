@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -18,15 +19,18 @@ import numpy as np
 from tqdm import tqdm
 
 from vlnjax import fileio
+from vlnjax.env import constants as C
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import cnn_features as cnn_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import graph
 from vlnjax.env.world import house as house_lib
 from vlnjax.env.world.types import Episodes, Houses
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
+FEATURE_KINDS = ("semantic", "cnn")
 CACHE_VERSION = "2"  # bump when generation changes so stale caches are not reused
 
 
@@ -47,13 +51,30 @@ class DatasetConfig:
     max_dist: float = 20.0
     length_tilt: float = 0.22  # per metre; sampling weight exp(-tilt * distance)
     house: house_lib.HouseConfig = house_lib.HouseConfig()
+    appearance: str = "v1"  # "v1": walls coloured by room category (every earlier result); "v2": see world.appearance
     speaker: speaker_lib.SpeakerConfig = speaker_lib.SpeakerConfig()
     with_language: bool = True  # generate instructions (template speaker) and tokens
     with_features: bool = True  # precompute the [H, V, 36, F] view-feature table (perception)
     feature_dim: int = 512
+    # the table's kind: "semantic" (a frozen random MLP of what the view shows, incl. the room category of its
+    # walls; every earlier result) or "cnn" (rendered pixels through the view CNN pretrained on objects only)
+    features: str = "semantic"
+    cnn: cnn_lib.CnnConfig = cnn_lib.CnnConfig()  # the view CNN's recipe (part of the key only for features="cnn")
+
+    def __post_init__(self):
+        if self.appearance not in C.APPEARANCES:
+            raise ValueError(f"DatasetConfig.appearance must be one of {list(C.APPEARANCES)}, got {self.appearance!r}")
+        if self.features not in FEATURE_KINDS:
+            raise ValueError(f"DatasetConfig.features must be one of {list(FEATURE_KINDS)}, got {self.features!r}")
+        if self.features == "cnn" and self.feature_dim != self.cnn.feature_dim:
+            raise ValueError(f"DatasetConfig.feature_dim={self.feature_dim} but the view CNN's features are "
+                             f"{self.cnn.feature_dim}-d (cnn.feature_dim)")
 
     def key(self) -> str:
-        blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str) + CACHE_VERSION
+        d = dataclasses.asdict(self)
+        if self.features != "cnn":
+            d.pop("cnn")  # the CNN's recipe does not touch a semantic table (and old keys stay)
+        blob = json.dumps(d, sort_keys=True, default=str) + CACHE_VERSION
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -62,11 +83,15 @@ CONFIGS = {
         name="tiny", train_houses=3, unseen_houses=2, test_houses=1,
         train_episodes=48, val_seen_episodes=16, val_unseen_episodes=16, test_episodes=8,
     ),
-    "small": DatasetConfig(name="small"),
+    # The benchmarks: rooms known by their contents (appearance v2), view features from pixels through the view CNN
+    # pretrained on objects only, and the grammar speaker (R2R-sized language); appearance="v1" / features="semantic"
+    # / speaker=v1 (``with_speaker``) give back every earlier result. tiny keeps v1 (cheap; the tests' stored values).
+    "small": DatasetConfig(name="small", appearance="v2", features="cnn", speaker=speaker_lib.SpeakerConfig(version="v2")),
     # R2R: 61 train / 11 val_unseen / 18 test scans; 14,025 / 1,020 / 2,349 / 4,173 instructions (x3 per path).
     "r2r": DatasetConfig(
         name="r2r", train_houses=61, unseen_houses=11, test_houses=18,
         train_episodes=4675, val_seen_episodes=340, val_unseen_episodes=783, test_episodes=1391,
+        appearance="v2", features="cnn", speaker=speaker_lib.SpeakerConfig(version="v2"),
     ),
     "large": DatasetConfig(
         name="large", train_houses=1000, unseen_houses=50, test_houses=50,
@@ -79,6 +104,21 @@ def get_config(name: str, **overrides) -> DatasetConfig:
     if name not in CONFIGS:
         raise ValueError(f"unknown dataset config {name!r}; choose one of {sorted(CONFIGS)}")
     return dataclasses.replace(CONFIGS[name], **overrides)
+
+
+def with_speaker(cfg: DatasetConfig, version: str = "", noise: float = 0.0) -> DatasetConfig:
+    """``cfg`` with its speaker's ``version`` ("v1" / "v2"; "" keeps the config's) and annotator-error rate
+    ``noise`` (both ``noise_side`` and ``noise_landmark``; v2 only). Both are part of the cache key."""
+    sp = cfg.speaker
+    if version:
+        if version not in speaker_lib.VERSIONS:
+            raise ValueError(f"speaker={version!r} is not one of {list(speaker_lib.VERSIONS)}")
+        sp = dataclasses.replace(sp, version=version)
+    if noise:
+        if sp.version != "v2":
+            raise ValueError(f"speaker_noise={noise} needs the v2 speaker; dataset {cfg.name!r} speaks {sp.version}")
+        sp = dataclasses.replace(sp, noise_side=noise, noise_landmark=noise)
+    return dataclasses.replace(cfg, speaker=sp)
 
 
 @dataclasses.dataclass
@@ -185,7 +225,7 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
         it = tqdm(it, desc=f"houses ({cfg.name})", unit="house", leave=False)
     for s, seed in it:
-        raws.append(house_lib.generate_house(seed, cfg.house))
+        raws.append(house_lib.generate_house(seed, cfg.house, cfg.appearance))
         owner.append(s)
     houses = house_lib.pad_houses(raws)
     owner = np.array(owner)
@@ -211,7 +251,8 @@ def _generate(cfg: DatasetConfig, progress: bool = False) -> Dataset:
 
 
 def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
-
+    if cfg.features == "cnn":
+        return cnn_lib.table_for(houses, cfg.cnn, progress=progress)
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)
 
@@ -263,7 +304,7 @@ def build(cfg: DatasetConfig | str, cache: bool = True, cache_dir: Path | None =
         try:
             return _load(cfg, path)
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:  # corrupt or stale: rebuild
-            print(f"vlnjax: ignoring unreadable dataset cache {path}: {e}")
+            print(f"warning: unreadable dataset cache {path} ({e}): rebuilding it", file=sys.stderr)
     ds = _generate(cfg, progress)
     _save(ds, path)
     return ds
@@ -312,7 +353,7 @@ def stats_markdown(stats: dict) -> str:
         f"{stats['viewpoints_per_house']:.1f} (max {stats['max_viewpoints']}), mean degree {stats['mean_degree']:.2f}, "
         f"mean edge {stats['mean_edge_m']:.2f} m, objects/house {stats['objects_per_house']:.1f}",
         "",
-        "| split | houses | episodes | hops mean (min-max) | metres mean (min-max) |",
+        "| split | houses | paths | hops mean (min-max) | metres mean (min-max) |",
         "|---|---:|---:|---|---|",
     ]
     for name, s in stats["splits"].items():
