@@ -295,18 +295,8 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
             save()
         scfg, sfns, _, sparams = load_latest(speaker_dir, data)
         speaker = (sfns.model, jax.tree_util.tree_map(lambda x: x[0], sparams))
-        if doc["augment"] is None or not all(Path(f).exists() for f in files.values()):
-            check_time("the augmented paths")
-            t = time.time()
-            doc["augment"] = make_aug_files(speaker_dir, aug_dir, data, aug_paths, envdrop, 0, batch_size, progress)
-            timing["augment_s"] = time.time() - t
-            save()
-        for tag in ("aug", "envdrop"):
-            if tag not in doc["rows"]:
-                check_time(LABELS[tag])
-                doc["rows"][tag] = train_row(cfgs[tag], workdir / f"follower_{tag}", data, stop_at, progress)
-                save()
-        for tag, src in (("pragmatic", "follower"), ("both", "follower_aug")):
+
+        def pragmatic_row(tag, src):
             if tag not in doc["rows"]:
                 check_time(LABELS[tag])
                 got = pragmatic_rows(workdir / src, data, speaker, beam_width, lambdas, pragmatic_batch,
@@ -317,6 +307,24 @@ def run_study(config="follower", speaker_config="speaker", seeds=5, iterations=N
                     doc["rows"]["aug_beam"] = dict(got["beam"], label="+ augmentation + beam search (λ = 0)")
                 doc["rows"][tag] = got["pragmatic"]
                 save()
+
+        def train_tag(tag):
+            if tag not in doc["rows"]:
+                check_time(LABELS[tag])
+                doc["rows"][tag] = train_row(cfgs[tag], workdir / f"follower_{tag}", data, stop_at, progress)
+                save()
+
+        # the cheapest rows first (a deadline then cuts the costliest): pragmatic inference needs no more training
+        pragmatic_row("pragmatic", "follower")
+        if doc["augment"] is None or not all(Path(f).exists() for f in files.values()):
+            check_time("the augmented paths")
+            t = time.time()
+            doc["augment"] = make_aug_files(speaker_dir, aug_dir, data, aug_paths, envdrop, 0, batch_size, progress)
+            timing["augment_s"] = time.time() - t
+            save()
+        train_tag("aug")
+        pragmatic_row("both", "follower_aug")
+        train_tag("envdrop")
         doc["meta"]["complete"] = True
     except OutOfTime as e:
         doc["meta"]["complete"] = False
