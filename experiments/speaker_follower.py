@@ -67,8 +67,6 @@ LABELS = {"follower": "follower", "beam": "follower + beam search (λ = 0)", "au
 ORDER = ("follower", "aug", "beam", "pragmatic", "both", "envdrop")
 LAMBDAS = tuple(round(0.05 * i, 2) for i in range(21))
 QUICK = dict(seeds=2, iterations=6, speaker_iterations=6, aug_paths=24, beam_width=2, lambdas=(0.0, 0.5, 1.0))
-# CPU-scale model sizes (docs/results.md): hidden 128, word embedding 64, image projection 128
-CPU_MODEL = ("model.hidden=128", "model.word_embed=64", "model.img_proj=128")
 
 
 class OutOfTime(Exception):
