@@ -192,8 +192,8 @@ def test_policy_jits_once_over_a_batch():
         np.testing.assert_allclose([sum(d[a, b] for a, b in zip(t[:n - 1], t[1:n])) for t, n in
                                     zip(np.asarray(traj), np.asarray(tlen))], d[starts, 7], rtol=1e-5)
     # bad input: instructions that parse to no sub-goal take the stated fallback (stop at once), same program
-    instr, parses = Pol.instruction_of(["", "Saunter about.", "Walk to the red chair and stop."], np.zeros(3, np.int32))
-    assert parses[0].empty and parses[1].empty and parses[1].unknown_words == ("saunter",)
+    instr, parses = Pol.instruction_of(["", "Sashay about.", "Walk to the red chair and stop."], np.zeros(3, np.int32))
+    assert parses[0].empty and parses[1].empty and parses[1].unknown_words == ("sashay",)
     traj, tlen = run(params, episodes([0, 4, 8]), instr)
     np.testing.assert_array_equal(np.asarray(tlen)[:2], 1)
     assert int(np.asarray(traj)[2, int(tlen[2]) - 1]) == 7

@@ -145,9 +145,10 @@ def test_stop_clause_is_the_last_subgoal(moves, stop, joiners):
 def test_bad_input_empty_unknown_and_type():
     p = P.parse("")
     assert p.empty and len(p.subgoals) == 1 and p.stop.action == "stop"
-    p = P.parse("Saunter past the fireplace and loiter near the banister.")
-    assert p.unknown_words == ("saunter", "loiter")  # the landmarks are read (open class), the verbs are not
+    p = P.parse("Sashay past the fireplace and loiter near the banister.")
+    assert p.unknown_words == ("sashay", "loiter")  # the landmarks are read (open class), the verbs are not
     assert [s.landmark for s in p.subgoals] == ["fireplace", "banister", ""] and p.stop.action == "stop"
+    assert P.parse("Saunter past the fireplace.").unknown_words == ()  # a verb of the v2 speaker's lexicon
     with pytest.raises(TypeError, match="str"):
         P.parse(None)
     with pytest.raises(ValueError, match="action"):
@@ -210,8 +211,8 @@ OPEN = P.OPEN_OBJECT
 
 @pytest.mark.parametrize("text, expected", [
     # an unknown noun after a determiner is an open-class landmark, kept as its (singular) head noun
-    ("Walk past the two white urns and stop.",
-     [("pass", "none", K["white"], OPEN, -1, 0, "urn"), ("stop", "none", -1, -1, -1, 0, "")]),
+    ("Walk past the two white pillars and stop.",
+     [("pass", "none", K["white"], OPEN, -1, 0, "pillar"), ("stop", "none", -1, -1, -1, 0, "")]),
     ("walk passed the fireplace turn left and stop by the chandelier",  # "passed", a run-on, no full stop
      [("pass", "none", -1, OPEN, -1, 0, "fireplace"), ("turn", "left", -1, -1, -1, 0, ""),
       ("stop", "none", -1, OPEN, -1, 0, "chandelier")]),
@@ -309,16 +310,99 @@ def test_parser_eval_command(tmp_path, capsys):
     from experiments import parser_eval
 
     gold = tmp_path / "mine.txt"
-    gold.write_text("Walk past the urn.\tpass o=open:urn ; stop\nTurn left.\tturn d=right ; stop\n")
+    gold.write_text("Walk past the statue.\tpass o=open:statue ; stop\nTurn left.\tturn d=right ; stop\n")
     assert parser_eval.main(["--set", str(gold), "--failures"]) == 0
     out = capsys.readouterr().out
     assert "| mine.txt | 2 | 50.0 |" in out and "gold: `turn d=right ; stop`" in out
     tasks = tmp_path / "R2R_x.json"  # a made-up task file in the R2R format
-    tasks.write_text('[{"path_id": 1, "instructions": ["Walk past the urn and stop.", "Turn left."]}]')
+    tasks.write_text('[{"path_id": 1, "instructions": ["Walk past the statue and stop.", "Turn left."]}]')
     assert parser_eval.main(["--r2r", str(tasks)]) == 0
     out = capsys.readouterr().out
-    assert "| instructions | 2 |" in out and "urn 1" in out
+    assert "| instructions | 2 |" in out and "statue 1" in out
     tasks.write_text('[{"path_id": 7, "instructions": "Walk."}]')
     assert parser_eval.main(["--r2r", str(tasks)]) == 2
     assert "entry 0 (path_id 7): field 'instructions'" in capsys.readouterr().err
     assert parser_eval.main(["--set", str(tmp_path / "none.txt")]) == 2
+
+
+# ----------------------------------------------------------------------------- the v2 grammar speaker's language
+
+
+def test_every_v2_speaker_name_parses_to_its_category():
+    """Every noun phrase of the speaker's object tables (generic nouns and kinds, singular and plural), every room
+    name and every colour shade parses to the category the speaker means by it (the parser reads those tables)."""
+    from vlnjax.env.language.parsing.lexicon import _R2R_KEEP
+    from vlnjax.env.language.speaker import lexicon as SL
+    from vlnjax.env.language.speaker import objects as SO
+
+    for phrase, i in SO.PHRASE_CLASS.items():
+        for form in {phrase, SL.plural(phrase)} - _R2R_KEEP:
+            assert P.parse(f"Walk past the {form}.").subgoals[0].obj == i, form
+    for t in C.ROOM_TYPES:
+        for name in SL.ROOM_NAMES[t] + tuple(k for k, _ in SL.ROOM_KINDS.get(t, ()) if k):
+            if name != "room":
+                text = "Walk outside." if name == "outside" else f"Walk into the {name}."
+                assert P.parse(text).subgoals[0].room == C.ROOM_INDEX[t], name
+    for c, names in SL.COLOUR_NAMES.items():
+        for name in names:
+            assert P.parse(f"Stop by the {name} chair.").stop.slots()[2:4] == (C.COLOUR_INDEX[c], O["chair"]), name
+
+
+@pytest.mark.parametrize("text, expected", [
+    # stop verbs of several words, the goal described instead of a stop, an opener that says where you start
+    ("You are standing next to the piano. Rotate clockwise and hold your position next to the chair seat.",
+     [("turn", "right", -1, -1, -1, 0, ""), ("stop", "none", -1, O["chair"], -1, 0, "")]),
+    ("Proceed inside the sitting room. Come to rest there in the lounge.",
+     [("enter", "none", -1, -1, R["living room"], 0, ""), ("stop", "none", -1, -1, R["living room"], 0, "")]),
+    ("Lean left down the corridor space. Your destination is between the navy sleeper sofa and the book rack.",
+     [("turn", "slight left", -1, -1, -1, 0, ""), ("go", "none", -1, -1, R["hallway"], 0, ""),
+      ("stop", "none", K["blue"], O["sofa"], -1, 0, "")]),
+    # details and a painting's subject name nothing on the route; a door passed is not a room entered
+    ("Walk past the table with a vase on it and the painting of a tiger, past the door to the kitchen on your left. "
+     "Freeze in the vicinity of the bar stools.",
+     [("pass", "none", -1, O["table"], -1, 0, ""), ("pass", "none", -1, O["painting"], -1, 0, ""),
+      ("pass", "left", -1, -1, -1, 0, ""), ("stop", "none", -1, O["chair"], -1, 0, "")]),
+    # a fragment ending its sentence belongs to that sentence; asides about a room and "too far" are no step
+    ("Proceed directly, past the green bed in the centre of the room. The bedroom has two lamps. Stop by the "
+     "storage piece. If you reach the dresser, you have gone too far.",
+     [("pass", "straight", K["green"], O["bed"], -1, 0, ""), ("stop", "none", -1, O["cabinet"], -1, 0, "")]),
+    # the speaker's words are not mended as typos ("cease" is no "case"); a landmark passed before the stop verb
+    ("Go into the meal area, past the kitchen sink and finally cease walking at the doorway to the washroom.",
+     [("enter", "none", -1, -1, R["dining room"], 0, ""), ("pass", "none", -1, O["sink"], -1, 0, ""),
+      ("stop", "none", -1, -1, R["bathroom"], 0, "")]),
+])
+def test_v2_speaker_phrasings(text, expected):
+    assert _labels(text) == expected
+
+
+@pytest.fixture(scope="module")
+def v2_tiny():
+    """The v2 speaker's instructions for the tiny train paths, with what it claims about each (its own record)."""
+    cfg = dataclasses.replace(dataset.with_speaker(dataset.get_config("tiny"), "v2"), with_features=False,
+                              with_language=False)
+    ds = dataset.build(cfg, cache=False)
+    ep = ds.split("train")
+    texts, infos = speaker.generate_instructions(ds.houses, ep, cfg.speaker, return_info=True)
+    return ds.houses, ep, texts, infos
+
+
+def test_v2_stop_targets_match_the_speakers_claims(v2_tiny):
+    """The parsed stop names the class of the object the speaker put at the goal ("at_goal" claims), or the room of
+    the goal doorway ("goal_door"), for every instruction that has one (measured: 78 / 78 and 19 / 19)."""
+    houses, ep, texts, infos = v2_tiny
+    ocls, rtype = np.asarray(houses.obj_class), np.asarray(houses.room_type)
+    hits = Counter()
+    for i, (row, irow) in enumerate(zip(texts, infos)):
+        h = int(ep.house[i])
+        for text, info in zip(row, irow):
+            stop = P.parse(text).stop
+            at_goal = [c for c in info.claims if c.kind == "at_goal"]
+            door = [c for c in info.claims if c.kind == "goal_door"]
+            if at_goal:
+                hits["at_goal"] += 1
+                hits["at_goal ok"] += stop.obj in {int(ocls[h, o]) for o in at_goal[0].objects}
+            elif door:
+                hits["door"] += 1
+                hits["door ok"] += stop.room == int(rtype[h, door[0].room])
+    assert hits["at_goal"] >= 50 and hits["door"] >= 10
+    assert hits["at_goal ok"] >= 0.95 * hits["at_goal"] and hits["door ok"] >= 0.95 * hits["door"], hits

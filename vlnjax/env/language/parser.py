@@ -10,15 +10,24 @@ How text becomes sub-goals:
 1. Tokens (lower case; hyphens and slashes split; line breaks and a capitalised verb after a lower-case word end a
    sentence; typos one edit from a landmark / room / door / motion word and words run together are mended:
    "kitchn", "livingroom"); multi-word names are matched longest first against the lexicon (rooms, objects, colours,
-   ordinals, door words, open-class landmark heads): the template speaker's tables (``speaker.ROOM_WORDS`` ...) plus
+   ordinals, door words, open-class landmark heads): the template speaker's tables (``speaker.ROOM_WORDS`` ...),
    synonyms of real R2R text (lounge / family room / den, couch / loveseat, island -> counter, en suite -> bathroom,
-   ...); "steps" after up / down or an ordinal are the stairs.
+   ...) and the v2 grammar speaker's own tables (``parsing.speaker_words``: its room names, object kinds such as
+   "sleeper sofa" / "book rack" / "bar stool", colour shades, attributes, and the details it says after a noun,
+   "with a vase on it", "of a lighthouse", which name no landmark of the route); "steps" after up / down or an
+   ordinal are the stairs. Before chunking, ``parsing.rewrite`` turns multi-word expressions into canonical tokens
+   ("come to a stop" / "hold your position" -> stop, "your destination is next to" -> stop next to, "rotate
+   clockwise" -> turn right, "do a u turn" -> turn around, "you will notice" -> there is) and drops what is no step
+   ("You are standing next to the sofa.", "If you reach the piano, you have gone too far.").
 2. Clauses: sentences are cut at ``. ! ? ;``, then at commas, "then", "and" / "but" / "to" before a verb, "after
    that", and before a clause verb right after a finished phrase (run-on sentences: "turn right walk towards the
    window"). A clause without a verb ("At the red chair, turn left", "..., past the sofa on your left") joins the next
-   clause when it opens with a preposition, else the previous one.
+   clause when it opens with a preposition, else the previous one (and the previous one when it ends its sentence:
+   "walk straight, past the bed. Stop by the dresser."). "The dining room has four chairs" makes no sub-goal.
 3. A clause with a stop word (stop / wait / halt / stand ...) is a stop clause: its first landmark, first room, first
-   ordinal and first side ("on your left") fill the stop sub-goal. Consecutive stop clauses merge; an earlier stop
+   ordinal and first side ("on your left") after the stop word fill the stop sub-goal (those before it when nothing
+   follows: "at the red chair, stop"; landmarks before it then are steps of their own: "past the sofa, stop by the
+   chair"). Consecutive stop clauses merge; an earlier stop
    clause followed by more movement becomes a ``go`` to its target; text without any stop clause ends with a bare
    stop sub-goal (stop after the last sub-goal). A clause that describes where you will be ("the room you enter will
    be a living room", "you will be in the kitchen") makes no sub-goal: its room goes to the stop.
@@ -44,7 +53,7 @@ The conventions are the ones the hand-labelled sets in ``tests/data/`` are writt
 lists them); ``python -m experiments.parser_eval`` scores the parser on them.
 
 This module is the parser's public face; the stages live in ``vlnjax.env.language.parsing`` (``subgoals``, ``lexicon``,
-``normalise``, ``chunker``, ``fill``, ``arrays``, ``gold``).
+``speaker_words``, ``normalise``, ``rewrite``, ``chunker``, ``fill``, ``arrays``, ``gold``).
 """
 
 from vlnjax.env.language.parsing.arrays import ParseStats, Slots, parse_stats, to_slots

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 from vlnjax.env import constants as C
+from vlnjax.env.language.parsing import speaker_words as W
 from vlnjax.env.language.parsing.lexicon import (_DET, _KNOWN, _LEADING_FRAGMENT, _MAX_PHRASE, _MOVE_VERBS, _PHRASES,
                                                  _STAIRS, ADJECTIVES, NON_LANDMARK_NOUNS, OPEN_HEAD_OF, QUANTITY_WORDS,
                                                  RUN_ON_VERBS, STOP_WORDS)
@@ -29,6 +30,33 @@ _STEP_SKIP = {"the", "a", "few", "couple", "of", "set", "sets", "flight", "fligh
 _STEP_VERBS = {"up", "down", "climb", "climbing", "ascend", "ascending", "descend", "descending"}
 
 
+_OBJ_TRAILERS = frozenset(tuple(p.split()) for p in W.OBJECT_TRAILERS)
+_ROOM_TRAILERS = frozenset(tuple(p.split()) for p in W.ROOM_TRAILERS)
+_MAX_TRAILER = max(len(p) for p in _OBJ_TRAILERS | _ROOM_TRAILERS)
+# appearance v2's wall palette as the speaker says it ("off white"), for "with pale blue walls" / "painted sage"
+_WALL_COLOURS = tuple(tuple(w.replace("-", " ").split()) for w in getattr(C, "WALL_COLOURS", ()))
+
+
+def _trailer(tokens: list[str], i: int, kind: str) -> int:
+    """Length of the trailer at tokens[i] after a unit of this kind (object / open: a detail, a painting's subject,
+    a placement; room: its look or features; see ``speaker_words``), 0 when none."""
+    table = _ROOM_TRAILERS if kind == "room" else _OBJ_TRAILERS
+    for n in range(min(_MAX_TRAILER, len(tokens) - i), 1, -1):
+        if tuple(tokens[i: i + n]) in table:
+            return n
+    if kind == "room":
+        for form in W.WALL_FORMS:
+            k = form.index("{c}")
+            pre, suf = form[:k], form[k + 1:]
+            if tuple(tokens[i: i + k]) != pre:
+                continue
+            for col in _WALL_COLOURS:
+                j = i + k + len(col)
+                if tuple(tokens[i + k: j]) == col and tuple(tokens[j: j + len(suf)]) == suf:
+                    return j + len(suf) - i
+    return 0
+
+
 def _units(tokens: list[str]) -> list[_Unit]:
     out, i = [], 0
     while i < len(tokens):
@@ -36,8 +64,12 @@ def _units(tokens: list[str]) -> list[_Unit]:
             key = tuple(tokens[i: i + n])
             if key in _PHRASES:
                 kind, v = _PHRASES[key]
-                out.append(_Unit(kind, v, " ".join(key), OPEN_HEAD_OF.get(key, "") if kind == "open" else ""))
+                u = _Unit(kind, v, " ".join(key), OPEN_HEAD_OF.get(key, "") if kind == "open" else "")
                 i += n
+                if kind in ("obj", "open", "room"):  # "the table with a vase on it": one landmark, the table
+                    m = _trailer(tokens, i, kind)
+                    u.word, i = " ".join([u.word] + tokens[i: i + m]), i + m
+                out.append(u)
                 break
         else:
             t = tokens[i]
@@ -84,6 +116,9 @@ def _run_on(units: list[_Unit], i: int) -> bool:
         p.kind == "word" and p.word.isalpha() and p.word not in _KNOWN)
 
 
+_SENTENCE_END = {".", "!", "?", ";"}
+
+
 def _text(units: list[_Unit]) -> str:
     return " ".join(u.word for u in units if u.kind != "punct" or u.word not in ",")
 
@@ -94,6 +129,7 @@ def _text(units: list[_Unit]) -> str:
 def _clauses(units: list[_Unit]) -> list[list[_Unit]]:
     """Cut into clauses (see module doc), then join verb-less fragments to a neighbour."""
     raw: list[list[_Unit]] = [[]]
+    ends: set[int] = set()  # raw clauses that end a sentence (. ! ? ;)
 
     def cut():
         if raw[-1]:
@@ -106,7 +142,13 @@ def _clauses(units: list[_Unit]) -> list[list[_Unit]]:
         w = u.word if u.kind == "word" else None
         nxt = units[i + 1] if i + 1 < n else None
         if u.kind == "punct":
+            if u.word in _SENTENCE_END and raw[-1]:
+                ends.add(len(raw) - 1)
             cut()
+            i += 1
+            continue
+        if w in ("finally", "lastly") and nxt is not None and _is_verb(nxt):
+            cut()  # "go into the kitchen and finally stop by the sink"
             i += 1
             continue
         if w == "then" and not (i and units[i - 1].word in ("will", "'ll", "should", "you", "is", "are")):
@@ -131,17 +173,21 @@ def _clauses(units: list[_Unit]) -> list[list[_Unit]]:
             continue
         raw[-1].append(u)
         i += 1
-    clauses = [c for c in raw if c]
+    keep = [k for k, c in enumerate(raw) if c]
+    clauses = [raw[k] for k in keep]
+    sentence_end = [k in ends for k in keep]
     # fragments without a verb
     out: list[list[_Unit]] = []
     pending: list[_Unit] = []
     for k, c in enumerate(clauses):
         has_verb = any(_is_verb(u) for u in c) or any(
-            u.word in ("upstairs", "downstairs", "outside", "is", "are", "be") for u in c)  # a copula: a description
+            u.word in ("upstairs", "downstairs", "outside", "is", "are", "be", "has", "have", "contains")
+            for u in c)  # a copula: a description
         if has_verb:
             out.append(pending + c)
             pending = []
-        elif c[0].kind == "word" and c[0].word in _LEADING_FRAGMENT and k + 1 < len(clauses):
+        elif c[0].kind == "word" and c[0].word in _LEADING_FRAGMENT and k + 1 < len(clauses) and not (
+                sentence_end[k] and out):  # (the last fragment of a sentence belongs to that sentence)
             pending = pending + c
         elif out:
             out[-1] = out[-1] + pending + c
@@ -180,6 +226,17 @@ def singular(w: str) -> str:
     return w
 
 
+_COLOUR_SUFFIX = {"colored", "coloured", "toned", "hued", "colour", "color"}
+
+
+def _colour_follows(c: list[_Unit], j: int) -> bool:
+    """Whether a colour comes after the run of attributes starting at c[j] ("the antique red chair")."""
+    while j < len(c) and (c[j].kind == "adj" or (c[j].kind == "word" and (c[j].word in ADJECTIVES
+                                                                          or c[j].word in _DET))):
+        j += 1
+    return j < len(c) and c[j].kind == "colour"
+
+
 def _is_unknown(u: _Unit) -> bool:
     return u.kind == "word" and u.word.isalpha() and u.word not in _KNOWN
 
@@ -207,6 +264,10 @@ def _read_np(c: list[_Unit], i: int) -> tuple[_NP | None, int]:
             j += 1
             if j < n and c[j].word in ("and", "or") and j + 1 < n and c[j + 1].kind == "colour":
                 j += 2  # "red and white chair": the first colour
+            if j < n and c[j].word in _COLOUR_SUFFIX:
+                j += 1  # "the green colored table"
+        elif (u.kind == "adj" or (u.kind == "word" and u.word in ADJECTIVES)) and _colour_follows(c, j):
+            j += 1  # "the antique red chair": attributes before the colour
         elif u.word == "of" and j > start and c[j - 1].word in ("one",):
             j += 1
         else:
@@ -216,7 +277,7 @@ def _read_np(c: list[_Unit], i: int) -> tuple[_NP | None, int]:
     k, last = j, None  # last: index of the last noun (obj / open / unknown) of the run
     while k < n:
         u = c[k]
-        if u.kind == "word" and u.word in ADJECTIVES and (last is None or c[last].kind != "obj"):
+        if (u.kind == "adj" or (u.kind == "word" and u.word in ADJECTIVES)) and (last is None or c[last].kind != "obj"):
             k += 1  # a modifier, never the head
         elif u.kind in ("obj", "open") or (_is_unknown(u) and (last is None or c[last].kind != "obj")):
             last = k  # (after an object noun only nouns: "the bed facing ..." keeps the bed)

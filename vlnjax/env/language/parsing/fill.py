@@ -37,6 +37,10 @@ class _SG:
     def has_lm(self) -> bool:
         return self.obj != -1 or self.colour >= 0
 
+    @property
+    def has_target(self) -> bool:
+        return self.has_lm or self.room >= 0
+
 
 # the action a noun phrase gets from the context word before it (rooms; landmarks; doors)
 _ROOM_ACTION = {"enter": "enter", "to": "enter", "go": "go", "pass": "pass", "exit": "exit", "at": "go", "endof": "go",
@@ -104,6 +108,19 @@ def _bare_outside(c: list[_Unit], i: int) -> bool:
 
 
 def _stop_clause(c: list[_Unit]) -> _SG:
+    """The stop sub-goal of a stop clause: what follows the stop verb ("past the sofa, stop by the chair": the
+    chair), or, when that names nothing, what comes before it ("at the red chair, stop")."""
+    k = next((j for j, u in enumerate(c) if u.kind == "word" and u.word in STOP_WORDS), 0)
+    sg = _stop_slots(c[k:])
+    if k and not sg.has_target:
+        before = _stop_slots(c[:k])
+        before.direction = sg.direction if sg.direction != "none" else before.direction
+        before.ordinal = sg.ordinal or before.ordinal
+        return before
+    return sg
+
+
+def _stop_slots(c: list[_Unit]) -> _SG:
     sg = _SG("stop")
     i, n = 0, len(c)
     got_lm = got_room = False
@@ -267,6 +284,11 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             ctx = "pass"  # "there is a red chair on your left", "you will see ..."
             i += 1
             continue
+        if w in ("of", "to", "leading", "leads", "into", "onto", "that", "which", "opens") and subs and \
+                subs[-1].door and subs[-1].action == "pass":
+            ctx, ctx_word = "ignore", w  # "past the door to the kitchen": where the door leads, not a room entered
+            i += 1
+            continue
         if w == "of" and subs and subs[-1].door and subs[-1].room < 0:
             ctx, ctx_word = "of", w
             i += 1
@@ -370,7 +392,7 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
             continue  # "walk across the room": no sub-goal of its own
         if ctx == "exit" or (verb_exit and ctx in (None, "go")):
             action = "exit"
-        elif ctx in ("enter", "qual") or ctx_word == "take" or np_.kind == "generic" or (
+        elif ctx in ("enter", "qual") or ctx_word in ("take", "use") or np_.kind == "generic" or (
                 verb_enter and ctx in (None, "go")):
             action = "enter"  # "into the door", "take the second door", "the next room"
         elif ctx == "pass":
@@ -404,6 +426,12 @@ def _movement_clause(c: list[_Unit]) -> list[_SG]:
     return subs
 
 
+def _aside(c: list[_Unit]) -> bool:
+    """A remark about what a room holds ("The dining room has four chairs.", "the lobby contains a piano"): no step."""
+    np_, j = _read_np(c, 0)
+    return np_ is not None and np_.kind == "room" and j < len(c) and c[j].word in ("has", "have", "contains")
+
+
 def _description(c: list[_Unit]) -> int:
     """The room of a clause that describes where you will be ("the room you enter will be a living room", "you will
     be in the kitchen", "this is the office"): its room index, or -1 for any other clause."""
@@ -434,7 +462,13 @@ def parse(text: str) -> Parse:
     for c in _clauses(units):
         txt = _text(c)
         if any(u.kind == "word" and u.word in STOP_WORDS for u in c):
-            items.append((True, _stop_clause(c), txt))
+            sg = _stop_clause(c)
+            k = next(j for j, u in enumerate(c) if u.kind == "word" and u.word in STOP_WORDS)
+            if k and _stop_slots(c[k:]).has_target:  # "past the sofa, stop by the chair": the sofa is a step too
+                items.extend((False, m, txt) for m in _movement_clause(c[:k]) if m.has_lm or m.room >= 0)
+            items.append((True, sg, txt))
+        elif _aside(c):
+            continue
         elif (r := _description(c)) >= 0:
             described = r
         else:
@@ -463,5 +497,6 @@ def parse(text: str) -> Parse:
         final.room = described
     stop = final.freeze(" ".join(t for _, t in stops))
     heads = {s.landmark for s in moves} | {stop.landmark}
-    unknown = tuple(dict.fromkeys(t for t in tokens if t[0].isalpha() and t not in _KNOWN and singular(t) not in heads))
+    unknown = tuple(dict.fromkeys(u.word for u in units if u.kind == "word" and u.word[0].isalpha()
+                                  and u.word not in _KNOWN and singular(u.word) not in heads))
     return Parse(tuple(moves) + (stop,), unknown)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from vlnjax.env import constants as C
 from vlnjax.env.language import speaker
+from vlnjax.env.language.parsing import speaker_words as W
 
 # Synonyms beyond the template speaker's (real R2R instructions use them); the speaker's tables are included below.
 _ROOM_EXTRA = {
@@ -108,6 +109,21 @@ def _plural(w: str) -> str:
     return w + "s"
 
 
+# Phrases whose R2R meaning (the hand-labelled sets' convention) the parser keeps where the v2 speaker means another
+# class: a nightstand is a table there, a cabinet kind in the speaker (2 of 600 small val_seen v2 instructions).
+_R2R_KEEP = frozenset({"nightstand", "nightstands", "night stand", "night stands", "bedside table", "bedside tables",
+                       "night table", "night tables"})
+
+
+def _merge(own: dict[str, tuple[str, ...]], v2: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """The parser's forms per category plus the v2 speaker's; a phrase the speaker gives one category leaves the
+    others (the speaker's meaning wins: it is the benchmark's annotator), except the ``_R2R_KEEP`` phrases."""
+    v2 = {c: tuple(f for f in fs if f not in _R2R_KEEP) for c, fs in v2.items()}
+    owner = {f: c for c, fs in v2.items() for f in fs}
+    return {c: tuple(dict.fromkeys([f for f in fs if owner.get(f, c) == c] + list(v2.get(c, ()))))
+            for c, fs in own.items()}
+
+
 def _tables():
     rooms = {t: tuple(speaker.ROOM_WORDS[t]) + _ROOM_EXTRA.get(t, ()) for t in C.ROOM_TYPES}
     objects = {}
@@ -116,10 +132,14 @@ def _tables():
         plurals = tuple(_plural(f) for f in forms if " " not in f and not f.endswith("s"))
         objects[c] = tuple(dict.fromkeys(forms + plurals))
     colours = {c: tuple(speaker.COLOUR_WORDS[c]) + _COLOUR_EXTRA.get(c, ()) for c in C.COLOURS}
-    return rooms, objects, colours
+    return _merge(rooms, W.ROOMS), _merge(objects, W.OBJECTS), _merge(colours, W.COLOURS)
 
 
 ROOM_FORMS, OBJECT_FORMS, COLOUR_FORMS = _tables()
+# the words real annotators mistype (the typo mender's targets): the parser's own tables, not the v2 speaker's long
+# tail, which is never mistyped ("butler" is no typo of "butter yellow")
+OWN_WORDS = frozenset(w for t in (speaker.ROOM_WORDS, speaker.OBJECT_WORDS, speaker.COLOUR_WORDS, _ROOM_EXTRA,
+                                  _OBJECT_EXTRA, _COLOUR_EXTRA) for fs in t.values() for f in fs for w in f.split())
 
 # phrase (tuple of tokens) -> (kind, value); matched longest first
 _PHRASES: dict[tuple[str, ...], tuple[str, int]] = {}
@@ -132,8 +152,8 @@ for _c, _forms in OBJECT_FORMS.items():
 for _c, _forms in COLOUR_FORMS.items():
     for _f in _forms:
         _PHRASES[tuple(_f.split())] = ("colour", C.COLOUR_INDEX[_c])
-for _f in DOOR_WORDS:
-    _PHRASES[tuple(_f.split())] = ("door", 0)
+for _f in DOOR_WORDS + W.DOORS:
+    _PHRASES.setdefault(tuple(_f.split()), ("door", 0))
 for _f in GENERIC_ROOM_WORDS:
     _PHRASES.setdefault((_f,), ("generic", 0))
 for _f, _n in ORDINALS.items():
@@ -147,6 +167,10 @@ for _f, _h in OPEN_PHRASES.items():
     OPEN_HEAD_OF[tuple(_f.split())] = _h
 for _p in OPEN_HEAD_OF:
     _PHRASES.setdefault(_p, ("open", 0))
+for _f in W.ATTRIBUTES:  # multi-word modifiers ("wrought iron", "mid century"; single words: ADJECTIVES below)
+    _toks = tuple(_f.split())
+    if len(_toks) > 1 and not any(_PHRASES.get((_w,), ("",))[0] in ("room", "obj", "door") for _w in _toks):
+        _PHRASES.setdefault(_toks, ("adj", 0))
 _PHRASES[("next", "door")] = ("word", 0)  # "the room next door": no door of its own
 _MAX_PHRASE = max(len(p) for p in _PHRASES)
 _STAIRS = C.ROOM_INDEX["stairs"]
@@ -162,6 +186,7 @@ _MOVE_VERBS = {
     "turning", "bear", "veer", "hang", "swing", "stay", "traverse", "face", "facing", "see", "there's", "ascend",
     "ascending", "stroll", "wander", "hop",
 }
+_MOVE_VERBS |= W.MOVE_HEADS | {"use"}  # the v2 speaker's ("saunter", "stride", "traverse"; "after traveling down ...")
 _TURN_VERBS = {"turn", "turning", "bear", "veer", "swing", "curve"}
 _TAKE_VERBS = {"make", "take", "hang", "taking", "making"}
 _GO_VERBS = {"go", "walk", "head", "move", "step", "going", "walking", "heading", "moving"}
@@ -169,7 +194,7 @@ _KEEP_VERBS = {"keep", "stay"}
 _SLIGHT = {"slightly", "slight", "little", "bit", "gentle", "soft"}
 _TURN_FILLER = {"a", "an", "the", "to", "your", "sharp", "hard", "quick", "immediate", "slight", "slightly", "little",
                 "bit", "gentle", "soft", "90", "ninety", "degree", "degrees", "around", "all", "way", "45"}
-_STRAIGHT = {"straight", "forward", "forwards", "ahead", "onward", "onwards"}
+_STRAIGHT = {"straight", "forward", "forwards", "ahead", "onward", "onwards", "directly"}
 _DET = {"the", "a", "an", "this", "that", "another", "your", "these", "those", "two", "three", "both", "some", "each",
         "other", "next", "far", "near", "nearest", "closest", "open", "big", "large", "small", "long", "little",
         "tall", "round", "square", "double", "main", "same", "single", "my", "their", "four", "five", "six",
@@ -184,21 +209,25 @@ _CTX_WORDS = {
     "approaching": "to", "until": "to", "till": "to", "arrive": "to",
     "through": "go", "thru": "go", "down": "go", "along": "go", "across": "go", "via": "go", "throughout": "go",
     "cross": "go", "crossing": "go", "follow": "go", "following": "go", "traverse": "go", "take": "go", "up": "go",
-    "past": "pass", "passing": "pass", "pass": "pass", "passed": "pass", "by": "pass", "alongside": "pass", "beside": "pass",
+    "use": "go",
+    "past": "pass", "passing": "pass", "pass": "pass", "passed": "pass", "by": "pass", "alongside": "pass",
+    "beside": "pass", "beyond": "pass",
     "between": "pass", "with": "pass", "keeping": "pass", "see": "pass", "near": "pass", "around": "pass",
     "exit": "exit", "exiting": "exit", "leave": "exit", "leaving": "exit", "out": "exit", "from": "exit",
+    "depart": "exit", "departing": "exit", "skirt": "pass", "skirting": "pass",
     "at": "at",
     "in": "qual", "inside": "qual", "within": "qual",
     "under": "ignore", "beneath": "ignore", "behind": "ignore", "above": "ignore", "below": "ignore",
-    "beyond": "ignore", "opposite": "ignore", "underneath": "ignore", "against": "ignore",
+    "opposite": "ignore", "underneath": "ignore", "against": "ignore",
 }
 _VERB_CTX_RESET = {"walk", "walking", "go", "going", "head", "heading", "proceed", "proceeding", "move", "moving",
                    "continue", "continuing", "step", "stepping", "travel", "come", "get", "run", "make", "stay",
                    "keep", "navigate"}
-_EXIT_VERBS = {"exit", "exiting", "leave", "leaving"}
+_VERB_CTX_RESET |= W.BARE_HEADS
+_EXIT_VERBS = {"exit", "exiting", "leave", "leaving", "depart", "departing", "emerge", "emerging"}
 # verbs that are a movement on their own ("walk forward"; not "once you get there")
 _BARE_GO = {"walk", "walking", "go", "going", "head", "heading", "proceed", "proceeding", "move", "moving", "continue",
-            "continuing", "step", "stepping", "travel", "stroll", "wander"}
+            "continuing", "step", "stepping", "travel", "stroll", "wander"} | W.BARE_HEADS
 # verbs that open a clause even without "and" or a full stop before them ("turn right walk towards the window")
 RUN_ON_VERBS = {"turn", "walk", "go", "head", "take", "make", "stop", "wait", "exit", "enter", "continue", "proceed",
                 "leave", "climb", "descend", "pass", "follow", "cross", "move", "keep", "halt", "veer", "bear"}
@@ -208,7 +237,8 @@ NON_LANDMARK_NOUNS = {"floor", "floors", "level", "levels", "story", "storey", "
                       "location", "position", "meter", "meters", "metre", "metres", "feet", "inch", "inches",
                       "distance", "time", "view", "sight", "start", "beginning", "bend", "hallway", "step", "steps",
                       "stairstep", "stairsteps", "pathway", "sidewalk", "trail", "line", "lines", "carpeting",
-                      "wood", "hardwood", "linoleum", "marble", "stone", "grass", "gravel", "concrete", "middle"}
+                      "wood", "hardwood", "linoleum", "marble", "stone", "grass", "gravel", "concrete", "middle",
+                      "paces", "pace", "yards", "strides", "stride", "metres"}
 
 # Words the parser knows without giving them a slot (so only words outside every list are reported as unknown).
 _FUNCTION_WORDS = set("""
@@ -234,7 +264,13 @@ exited went came kept something anything everything ninety forty five hundred le
 using looking off either against upwards downwards made visible staying parallel clockwise counterclockwise
 diagonally adjacent even underneath leftmost rightmost finish located placed sitting hanging seen shown indoors
 indoor upright nearby halfway midway closer locked stands stoop burst pants diving works loves cases
+fairly quite somewhere shortly roughly approximately nearly dead toned hued eventually alright
 """.split())
+# the v2 speaker's single-word attributes are modifiers too, where the parser has no other use for the word
+ADJECTIVES = ADJECTIVES | frozenset(
+    w for w in W.ATTRIBUTES if " " not in w and (w,) not in _PHRASES and not (
+        w in _FUNCTION_WORDS or w in _DET or w in _TURN_FILLER or w in _CTX_WORDS or w in _MOVE_VERBS
+        or w in STOP_WORDS or w in NON_LANDMARK_NOUNS or w in PART_WORDS or w in _STRAIGHT or w in _SLIGHT))
 _KNOWN = (_FUNCTION_WORDS | {w for p in _PHRASES for w in p} | set(STOP_WORDS) | set(_MOVE_VERBS) | set(_CTX_WORDS)
           | set(_DET) | set(PART_WORDS) | set(QUANTITY_WORDS) | NON_LANDMARK_NOUNS | set(RUN_ON_VERBS) | ADJECTIVES)
 

@@ -2,17 +2,22 @@
 a lower-case word are sentence ends ("...the sofa Turn left"), hyphens and slashes split ("u-turn", "chairs/stool"),
 possessives drop their "'s" ("the butler's pantry"), words run together are split when the parts are a lexicon phrase
 ("livingroom", "hottub") or a word and "the" ("tothe"), and a word outside the lexicon one edit away from exactly one
-target word is read as that word ("kitchn", "stiars", "untill", "refridgerator"). Targets are the landmark, room and
-door words and a few direction / motion words (not every known word: "massage" is not "passage", "circle" not
-"circled"), the first letter must agree (typos rarely hit it: "lower" is not "flower") and substitutions only count in
-words of six letters or more. Host-side."""
+target word is read as that word ("kitchn", "stiars", "untill", "refridgerator"). Targets are the parser's own
+landmark, room and door words and a few direction / motion words (not every known word: "massage" is not "passage",
+"circle" not "circled"; and no word of the v2 speaker's vocabulary is mended: "cease" is not "case"), the first
+letter must agree (typos rarely hit it: "lower" is not "flower") and substitutions only count in words of six
+letters or more. Then ``rewrite`` turns multi-word expressions into the chunker's canonical tokens and drops what is
+no step of the route. Host-side."""
 
 from __future__ import annotations
 
 import functools
 import re
 
-from vlnjax.env.language.parsing.lexicon import _KNOWN, _PHRASES, ADJECTIVES, RUN_ON_VERBS, STOP_WORDS
+from vlnjax.env.language.parsing import rewrite
+from vlnjax.env.language.parsing import speaker_words as W
+from vlnjax.env.language.parsing.lexicon import (_KNOWN, _MOVE_VERBS, _PHRASES, ADJECTIVES, DOOR_WORDS, OWN_WORDS,
+                                                 RUN_ON_VERBS, STOP_WORDS)
 from vlnjax.env.language.tokenizer import tokenize
 
 _CLAUSE_START = sorted({w.capitalize() for w in RUN_ON_VERBS | set(STOP_WORDS) | {"then", "once", "at", "with"}})
@@ -22,9 +27,10 @@ _MOTION_WORDS = {"through", "straight", "immediately", "until", "towards", "towa
                  "forward", "right", "left", "around", "across", "between", "behind", "beside", "inside", "outside",
                  "walk", "turn", "enter", "exit", "wait", "stop", "again", "first", "second", "third", "next", "past",
                  "passed", "slightly", "upstairs", "downstairs"}
+_OWN = OWN_WORDS | {w for f in DOOR_WORDS for w in f.split()}
 _VOCAB = frozenset(w for p, (kind, _) in _PHRASES.items() if kind in ("room", "obj", "colour", "door", "open", "ord")
                    for w in p if w.isalpha() and len(w) >= 4 and w not in ADJECTIVES and w not in STOP_WORDS
-                   ) | _MOTION_WORDS
+                   and (kind in ("open", "ord") or w in _OWN)) | _MOTION_WORDS
 
 
 def _one_edit(a: str, b: str) -> bool:
@@ -42,10 +48,13 @@ def _one_edit(a: str, b: str) -> bool:
     return s[k:] == t[k + 1:]
 
 
+_CLAUSE_VERBS = frozenset(_MOVE_VERBS - {"see", "face", "facing", "keep", "keeping"}) | {"turn", "walk"}
+
+
 @functools.lru_cache(maxsize=8192)
 def mend(word: str) -> tuple[str, ...]:
     """The tokens an unknown word stands for: itself when nothing fits (see the module doc)."""
-    if word in _KNOWN or not word.isalpha():
+    if word in _KNOWN or word in W.VOCABULARY or not word.isalpha():
         return (word,)
     for k in range(2, len(word) - 1):
         a, b = word[:k], word[k:]
@@ -68,4 +77,4 @@ def tokens(text: str) -> list[str]:
         if t.endswith("'s") and t not in _KNOWN:
             t = t[:-2]
         out.extend(mend(t))
-    return out
+    return rewrite.rewrite(out, _CLAUSE_VERBS)
