@@ -21,6 +21,7 @@ message naming the option.
 from __future__ import annotations
 
 import argparse
+import contextvars
 import dataclasses
 import math
 import os
@@ -38,8 +39,14 @@ EXIT_INTERRUPTED = 130
 DEBUG_ENV = "VLNJAX_DEBUG"
 
 
+# whether the tool that run_main is running was given --debug (library code asks ``debug_enabled()``)
+_DEBUG = contextvars.ContextVar("vlnjax_debug", default=False)
+
+
 def debug_enabled(argv: Sequence[str] = ()) -> bool:
-    return "--debug" in argv or os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no")
+    """``--debug`` in ``argv``, ``VLNJAX_DEBUG=1``, or (no ``argv``) inside a ``run_main`` given ``--debug``."""
+    return ("--debug" in argv or _DEBUG.get()
+            or os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no"))
 
 
 def _one_line(text: str, limit: int = 2000) -> str:
@@ -68,6 +75,9 @@ def describe(exc: BaseException) -> tuple[int, str]:
         return EXIT_BAD_INPUT, _one_line(f"{name}{extra}: {what}" if name else what)
     if isinstance(exc, ValueError):
         return EXIT_BAD_INPUT, _one_line(exc) or type(exc).__name__
+    if isinstance(exc, ModuleNotFoundError) and exc.name and not exc.name.startswith(("vlnjax", "experiments")):
+        return EXIT_INTERNAL, (f"a required package is missing: {_one_line(exc)}{_where(exc)}. Install vlnjax with "
+                               f"its requirements: pip install -e .")
     msg = _one_line(exc)
     return EXIT_INTERNAL, (f"unexpected {type(exc).__name__}{': ' + msg if msg else ''}{_where(exc)}. This is "
                            f"probably a bug in vlnjax: rerun with --debug (or {DEBUG_ENV}=1) for the traceback and "
@@ -81,6 +91,7 @@ def run_main(main: Callable[[list[str]], int | None], argv: Sequence[str] | None
     returned."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = debug_enabled(argv)
+    token = _DEBUG.set(debug)
     try:
         rc = main(argv)
         return rc if isinstance(rc, int) and not isinstance(rc, bool) else 0
@@ -103,6 +114,8 @@ def run_main(main: Callable[[list[str]], int | None], argv: Sequence[str] | None
         sys.stdout.flush()
         print(f"error: {msg}", file=sys.stderr)
         return code
+    finally:
+        _DEBUG.reset(token)
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -200,21 +213,42 @@ def _typed(prog: str, key: str, text: str, like):
         raise ValueError(f"{prog}: {key}={text!r} is not a valid {type(like).__name__}") from None
 
 
-def dataclass_overrides(cls, argv: Sequence[str], prog: str) -> dict:
+def _default(f: dataclasses.Field):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else ""
+
+
+def _show(v) -> str:
+    return ",".join(map(str, v)) if isinstance(v, tuple) else str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def dataclass_overrides(cls, argv: Sequence[str], prog: str, doc: str = "") -> dict:
     """``key=value`` arguments -> keyword arguments for the dataclass ``cls``, typed by each field's default (bool:
     true/false/1/0; tuples: comma-separated, items typed by the default's first item). Unknown keys, arguments
-    without ``=`` and values of the wrong type are a ``ValueError`` naming ``prog``, the key and the value."""
+    without ``=`` and values of the wrong type are a ``ValueError`` naming ``prog``, the key and the value.
+    ``-h`` / ``--help`` prints ``doc`` (the tool's docstring) and every key with its default, and exits 0;
+    ``--debug`` is left to ``run_main``."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    if "-h" in argv or "--help" in argv:
+        print(f"usage: python -m experiments.{prog} [key=value ...] [--debug]\n")
+        if doc.strip():
+            print(doc.strip() + "\n")
+        print("keys (default):")
+        for name, f in fields.items():
+            print(f"  {name}={_show(_default(f))}")
+        raise SystemExit(0)
     kw = {}
     for a in argv:
+        if a == "--debug":
+            continue
         if "=" not in a:
             raise ValueError(f"{prog}: expected key=value, got {a!r} (keys: {', '.join(fields)})")
         k, v = a.split("=", 1)
         if k not in fields:
             raise ValueError(f"{prog}: unknown key {k!r} (keys: {', '.join(fields)})")
         f = fields[k]
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else "")
+        default = _default(f)
         if isinstance(default, tuple):
             kw[k] = tuple(_typed(prog, k, x, default[0]) if default else x for x in v.split(",") if x)
         else:
