@@ -34,7 +34,7 @@ _OBJ_TRAILERS = frozenset(tuple(p.split()) for p in W.OBJECT_TRAILERS)
 _ROOM_TRAILERS = frozenset(tuple(p.split()) for p in W.ROOM_TRAILERS)
 _MAX_TRAILER = max(len(p) for p in _OBJ_TRAILERS | _ROOM_TRAILERS)
 # appearance v2's wall palette as the speaker says it ("off white"), for "with pale blue walls" / "painted sage"
-_WALL_COLOURS = tuple(tuple(w.replace("-", " ").split()) for w in getattr(C, "WALL_COLOURS", ()))
+_WALL_COLOURS = tuple(tuple(w.replace("-", " ").split()) for w in C.WALL_COLOURS)
 
 
 def _trailer(tokens: list[str], i: int, kind: str) -> int:

@@ -271,6 +271,7 @@ ADJECTIVES = ADJECTIVES | frozenset(
     w for w in W.ATTRIBUTES if " " not in w and (w,) not in _PHRASES and not (
         w in _FUNCTION_WORDS or w in _DET or w in _TURN_FILLER or w in _CTX_WORDS or w in _MOVE_VERBS
         or w in STOP_WORDS or w in NON_LANDMARK_NOUNS or w in PART_WORDS or w in _STRAIGHT or w in _SLIGHT))
+_FUNCTION_WORDS |= W.FILLERS | {"maybe"}
 _KNOWN = (_FUNCTION_WORDS | {w for p in _PHRASES for w in p} | set(STOP_WORDS) | set(_MOVE_VERBS) | set(_CTX_WORDS)
           | set(_DET) | set(PART_WORDS) | set(QUANTITY_WORDS) | NON_LANDMARK_NOUNS | set(RUN_ON_VERBS) | ADJECTIVES)
 

@@ -69,7 +69,8 @@ def _table() -> dict[tuple[str, ...], tuple[str, ...]]:
             rep[_t(f"{y} done {w} you are")] = ("stop",)
     for p in ("in the vicinity of", "within reach of", "a short way from", "not far from", "fairly close to",
               "quite near", "pretty close to", "somewhere near", "level with", "in line with", "flush with",
-              "at the side of", "immediately next to", "directly beside", "very close to", "just next to", "just by"):
+              "at the side of", "immediately next to", "directly beside", "very close to", "just next to", "just by",
+              "up against"):
         rep[_t(p)] = ("near",)  # the speaker's goal relations (its "next to" / "near" words), read as "near"
     rep[_t("in the direction of")] = ("towards",)
     for a, b in (("turn to face", "turn"), ("turn your body", "turn"), ("make a quarter turn", "turn"),

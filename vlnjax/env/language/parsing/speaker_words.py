@@ -124,3 +124,7 @@ BARE_HEADS = frozenset(inflections(_heads(SL.MOVE)))
 # "freezer", "heather" none of "heater")
 VOCABULARY = frozenset(w for p in SL.all_phrases() + SO.object_phrases() + list(SO.SUBJECT_NOUNS)
                        for w in p.replace("'", " ").split() if w.isalpha())
+# the speaker's connectives, manners, hedges, openers and sign-offs: words the parser knows without a slot
+FILLERS = frozenset(w for t in (SL.MANNER, SL.OPENERS, SL.NOW, SL.FINALLY, SL.HEDGE, SL.STOP_TAIL, SL.DONE, SL.FEW,
+                                SL.SHORT, SL.LONG, SL.ARRIVE, SL.YOU_ARE, SL.GOAL)
+                    for p in t for w in p.lower().replace(".", " ").replace(",", " ").split() if w.isalpha())
