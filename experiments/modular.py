@@ -258,6 +258,13 @@ def result_rows(report: dict) -> list[str]:
 # ----------------------------------------------------------------------------- main
 
 
+def dataset_record(dcfg: D.DatasetConfig) -> dict:
+    """What a cited row was measured on: the dataset config's cache key and its benchmark options (a citing study
+    compares the key with its own dataset's)."""
+    return {"name": dcfg.name, "key": dcfg.key(), "appearance": dcfg.appearance, "features": dcfg.features,
+            "speaker": dcfg.speaker.version}
+
+
 def study(cfg: StudyConfig) -> dict:
     t0 = time.time()
     out_path = Path(cfg.out)
@@ -286,8 +293,8 @@ def study(cfg: StudyConfig) -> dict:
         "landmark = the stop sub-goal's (colour, object).", "",
         P.gold_markdown(gold_scores), ""]
     for dname in cfg.datasets:
-        dres = {}
         ds = D.build(D.with_speaker(D.get_config(dname), cfg.speaker), progress=True)
+        dres = {"dataset": dataset_record(ds.config)}
         houses = ds.houses
         nd = data_lib.from_synthetic(ds, features="none")
         world = Pol.world_of(houses)

@@ -49,6 +49,7 @@ from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
 from vlnjax.env import constants as C
+from vlnjax.env.language import speaker as speaker_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
@@ -67,6 +68,10 @@ ABLATIONS = {"full": {}, "no memory": {"memory": False}, "no lookahead": {"looka
 @dataclasses.dataclass(frozen=True)
 class TiersConfig:
     dataset: str = "small"
+    # the benchmark's options ("" = the dataset config's; appearance=v1 features=semantic speaker=v1: the earlier one)
+    appearance: str = ""
+    features: str = ""
+    speaker: str = ""
     splits: tuple[str, ...] = ("val_seen", "val_unseen")
     clip: str = ""  # an experiments.pretrain_clip run folder; empty: tier 3 on the symbolic encoder only
     clip_seeds: int = 5
@@ -76,6 +81,9 @@ class TiersConfig:
     results_json: str = "docs/results.json"
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
+    # the page's earlier results are kept below the new tables: its "## Earlier results" section if it has one, else
+    # (when a title is given here) the whole page it replaces, under "## Earlier results: <earlier>"
+    earlier: str = ""
     batch: int = 512
     max_subgoals: int = 12  # as experiments.modular (its rows are the same numbers)
     stop_grid: tuple[float, ...] = (0.5, 0.6, 0.7)
@@ -96,6 +104,15 @@ class TiersConfig:
             raise ValueError("tiers: splits must include val_seen (tier 3's thresholds are tuned on it)")
         if self.clip_seeds < 1:
             raise ValueError(f"tiers: clip_seeds must be >= 1, got {self.clip_seeds}")
+        for name, allowed in (("appearance", C.APPEARANCES), ("features", D.FEATURE_KINDS),
+                              ("speaker", speaker_lib.VERSIONS)):
+            v = getattr(self, name)
+            if v and v not in allowed:
+                raise ValueError(f"tiers: {name}={v!r} not in {tuple(allowed)} (or empty: the dataset config's)")
+
+    def dataset_config(self) -> D.DatasetConfig:
+        dc = D.with_speaker(D.get_config(self.dataset), self.speaker)
+        return dataclasses.replace(dc, **{k: getattr(self, k) for k in ("appearance", "features") if getattr(self, k)})
 
 
 def parse_overrides(argv) -> TiersConfig:
@@ -146,10 +163,38 @@ class Encoder:
     quantiles: bool = False  # the grids are quantiles (sim_quantiles over val_seen houses), not thresholds
 
 
-def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
-    """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording)."""
+EARLIER_BENCHMARK = {"appearance": "v1", "features": "semantic", "speaker": "v1"}
+
+
+def citable(record: dict | None, dcfg: D.DatasetConfig, source: str) -> tuple[bool, str]:
+    """Whether rows cited from ``source`` were measured on this run's benchmark: its dataset record (``name``, ``key``,
+    ...: ``experiments.modular.dataset_record``) must carry this config's key; a file recording none predates the
+    records and is taken to hold the earlier benchmark (appearance v1, semantic features, speaker v1). Returns (ok,
+    a sentence for the report)."""
+    mine = Mod.dataset_record(dcfg)
+    if record and record.get("key"):
+        if record["key"] == mine["key"]:
+            return True, f"`{source}`: measured on this benchmark (dataset key {mine['key']})."
+        return False, (f"`{source}` not cited: measured on dataset key {record['key']} ({record.get('appearance')}, "
+                       f"{record.get('features')}, speaker {record.get('speaker')}), this run's is {mine['key']}.")
+    if all(mine[k] == v for k, v in EARLIER_BENCHMARK.items()):
+        return True, f"`{source}`: records no dataset key; taken to hold the earlier benchmark, as this run."
+    return False, (f"`{source}` not cited: it records no dataset key (rows of the earlier benchmark: appearance v1, "
+                   f"semantic features, speaker v1), this run is appearance {mine['appearance']}, {mine['features']} "
+                   f"features, speaker {mine['speaker']}.")
+
+
+def clip_encoders(cfg: TiersConfig, houses, appearance: str) -> Encoder | None:
+    """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording).
+    Its pretraining houses must look like the dataset's (``appearance``): an encoder pretrained on v1 houses, whose
+    wall colours name the room, says nothing true about v2 houses."""
     if not cfg.clip:
         return None
+    run = PC.run_config(cfg.clip)
+    if run.appearance != appearance:
+        raise ValueError(f"tiers: clip={cfg.clip} was pretrained on appearance {run.appearance!r} houses, dataset "
+                         f"{cfg.dataset!r} renders {appearance!r} (pretrain one on its appearance: python -m "
+                         f"experiments.pretrain_clip appearance={appearance} ...)")
     encs = [PC.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
     views = clip_view_tables(encs, houses)
 
@@ -196,12 +241,13 @@ def study(cfg: TiersConfig) -> dict:
     t0 = time.time()
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    ds = D.build(cfg.dataset, progress=True)
+    ds = D.build(cfg.dataset_config(), progress=True)
     houses = ds.houses
     nd = data_lib.from_synthetic(ds, features="none")
     world = ModPol.world_of(houses)
     tables = Det.build_tables(houses, name=cfg.dataset, progress=True)
-    report = {"config": dataclasses.asdict(cfg), "tier1": {}, "tier2": {}, "tier3": {}, "tuning": {}}
+    report = {"config": dataclasses.asdict(cfg), "dataset": Mod.dataset_record(ds.config), "data": nd.summary(),
+              "cited": [], "tier1": {}, "tier2": {}, "tier3": {}, "tuning": {}}
     sds = {s: Mod.split_data(nd, s, cfg.max_subgoals) for s in cfg.splits}
     planner = PLN.ParserPlanner()
     plans = {s: PLN.plan_all(planner, sds[s].texts) for s in cfg.splits}
@@ -219,8 +265,13 @@ def study(cfg: TiersConfig) -> dict:
                 report["tier1"].setdefault(key, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall}
                 keep[(key, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
                 print(f"tier 1 {key} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
+    mj = {}
     if cfg.modular_json and Path(cfg.modular_json).exists():
         mj = fileio.read_json(cfg.modular_json, "modular results")["datasets"].get(cfg.dataset, {})
+        ok, note = citable(mj.get("dataset"), ds.config, cfg.modular_json)
+        report["cited"].append(note)
+        mj = mj if ok else {}
+    if mj:
         for know in ("map", "visited"):
             key = f"modular, {Mod.DET_LABEL['learned']}, {Mod.KNOW_LABEL[know]} (cited)"
             for s in cfg.splits:
@@ -234,6 +285,10 @@ def study(cfg: TiersConfig) -> dict:
         if rj["meta"].get("dataset") != cfg.dataset:
             raise ValueError(f"tiers: {cfg.results_json} holds dataset {rj['meta'].get('dataset')!r}, not "
                              f"{cfg.dataset!r} (give results_json= for this dataset, or results_json= empty)")
+        ok, note = citable(rj["meta"].get("dataset_record"), ds.config, cfg.results_json)
+        report["cited"].append(note)
+        if not ok:
+            rj = {"rows": {}}
         for name in TIER2_ROWS:
             r = rj["rows"].get(name)
             if not r:
@@ -267,7 +322,7 @@ def study(cfg: TiersConfig) -> dict:
     encoders = [Encoder("symbolic", "symbolic encoder (ground-truth detector tables: upper bound)",
                         Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None],
                         lambda k: Z.symbolic_table(k)[None], cfg.stop_grid, cfg.advance_grid)]
-    ce = clip_encoders(cfg, houses)
+    ce = clip_encoders(cfg, houses, ds.config.appearance)
     if ce is not None:
         encoders.append(ce)
     for enc in encoders:
@@ -320,6 +375,11 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
              "cells mean ± sample std over seeds (rates in %). Seeds: tier 1 nothing random (1), its learned detector "
              "5 detector seeds; tier 2 5 training seeds; tier 3 encoder pretraining seeds (the symbolic upper bound "
              "has none: 1).", ""]
+    rec = report["dataset"]
+    lines += [f"Benchmark: `{rec['name']}` with appearance {rec['appearance']}, `{rec['features']}` view features, "
+              f"speaker {rec['speaker']} (dataset key {rec['key']}; {report['data']}).", ""]
+    if report["cited"]:
+        lines += ["Cited rows: " + " ".join(report["cited"]), ""]
     if cfg.tier2_run:
         lines += [f"Tier-2 run evaluated here: `{cfg.tier2_run}`. {cfg.tier2_note}", ""]
     if cfg.clip:
@@ -375,10 +435,30 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
         lines += ordering_lines(report)
         lines += map_lines(cfg, report, keep, nd, houses, sds, out)
     lines += [f"Wall-clock of the whole study: {wall_s:.0f} s.", ""]
+    lines += earlier_section(out, cfg.earlier)
     fileio.write_text(out, "\n".join(lines), "tiers page")
     fileio.write_json(out.with_suffix(".json"), report, "tiers JSON", indent=1,
                       default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     print(f"wrote {out}")
+
+
+EARLIER = "## Earlier results"
+
+
+def earlier_section(out: Path, title: str) -> list[str]:
+    """The earlier results the page at ``out`` holds, to keep below the new tables: its own "## Earlier results"
+    section (to the end of the page) if it has one; else, when ``title`` is given, the whole page, its title
+    dropped and its sections one level down, under "## Earlier results: <title>"; else nothing."""
+    if not out.exists():
+        return []
+    text = fileio.read_text(out, "tiers page")
+    k = text.find("\n" + EARLIER)
+    if k >= 0:
+        return text[k + 1:].rstrip("\n").split("\n") + [""]
+    if not title:
+        return []
+    body = [ln for ln in text.rstrip("\n").split("\n") if not ln.startswith("# ")]
+    return [f"{EARLIER}: {title}", ""] + [("#" + ln) if ln.startswith("#") else ln for ln in body] + [""]
 
 
 UNFAIR = ("pre-explored", "ground truth", "symbolic")

@@ -278,3 +278,40 @@ def test_tier_ordering_says_tie_within_the_seed_spread():
     assert "Measured order: learned > zero-shot ≈ modular" in text  # 27.6 vs 27.0: a tie (one-sample t, p > 0.05)
     report["tier3"]["zero-shot, CLIP-style encoder"] = row([0.35, 0.36, 0.34, 0.35, 0.36])
     assert "Measured order: learned > zero-shot > modular" in "\n".join(tiers.ordering_lines(report))
+
+
+def test_tiers_cites_only_rows_of_its_benchmark(tmp_path):
+    """Rows cited from another study's JSON must come from the same benchmark (dataset key); a file without a record
+    is the earlier benchmark's. The CLIP encoder must be pretrained on houses of the dataset's appearance."""
+    from experiments import modular as Mod
+    from experiments import tiers
+    from vlnjax.train import pretrain_clip as PC
+
+    new = tiers.TiersConfig(dataset="small").dataset_config()
+    old = tiers.TiersConfig(dataset="small", appearance="v1", features="semantic", speaker="v1").dataset_config()
+    assert (new.appearance, new.features, new.speaker.version) == ("v2", "cnn", "v2") and new.key() != old.key()
+    assert tiers.citable(Mod.dataset_record(new), new, "x.json")[0]
+    ok, note = tiers.citable(Mod.dataset_record(old), new, "x.json")
+    assert not ok and "not cited" in note and old.key() in note
+    assert tiers.citable(None, old, "x.json")[0] and not tiers.citable(None, new, "x.json")[0]
+    with pytest.raises(ValueError, match="appearance='v9'"):
+        tiers.TiersConfig(appearance="v9")
+    run = tmp_path / "clip"
+    run.mkdir()
+    (run / PC.RUN_FILE).write_text(json.dumps({"run": PC.ClipRunConfig(appearance="v1").to_dict()}))
+    with pytest.raises(ValueError, match="pretrained on appearance 'v1' houses"):
+        tiers.clip_encoders(tiers.TiersConfig(clip=str(run)), None, "v2")
+
+
+def test_tiers_page_keeps_its_earlier_results(tmp_path):
+    from experiments import tiers
+
+    page = tmp_path / "results_tiers.md"
+    assert tiers.earlier_section(page, "old") == []
+    page.write_text("# The three tiers\n\nDevice: cpu.\n\n## val_unseen\n\n| a | b |\n")
+    assert tiers.earlier_section(page, "") == []  # no title: a page without the section is replaced
+    kept = tiers.earlier_section(page, "`semantic` features")
+    assert kept[:2] == ["## Earlier results: `semantic` features", ""] and "### val_unseen" in kept
+    assert "# The three tiers" not in kept and "Device: cpu." in kept
+    page.write_text("# New\n\n## val_seen\n\n" + "\n".join(kept))
+    assert tiers.earlier_section(page, "") == kept  # a rerun carries the section as it is

@@ -503,6 +503,13 @@ def view_tables(encoders: Sequence[ClipEncoder], houses: Houses, pixels=None, ch
     return out
 
 
+def run_config(workdir) -> ClipRunConfig:
+    """The run config of a pretraining run folder (its ``clip_run.json``), without restoring a checkpoint."""
+    path = Path(workdir) / RUN_FILE
+    meta = fileio.read_json(path, "clip run config", error=ckpt_lib.CheckpointError)
+    return ClipRunConfig.from_dict(meta["run"], str(path))
+
+
 def restore_run(workdir):
     """(run config, model config, vocabulary, TrainState with the seed axis, checkpoint meta) of a run folder's
     newest verified checkpoint."""
