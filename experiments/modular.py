@@ -71,6 +71,9 @@ class StudyConfig:
     max_subgoals: int = 12
     batch: int = 512
     speaker: str = ""  # the datasets' speaker ("" = each config's; v1 / v2: dataset.with_speaker)
+    # the learned detector's recipe (0 / -1: the one for the dataset's feature kind, LearnedConfig.for_features)
+    learned_pos_weight: float = 0.0
+    learned_standardise: int = -1
     quick: bool = False
 
     def __post_init__(self):
@@ -258,6 +261,16 @@ def result_rows(report: dict) -> list[str]:
 # ----------------------------------------------------------------------------- main
 
 
+def learned_config(cfg: StudyConfig, features: str) -> Det.LearnedConfig:
+    """The learned detector's recipe for a feature kind, with the study's overrides."""
+    kw = {"steps": cfg.learned_steps, "seeds": tuple(range(cfg.seeds))}
+    if cfg.learned_pos_weight > 0:
+        kw["pos_weight"] = cfg.learned_pos_weight
+    if cfg.learned_standardise >= 0:
+        kw["standardise"] = bool(cfg.learned_standardise)
+    return Det.LearnedConfig.for_features(features, **kw)
+
+
 def dataset_record(dcfg: D.DatasetConfig) -> dict:
     """What a cited row was measured on: the dataset config's cache key and its benchmark options (a citing study
     compares the key with its own dataset's)."""
@@ -305,7 +318,7 @@ def study(cfg: StudyConfig) -> dict:
         unseen_mask = (ds.house_split == "val_unseen")[:, None] & np.asarray(houses.vp_mask)
         det_scores = {"classical": Det.detection_scores(tables["classical"], tables["ground_truth"], unseen_mask)}
         if "learned" in cfg.detectors:
-            lc = Det.LearnedConfig(steps=cfg.learned_steps, seeds=tuple(range(cfg.seeds)))
+            lc = learned_config(cfg, ds.config.features)
             tl0 = time.time()
             params, losses = Det.train_learned(ds.features, tables, houses, train_mask, lc)
             maps["learned"] = []
@@ -318,8 +331,10 @@ def study(cfg: StudyConfig) -> dict:
             det_scores["learned (seed 0)"] = per_seed_scores[0]
             dres["learned_detector"] = {"train_s": time.time() - tl0, "final_loss": losses[-1].tolist(),
                                         "per_seed": per_seed_scores}
-            lines += [f"Learned detector: {lc.steps} steps x {lc.batch} viewpoints (36 views each), hidden "
-                      f"{lc.hidden}, {cfg.seeds} seeds trained together on the {int(train_mask.any(1).sum())} train "
+            lines += [f"Learned detector on the `{ds.config.features}` view features: {lc.steps} steps x {lc.batch} "
+                      f"viewpoints (36 views each), hidden {lc.hidden}, positives weighted {lc.pos_weight:g}, "
+                      f"features {'standardised' if lc.standardise else 'as stored'}, {cfg.seeds} seeds trained "
+                      f"together on the {int(train_mask.any(1).sum())} train "
                       f"houses ({time.time() - tl0:.0f} s); final loss per seed "
                       f"{', '.join(f'{x:.3f}' for x in losses[-1])}. Val_unseen near-key P / R over seeds: "
                       + ", ".join(f"{100 * d['near'][0]:.1f} / {100 * d['near'][1]:.1f}" for d in per_seed_scores)

@@ -50,6 +50,7 @@ from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
 from vlnjax.env import constants as C
 from vlnjax.env.language import speaker as speaker_lib
+from vlnjax.env.perception import cnn_features as cnn_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
@@ -184,7 +185,7 @@ def citable(record: dict | None, dcfg: D.DatasetConfig, source: str) -> tuple[bo
                    f"features, speaker {mine['speaker']}.")
 
 
-def clip_encoders(cfg: TiersConfig, houses, appearance: str) -> Encoder | None:
+def clip_encoders(cfg: TiersConfig, houses, appearance: str, features=None) -> Encoder | None:
     """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording).
     Its pretraining houses must look like the dataset's (``appearance``): an encoder pretrained on v1 houses, whose
     wall colours name the room, says nothing true about v2 houses."""
@@ -196,16 +197,20 @@ def clip_encoders(cfg: TiersConfig, houses, appearance: str) -> Encoder | None:
                          f"{cfg.dataset!r} renders {appearance!r} (pretrain one on its appearance: python -m "
                          f"experiments.pretrain_clip appearance={appearance} ...)")
     encs = [PC.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
-    views = clip_view_tables(encs, houses)
+    views = clip_view_tables(encs, houses, features=features)
 
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
                    lambda keys: np.stack([Z.text_table(lambda t, e=e: np.asarray(e.embed_text(t)), keys) for e in encs]),
                    cfg.clip_stop_quantiles, cfg.clip_advance_quantiles, quantiles=True)
 
 
-def clip_view_tables(encs, houses, chunk: int = 1024) -> np.ndarray:
+def clip_view_tables(encs, houses, chunk: int = 1024, features=None) -> np.ndarray:
     """[S, H, V, 36, D] float16 view tables of S encoder seeds (``ClipEncoder.view_table``'s layout and poses), each
-    view rendered once for all seeds (``features.pixels`` at the encoders' resolution) instead of once per seed."""
+    view rendered once for all seeds (``features.pixels`` at the encoders' resolution) instead of once per seed.
+    Encoders on the frozen view CNN (``image == "cnn"``) read the houses' ``cnn`` feature table (``features``: the
+    dataset's, when it is that table; computed with the bundled CNN otherwise)."""
+    if encs[0].image == "cnn":
+        return PC.view_tables(encs, houses, features, progress=True).astype(np.float16)
     render = encs[0].render
     if any(e.render != render for e in encs):
         raise ValueError("tiers: the clip seeds were rendered at different resolutions")
@@ -322,7 +327,8 @@ def study(cfg: TiersConfig) -> dict:
     encoders = [Encoder("symbolic", "symbolic encoder (ground-truth detector tables: upper bound)",
                         Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None],
                         lambda k: Z.symbolic_table(k)[None], cfg.stop_grid, cfg.advance_grid)]
-    ce = clip_encoders(cfg, houses, ds.config.appearance)
+    same_cnn = ds.config.features == "cnn" and ds.config.cnn == cnn_lib.CnnConfig() and ds.features is not None
+    ce = clip_encoders(cfg, houses, ds.config.appearance, ds.features if same_cnn else None)
     if ce is not None:
         encoders.append(ce)
     for enc in encoders:

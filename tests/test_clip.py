@@ -265,3 +265,31 @@ def test_cli_rejects_bad_overrides_naming_the_key(capsys):
     assert "steps must be >= 1" in capsys.readouterr().err
     run = PC.apply_overrides(PC.ClipRunConfig(), ["tiny=1", "steps=7", "cnn_channels=4,8"])
     assert run.steps == 7 and run.cnn_channels == (4, 8) and run.resolution == PC.TINY["resolution"]
+
+
+# ----------------------------------------------------------------------------- the locked-image variant (image=cnn)
+
+
+def test_frozen_view_cnn_image_side(pre):
+    """image=cnn: the image side reads the view CNN's 512-d features (rendered at the CNN's own camera) through an MLP;
+    the view tables of such an encoder are its image side applied to a houses' cnn feature table."""
+    from vlnjax.env.perception import cnn_features as cnn_lib
+
+    run = PC.apply_overrides(RUN, ["image=cnn", "appearance=v2"])
+    assert run.render == cnn_lib.CnnConfig().render_config() and run.model(50, 16).image_input == 512
+    with pytest.raises(PC.configs_lib.ConfigError, match="image"):
+        PC.apply_overrides(RUN, ["image=resnet"])
+    mcfg = run.model(50, 16)
+    model = clip_lib.DualEncoder(mcfg)
+    params = model.init(jax.random.PRNGKey(0), jnp.zeros((2, 512)), jnp.ones((2, 16), jnp.int32))["params"]
+    enc = PC.ClipEncoder(mcfg, params, run.vocab(), run.render, "cnn")
+    hs = pre.houses.index(np.array([0]))
+    vm = np.asarray(hs.vp_mask)
+    feats = np.random.default_rng(0).random(vm.shape + (C.NUM_VIEWS, 512)).astype(np.float16)
+    table = enc.view_table(hs, feats, chunk=64)
+    z = np.asarray(enc.image_fn()(params, jnp.asarray(feats[vm], jnp.float32)))
+    np.testing.assert_allclose(table[vm], z, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(table[vm], axis=-1), 1.0, rtol=1e-4)
+    assert not table[~vm].any()
+    with pytest.raises(ValueError, match="does not match"):
+        enc.view_table(hs, feats[:, :1])

@@ -2,7 +2,9 @@
 
 - ``ImageEncoder``: RGB-D pixels ``[..., h, w, 4]`` (RGB in [0, 1], z-depth in metres) -> ``normalize_rgbd`` ->
   the shared ``layers.ConvEncoder`` kept spatial (so "on the left" survives) -> flatten -> Dense + ReLU -> Dense
-  to the joint space ``[..., D]``.
+  to the joint space ``[..., D]``. With ``image_input = F > 0`` it reads instead a frozen feature vector
+  ``[..., F]`` of the view (the view CNN's, ``features="cnn"``: a locked image backbone as in LiT, Zhai et al.
+  2022) -> LayerNorm -> two Dense + ReLU -> Dense ``[..., D]``.
 - ``TextEncoder``: tokens ``[..., L]`` (0 = padding) -> embedding + sinusoidal positions -> pre-LN transformer
   blocks with a padding mask -> masked mean -> LayerNorm -> Dense ``[..., D]``.
 - ``DualEncoder``: both, L2-normalised, and a learned logit scale ``exp(log_scale)`` (CLIP: init 1/0.07, clipped
@@ -40,6 +42,7 @@ class ClipConfig:
     text_heads: int = 4
     init_temperature: float = 0.07
     max_logit_scale: float = 100.0
+    image_input: int = 0  # 0: RGB-D pixels through the conv tower; F > 0: a frozen F-d view feature (the view CNN's)
 
     def __post_init__(self):
         if self.text_dim % self.text_heads:
@@ -48,6 +51,8 @@ class ClipConfig:
             raise ValueError("ClipConfig.cnn_channels and cnn_strides must have the same length")
         if not 0 < self.init_temperature:
             raise ValueError(f"ClipConfig.init_temperature must be > 0, got {self.init_temperature}")
+        if self.image_input < 0:
+            raise ValueError(f"ClipConfig.image_input must be >= 0, got {self.image_input}")
         for name in ("vocab_size", "max_len", "embed_dim", "image_hidden", "text_dim", "text_layers", "text_heads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ClipConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -71,6 +76,11 @@ class ImageEncoder(nn.Module):
     @nn.compact
     def __call__(self, pixels):
         c = self.cfg
+        if c.image_input:  # a frozen view feature [..., F]
+            x = nn.LayerNorm(name="ln")(pixels.astype(jnp.float32))
+            x = nn.relu(nn.Dense(c.image_hidden, name="fc0")(x))
+            x = nn.relu(nn.Dense(c.image_hidden, name="fc")(x))
+            return nn.Dense(c.embed_dim, name="proj")(x)
         lead = pixels.shape[:-3]
         p = pixels.astype(jnp.float32)
         p = jnp.concatenate([p[..., :3], jnp.minimum(p[..., 3:4], c.depth_clip)], -1)

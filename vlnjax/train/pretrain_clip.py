@@ -42,6 +42,7 @@ from vlnjax import fileio
 from vlnjax.env import constants as C
 from vlnjax.env.language import captions as cap_lib
 from vlnjax.env.language import tokenizer as tok_lib
+from vlnjax.env.perception import cnn_features as cnn_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import pretraining as pre_lib
@@ -51,6 +52,7 @@ from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 
 RUN_FILE = "clip_run.json"
+IMAGE_INPUTS = ("pixels", "cnn")
 VOCAB_FILE = "vocab.json"
 
 
@@ -63,6 +65,9 @@ class ClipRunConfig:
     seed: int = 0
     house_seed: int = 0  # PretrainConfig.seed
     appearance: str = "v1"  # of the pretraining houses (world.appearance): match the benchmark's ("v2" for r2r / small)
+    # the image side's input: "pixels" (RGB-D at ``resolution`` through a conv tower trained here) or "cnn" (the frozen
+    # view CNN's 512-d feature of the view at its own 64 x 64 render, ``features="cnn"``: a locked backbone, LiT)
+    image: str = "pixels"
     train_houses: int = 16
     heldout_houses: int = 4
     resolution: int = 24
@@ -93,6 +98,8 @@ class ClipRunConfig:
         if self.views_per_viewpoint > C.NUM_VIEWS:
             raise configs_lib.ConfigError(f"ClipRunConfig.views_per_viewpoint must be <= {C.NUM_VIEWS}, got "
                                           f"{self.views_per_viewpoint}")
+        if self.image not in IMAGE_INPUTS:
+            raise configs_lib.ConfigError(f"ClipRunConfig.image must be one of {list(IMAGE_INPUTS)}, got {self.image!r}")
         if not self.lr > 0 or self.warmup < 0 or self.weight_decay < 0:
             raise configs_lib.ConfigError(f"ClipRunConfig: lr > 0, warmup >= 0, weight_decay >= 0 (got {self.lr}, "
                                           f"{self.warmup}, {self.weight_decay})")
@@ -101,7 +108,8 @@ class ClipRunConfig:
         return clip_lib.ClipConfig(vocab_size=vocab_size, max_len=max_len, embed_dim=self.embed_dim,
                                    cnn_channels=tuple(self.cnn_channels),
                                    cnn_strides=(2,) * len(self.cnn_channels), image_hidden=self.image_hidden,
-                                   text_dim=self.text_dim, text_layers=self.text_layers, text_heads=self.text_heads)
+                                   text_dim=self.text_dim, text_layers=self.text_layers, text_heads=self.text_heads,
+                                   image_input=cnn_lib.CnnConfig().feature_dim if self.image == "cnn" else 0)
 
     @property
     def pretrain(self) -> pre_lib.PretrainConfig:
@@ -117,6 +125,9 @@ class ClipRunConfig:
 
     @property
     def render(self) -> R.RenderConfig:
+        """The views' camera: ``resolution`` square for the pixel tower, the view CNN's own for ``image="cnn"``."""
+        if self.image == "cnn":
+            return cnn_lib.CnnConfig().render_config()
         return R.RenderConfig(height=self.resolution, width=self.resolution)
 
     def to_dict(self) -> dict:
@@ -162,7 +173,7 @@ def apply_overrides(cfg: ClipRunConfig, overrides: Sequence[str]) -> ClipRunConf
 class Pairs:
     """Rendered views and their captions. N views, K caption variants, L tokens."""
 
-    pixels: jax.Array  # [N, h, w, 4] float16 RGB-D
+    pixels: jax.Array  # [N, h, w, 4] float16 RGB-D, or [N, F] float16 view CNN features (ClipRunConfig.image "cnn")
     tokens: jax.Array  # [N, K, L] int32 caption variants (caption vocabulary)
     canonical: jax.Array  # [N, L] int32 the canonical caption
     content: jax.Array  # [N] int32 content id (equal facts <=> equal id)
@@ -208,20 +219,40 @@ def sample_views(houses: Houses, ids, per_viewpoint: int, seed: int):
     return a[:, 0], a[:, 1], a[:, 2]
 
 
+def _cnn_views(houses: Houses, house, node, view, run: ClipRunConfig, progress: bool, chunk: int = 1024):
+    """(facts, [N, F] float16 view CNN features) of views rendered at the CNN's camera, chunk by chunk (a 64 x 64
+    View of every pair at once would not fit)."""
+    cnn_cfg = cnn_lib.CnnConfig()
+    params = cnn_lib.load_params(cnn_cfg, progress=progress)
+    facts, feats = [], []
+    for st in tqdm(range(0, len(house), chunk), desc="render + cnn", unit="chunk", leave=False, disable=not progress):
+        sl = slice(st, st + chunk)
+        v = render_views(houses, house[sl], node[sl], view[sl], run.render, chunk=chunk)
+        facts += cap_lib.view_facts(v, np.asarray(houses.obj_class)[house[sl]],
+                                    np.asarray(houses.obj_colour)[house[sl]], run.captions)
+        feats.append(cnn_lib.view_features(np.concatenate([v.rgb, v.depth[..., None]], -1), params, cnn_cfg))
+    return facts, np.concatenate(feats)
+
+
 def render_pairs(houses: Houses, ids, run: ClipRunConfig, vocab: tok_lib.Vocab, seed: int, progress: bool = False):
-    """(Pairs with NumPy leaves, facts list) for houses ``ids``; captions deterministic for ``seed``."""
+    """(Pairs with NumPy leaves, facts list) for houses ``ids``; captions deterministic for ``seed``. ``pixels``
+    holds the image side's input: RGB-D pixels, or the view CNN's features (``run.image == "cnn"``)."""
     cap_cfg = run.captions
     house, node, view = sample_views(houses, ids, run.views_per_viewpoint, seed)
-    v = render_views(houses, house, node, view, run.render, progress=progress)
-    facts = cap_lib.view_facts(v, np.asarray(houses.obj_class)[house], np.asarray(houses.obj_colour)[house], cap_cfg)
+    if run.image == "cnn":
+        facts, image = _cnn_views(houses, house, node, view, run, progress)
+    else:
+        v = render_views(houses, house, node, view, run.render, progress=progress)
+        facts = cap_lib.view_facts(v, np.asarray(houses.obj_class)[house], np.asarray(houses.obj_colour)[house],
+                                   cap_cfg)
+        image = np.concatenate([v.rgb, v.depth[..., None]], -1).astype(np.float16)
     texts = cap_lib.captions(facts, seed, cap_cfg)
     toks, _ = vocab.encode([t for row in texts for t in row], name="captions")
     canon_text = [cap_lib.canonical_caption(f, cap_cfg) for f in facts]
     canon, _ = vocab.encode(canon_text, name="canonical captions")
     ids_of: dict = {}  # content id: equal canonical captions <=> equal id (what retrieval counts as a hit)
     content = np.array([ids_of.setdefault(t, len(ids_of)) for t in canon_text], np.int32)
-    pix = np.concatenate([v.rgb, v.depth[..., None]], -1).astype(np.float16)
-    pairs = Pairs(pixels=pix, tokens=toks.reshape(len(facts), cap_cfg.variants, -1), canonical=canon,
+    pairs = Pairs(pixels=image, tokens=toks.reshape(len(facts), cap_cfg.variants, -1), canonical=canon,
                   content=content, house=house, node=node, view=view)
     return pairs, facts
 
@@ -431,13 +462,15 @@ class ClipEncoder:
     params: Any
     vocab: tok_lib.Vocab
     render: R.RenderConfig
+    image: str = "pixels"  # ClipRunConfig.image: what ``image_fn`` reads (pixels, or view CNN features)
 
     @property
     def dim(self) -> int:
         return self.cfg.embed_dim
 
     def image_fn(self):
-        """Jittable ``f(params, pixels [..., h, w, 4]) -> [..., D]`` (unit norm)."""
+        """Jittable ``f(params, pixels [..., h, w, 4]) -> [..., D]`` (unit norm); with ``image == "cnn"`` it reads
+        view CNN features ``[..., F]`` instead of pixels."""
         model = clip_lib.DualEncoder(self.cfg)
         return lambda p, x: model.apply({"params": p}, x, method="encode_image")
 
@@ -466,19 +499,23 @@ class ClipEncoder:
     def view_table(self, houses: Houses, pixels=None, chunk: int = 1024, progress: bool = False) -> np.ndarray:
         """``[H, V, 36, D]`` float32 unit-norm embeddings of every panorama view of every viewpoint (padded
         viewpoints zero). ``pixels``: a ``World.pixels`` table ``[H, V, 36, h, w, 4]`` to reuse (rendered at
-        ``self.render`` otherwise)."""
+        ``self.render`` otherwise); for ``image == "cnn"`` encoders, the ``features="cnn"`` table ``[H, V, 36, F]``
+        of these houses (computed with the bundled view CNN otherwise)."""
         return view_tables([self], houses, pixels, chunk, progress)[0]
 
 
 def view_tables(encoders: Sequence[ClipEncoder], houses: Houses, pixels=None, chunk: int = 1024,
                 progress: bool = False) -> np.ndarray:
     """``[S, H, V, 36, D]``: ``ClipEncoder.view_table`` of several encoders (e.g. every seed of a run), rendering each
-    view once. The encoders must share one render config."""
+    view once. The encoders must share one render config (and image input)."""
     if not encoders:
         raise ValueError("view_tables: no encoders")
-    cfgs = {e.render for e in encoders}
+    cfgs = {(e.render, e.image) for e in encoders}
     if len(cfgs) != 1:
-        raise ValueError(f"view_tables: the encoders were trained at different render configs {sorted(map(str, cfgs))}")
+        raise ValueError(f"view_tables: the encoders were trained at different render configs / image inputs "
+                         f"{sorted(map(str, cfgs))}")
+    if encoders[0].image == "cnn":
+        return _feature_view_tables(encoders, houses, pixels, chunk, progress)
     render = encoders[0].render
     vm = np.asarray(houses.vp_mask)
     hv = np.argwhere(vm)
@@ -500,6 +537,25 @@ def view_tables(encoders: Sequence[ClipEncoder], houses: Houses, pixels=None, ch
         k = slice(st, min(st + m, n))
         for i, (e, f) in enumerate(zip(encoders, fns)):
             out[i, hh[k], nn[k], kk[k]] = np.asarray(f(e.params, pix))[: k.stop - k.start]
+    return out
+
+
+def _feature_view_tables(encoders, houses: Houses, features, chunk: int, progress: bool) -> np.ndarray:
+    """``view_tables`` of encoders reading view CNN features: ``features`` [H, V, 36, F] (the houses' ``cnn`` table;
+    computed with the bundled CNN when None) through each encoder's image side."""
+    if features is None:
+        features = cnn_lib.table_for(houses, progress=progress)
+    features = np.asarray(features)
+    vm = np.asarray(houses.vp_mask)
+    if features.shape[:3] != vm.shape + (C.NUM_VIEWS,):
+        raise ValueError(f"view_tables: a features table {features.shape} does not match the houses {vm.shape}")
+    flat = features.reshape(-1, features.shape[-1])
+    fns = [jax.jit(e.image_fn()) for e in encoders]
+    out = np.zeros((len(encoders), flat.shape[0], encoders[0].dim), np.float32)
+    for i, (e, f) in enumerate(zip(encoders, fns)):
+        out[i] = _chunked(f, e.params, flat, chunk)
+    out = out.reshape((len(encoders),) + vm.shape + (C.NUM_VIEWS, -1))
+    out[:, ~vm] = 0.0  # padded viewpoints: zero, as the pixel path leaves them
     return out
 
 
@@ -529,7 +585,7 @@ def restore_run(workdir):
 def load_encoders(workdir) -> list[ClipEncoder]:
     """Every seed's encoder of a pretraining run folder (its newest verified checkpoint), in seed order."""
     run, mcfg, vocab, state, _ = restore_run(workdir)
-    return [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render) for s in range(run.seeds)]
+    return [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render, run.image) for s in range(run.seeds)]
 
 
 def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
@@ -537,7 +593,7 @@ def load_encoder(workdir, seed_index: int = 0) -> ClipEncoder:
     run, mcfg, vocab, state, _ = restore_run(workdir)
     if not 0 <= seed_index < run.seeds:
         raise ValueError(f"{workdir}: seed_index {seed_index} out of range (the run trained {run.seeds} seeds)")
-    return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render)
+    return ClipEncoder(mcfg, seed_params(state, seed_index), vocab, run.render, run.image)
 
 
 def cached_view_tables(workdir, houses: Houses, tag: str, progress: bool = True) -> np.ndarray:
@@ -551,7 +607,7 @@ def cached_view_tables(workdir, houses: Houses, tag: str, progress: bool = True)
     if path.exists():
         with np.load(path) as z:
             return z["tables"].astype(np.float32)
-    encs = [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render) for s in range(run.seeds)]
+    encs = [ClipEncoder(mcfg, seed_params(state, s), vocab, run.render, run.image) for s in range(run.seeds)]
     tables = view_tables(encs, houses, progress=progress).astype(np.float16)
     fileio.save_npz(path, {"tables": tables}, "clip view tables")
     return tables.astype(np.float32)  # the stored values: a cache hit returns the same array

@@ -475,13 +475,32 @@ def scores_markdown(scores: dict[str, dict]) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class LearnedConfig:
-    """The supervised view-feature detector (trained on train houses only, ground-truth labels per view)."""
+    """The supervised view-feature detector (trained on train houses only, ground-truth labels per view).
+
+    pos_weight: weight of the positive labels in the per-view key / nearness / class / colour losses (a view shows a
+    few of the 168 keys: with features that carry objects weakly, ``features="cnn"``, an unweighted loss learns the
+    base rates and the detector finds nothing); standardise: the view features are standardised per dimension by
+    their mean and sd over the training views (kept with the parameters, applied at inference). The defaults are
+    the earlier (``semantic``) recipe; ``for_features`` gives each feature kind's (tuned on val_seen)."""
 
     hidden: int = 128
     steps: int = 1500
     batch: int = 16  # viewpoints per step (x 36 views)
     lr: float = 2e-3
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    pos_weight: float = 1.0
+    standardise: bool = False
+
+    @classmethod
+    def for_features(cls, kind: str, **kw) -> "LearnedConfig":
+        """The recipe for a feature table kind ("semantic": the defaults; "cnn": standardised, positives weighted
+        ``CNN_POS_WEIGHT``, chosen by val_seen SR in docs/results_modular_v2.md)."""
+        if kind == "cnn":
+            kw = {"pos_weight": CNN_POS_WEIGHT, "standardise": True, **kw}
+        return cls(**kw)
+
+
+CNN_POS_WEIGHT = 4.0
 
 
 class ViewDetector(nn.Module):
@@ -499,9 +518,20 @@ class ViewDetector(nn.Module):
                 "colour": nn.Dense(C.NUM_COLOURS)(x), "room": room}
 
 
+def _standardised(params, feat):
+    """(the network's variables, the features as it reads them): standardised when the params carry the training
+    views' statistics (``LearnedConfig.standardise``)."""
+    stats = params.get("feature_stats") if hasattr(params, "get") else None
+    if stats is None:
+        return params, feat
+    x = (feat.astype(jnp.float32) - stats["mean"]) / stats["std"]
+    return {k: v for k, v in params.items() if k != "feature_stats"}, x
+
+
 def learned(params, feat, cfg: LearnedConfig = LearnedConfig()) -> PanoDetections:
     """The learned detector on one viewpoint's (or a batch's) 36 view features ``[..., 36, F]``."""
-    out = ViewDetector(cfg.hidden).apply(params, feat)
+    variables, feat = _standardised(params, feat)
+    out = ViewDetector(cfg.hidden).apply(variables, feat)
     return PanoDetections(present=jax.nn.sigmoid(out["key"]), near=jax.nn.sigmoid(out["near"]),
                           room=jax.nn.softmax(out["room"], -1))
 
@@ -529,6 +559,11 @@ def train_learned(features, tables: dict, houses: Houses, train_mask, cfg: Learn
     model = ViewDetector(cfg.hidden)
     opt = optax.adam(cfg.lr)
     f_dim = features.shape[-1]
+    stats = None
+    if cfg.standardise:  # per-dimension statistics of the training views (float64 sums: 10^5 views)
+        x = np.asarray(features)[hv[:, 0], hv[:, 1]].reshape(-1, f_dim).astype(np.float64)
+        stats = {"mean": jnp.asarray(x.mean(0), jnp.float32), "std": jnp.asarray(np.maximum(x.std(0), 1e-3),
+                                                                                  jnp.float32)}
 
     def init(seed):
         p = model.init(jax.random.PRNGKey(seed), jnp.zeros((1, C.NUM_VIEWS, f_dim)))
@@ -536,8 +571,12 @@ def train_learned(features, tables: dict, houses: Houses, train_mask, cfg: Learn
 
     def loss_fn(p, idx):
         h, v = idx[:, 0], idx[:, 1]
-        out = model.apply(p, feats[h, v])
-        bce = lambda lg, y: optax.sigmoid_binary_cross_entropy(lg, y.astype(jnp.float32)).mean()  # noqa: E731
+        x = feats[h, v] if stats is None else (feats[h, v].astype(jnp.float32) - stats["mean"]) / stats["std"]
+        out = model.apply(p, x)
+
+        def bce(lg, y):
+            y = y.astype(jnp.float32)
+            return (optax.sigmoid_binary_cross_entropy(lg, y) * (1.0 + (cfg.pos_weight - 1.0) * y)).mean()
         room = labs["room"][h, v]
         ce = optax.softmax_cross_entropy_with_integer_labels(out["room"], jnp.maximum(room, 0))
         ce = jnp.sum(jnp.where(room >= 0, ce, 0.0)) / jnp.maximum((room >= 0).sum(), 1)
@@ -566,7 +605,11 @@ def train_learned(features, tables: dict, houses: Houses, train_mask, cfg: Learn
         idx = hv[rng.integers(0, len(hv), size=(chunk, len(cfg.seeds), cfg.batch))]
         carry, loss = run(carry, jnp.asarray(idx))
         losses.append(np.asarray(loss))
-    return carry[0], np.concatenate(losses)[: cfg.steps]
+    params = carry[0]
+    if stats is not None:
+        params = {**params, "feature_stats": jax.tree_util.tree_map(
+            lambda a: jnp.broadcast_to(a, (len(cfg.seeds),) + a.shape), stats)}
+    return params, np.concatenate(losses)[: cfg.steps]
 
 
 def learned_tables(params, features, vp_mask, cfg: LearnedConfig = LearnedConfig(), chunk: int = 256) -> DetectionMaps:

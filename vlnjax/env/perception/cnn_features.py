@@ -232,6 +232,27 @@ def compute_features(houses: Houses, params, cfg: CnnConfig = CnnConfig(), chunk
     return out
 
 
+@functools.partial(jax.jit, static_argnames=("model_cfg",))
+def _pixel_features(params, pixels, model_cfg):
+    return view_cnn.ViewCNN(model_cfg).apply({"params": params}, pixels.astype(jnp.float32), method="features")
+
+
+def view_features(pixels, params, cfg: CnnConfig = CnnConfig(), chunk: int = 256, progress: bool = False,
+                  desc: str = "cnn view features") -> np.ndarray:
+    """``[N, F]`` float16 CNN features of rendered views ``pixels [N, h, w, 4]`` (RGB-D at ``cfg``'s render config),
+    ``chunk`` views per jitted call (the last one padded: one compile)."""
+    pixels = np.asarray(pixels)
+    n = len(pixels)
+    out = np.zeros((n, cfg.feature_dim), np.float16)
+    m = min(chunk, max(n, 1))
+    params = jax.tree_util.tree_map(jnp.asarray, params)
+    for st in tqdm(range(0, n, m), desc=desc, unit="chunk", leave=False, disable=not progress):
+        sl = np.arange(st, st + m).clip(max=n - 1)
+        f = _pixel_features(params, jnp.asarray(pixels[sl]), cfg.model)
+        out[st: st + m] = np.asarray(f)[: min(m, n - st)].astype(np.float16)
+    return out
+
+
 def _store(out, res, part):
     out[part[:, 0], part[:, 1]] = np.asarray(res)[: len(part)].astype(np.float16)
 
