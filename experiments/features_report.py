@@ -36,7 +36,7 @@ from vlnjax.env.perception import cnn_features as CF
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import dataset as D
-from vlnjax.models import view_cnn
+from vlnjax.env.perception import view_cnn
 from vlnjax.report import probes
 from vlnjax.train import data as data_lib
 
@@ -138,7 +138,7 @@ def markdown(res: dict) -> str:
         "",
         "## The view CNN",
         "",
-        f"ResNet-style (`vlnjax/models/view_cnn.py`): channels {tuple(pre['config']['channels'])}, a 3x3 stride-2 stem "
+        f"ResNet-style (`vlnjax/env/perception/view_cnn.py`): channels {tuple(pre['config']['channels'])}, a 3x3 stride-2 stem "
         f"and a 2x2 average pool, one basic block per stage, a 1x1 expansion to {pre['config']['feature_dim']} and "
         f"global mean pooling (the feature), {pre['mflop_per_view']:.1f} MFLOP per "
         f"{pre['config']['resolution']}x{pre['config']['resolution']} RGB-D view, {res['params']:,} parameters "

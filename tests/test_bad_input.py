@@ -448,6 +448,16 @@ def run_tool(args) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
+_XLA_SLOW_COMPILE = re.compile(r"^E\d{4} [\d:.]+ +\d+ slow_operation_alarm\.cc:\d+\] The operation took |^\*{8,}$|"
+                               r"^\[Compiling module \S+ for CPU\] Very slow compile\?")
+
+
+def stderr_lines(err: str) -> list[str]:
+    """stderr's lines without XLA's own slow-compile alarm (C++ logging that a loaded machine, e.g. a CI runner with
+    four of these processes on two cores, can print around any compile longer than its threshold: not vlnjax's)."""
+    return [ln for ln in err.splitlines() if ln.strip() and not _XLA_SLOW_COMPILE.search(ln)]
+
+
 def test_damaged_checkpoints_put_one_line_on_stderr(run, tmp_path):
     """The four cases of the reliability issue, each in its own process (run in parallel): evaluating a checkpoint
     whose data file is truncated, emptied, or whose ocdbt folder is gone, and resuming from a truncated latest one.
@@ -465,11 +475,11 @@ def test_damaged_checkpoints_put_one_line_on_stderr(run, tmp_path):
     for kind in ("truncated", "emptied", "no_ocdbt"):
         (_, err), rc = out[kind]
         assert rc == 2, err
-        lines = err.splitlines()
+        lines = stderr_lines(err)
         assert len(lines) == 1 and re.search(EVAL_CASES[kind], lines[0]), err
     (_, err), rc = out["resume"]
     assert rc == 0, err
-    lines = err.splitlines()
+    lines = stderr_lines(err)
     assert len(lines) == 1 and lines[0].startswith("warning: checkpoint ") and "Resuming from the previous good " \
         "checkpoint, step 2" in lines[0], err
 

@@ -18,7 +18,7 @@ from vlnjax.env import constants as C
 from vlnjax.env.perception import cnn_features as CF
 from vlnjax.env.world import dataset as D
 from vlnjax.env.world import house as house_lib
-from vlnjax.models import view_cnn
+from vlnjax.env.perception import view_cnn
 from vlnjax.train import pretrain_cnn as P
 
 # A small network (the real one is ViewCNNConfig()), the real 64 px views.
@@ -78,6 +78,20 @@ def test_run_is_deterministic_resumes_bit_for_bit_and_compiles_once(ph, tmp_path
     # the run's own step: one executable for the fresh states of two runs, at most one more for restored arrays
     # (jit's cache keys their placement), never one per step
     assert P.make_fns(CFG)[1]._cache_size() <= 2
+
+
+def test_missing_weights_are_an_error_in_the_env_and_pretrained_once_by_the_training_layer(tmp_path):
+    """The environment never trains: weights neither bundled nor cached are a FileNotFoundError naming the command;
+    ``pretrain_cnn.ensure_weights`` (called by ``train.data.build_dataset``) pretrains them once into the cache."""
+    with pytest.raises(FileNotFoundError, match=r"experiments\.pretrain_cnn --workdir .*cnn-" + CFG.key()):
+        CF.load_params(CFG, tmp_path)
+    P.ensure_weights(CFG, tmp_path, progress=False)
+    params = CF.load_params(CFG, tmp_path)
+    stored = CF.run_dir(CFG, tmp_path) / CF.PARAMS_FILE
+    mtime = stored.stat().st_mtime_ns
+    P.ensure_weights(CFG, tmp_path, progress=False)  # found: nothing retrained or rewritten
+    assert stored.stat().st_mtime_ns == mtime
+    assert jax.tree_util.tree_structure(params) == jax.tree_util.tree_structure(CF.load_params(CFG, tmp_path))
 
 
 def test_feature_table_shapes_dtype_determinism_padding(houses, tmp_path):

@@ -25,6 +25,12 @@ from typing import Any, Iterator
 import numpy as np
 
 
+def default_cache_dir() -> Path:
+    """Where generated data is cached (datasets, feature tables, detector tables, the view CNN): ``$VLNJAX_CACHE``,
+    else ``~/.cache/vlnjax``."""
+    return Path(os.environ.get("VLNJAX_CACHE", Path.home() / ".cache" / "vlnjax"))
+
+
 class PathError(ValueError):
     """A path that cannot be used as asked; the message names it and says what to do."""
 

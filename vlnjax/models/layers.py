@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 from flax.linen.recurrent import DenseParams, flip_sequences
 
+from vlnjax.env.perception.view_cnn import normalize_rgbd  # noqa: F401  (layers.normalize_rgbd)
 from vlnjax.models.configs import ATTENTION_KINDS  # noqa: F401  (layers.ATTENTION_KINDS: the kinds Attention takes)
 
 # Logit given to invalid entries. Finite on purpose: -inf turns 0 * log p into NaN in
@@ -293,14 +294,6 @@ class ConvEncoder(nn.Module):
         return x.reshape(lead + (self.out_dim,))
 
 
-def normalize_rgbd(pixels, depth_scale: float):
-    """RGB-D [..., 4] (RGB in [0, 1], depth in metres) -> zero-centred RGB and depth / depth_scale."""
-    if pixels.shape[-1] != 4:
-        raise ValueError(f"pixels must be RGB-D [..., h, w, 4], got shape {pixels.shape}")
-    if not jnp.issubdtype(pixels.dtype, jnp.floating):
-        raise ValueError(f"pixels must be float (RGB in [0, 1], depth in metres), got dtype {pixels.dtype}")
-    p = pixels.astype(jnp.float32)
-    return jnp.concatenate([p[..., :3] * 2.0 - 1.0, p[..., 3:4] / depth_scale], -1)
 
 
 class CandidateEncoder(nn.Module):

@@ -254,6 +254,10 @@ def build_dataset(name: str, features: str = "auto", progress: bool = False, spe
     cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
     if "with_features" not in overrides:
         cfg = dataclasses.replace(cfg, with_features=features in ("auto",) + dataset_lib.FEATURE_KINDS)
+    if cfg.with_features and cfg.features == "cnn":
+        from vlnjax.train import pretrain_cnn  # (its imports are heavy; needed only here)
+
+        pretrain_cnn.ensure_weights(cfg.cnn, progress=progress)  # a non-bundled CNN recipe: pretrained once, cached
     return dataset_lib.build(cfg, progress=progress)
 
 

@@ -38,7 +38,7 @@ from vlnjax.env import constants as C
 from vlnjax.env.perception import cnn_features as CF
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import pretraining as pre_lib
-from vlnjax.models import view_cnn
+from vlnjax.env.perception import view_cnn
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train.pretrain_clip import make_optimizer  # AdamW, warm-up + cosine decay (reads lr, warmup, steps, ...)
 
@@ -249,3 +249,16 @@ def run(cfg: CF.CnnConfig, workdir, progress: bool = True, log=print) -> dict:
     CF.save_params(Path(workdir) / CF.PARAMS_FILE, state.params, cfg, extra)
     fileio.save_npz(Path(workdir) / "losses.npz", {"losses": losses}, "loss curve")
     return fileio.read_json(Path(workdir) / CF.META_FILE, "CNN weights meta")
+
+
+def ensure_weights(cfg: CF.CnnConfig, cache_dir: Path | None = None, progress: bool = True) -> None:
+    """Make sure ``CF.load_params(cfg, cache_dir)`` finds weights: pretrain (or resume) the run into ``CF.run_dir``
+    when neither the bundled weights nor a cached run match ``cfg``."""
+    try:
+        CF.load_params(cfg, cache_dir)
+        return
+    except FileNotFoundError:
+        pass
+    d = CF.run_dir(cfg, cache_dir)
+    print(f"vlnjax: pretraining the view CNN (config key {cfg.key()}) into {d}; it is cached there afterwards")
+    run(cfg, d, progress=progress)

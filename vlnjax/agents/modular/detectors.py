@@ -57,7 +57,6 @@ from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
 from vlnjax.env.world import appearance as app_lib
 from vlnjax.env.world import house as house_lib
-from vlnjax.env.world.dataset import default_cache_dir
 from vlnjax.env.world.types import Houses
 
 KEYS = C.NUM_OBJECT_CLASSES * C.NUM_COLOURS
@@ -414,7 +413,7 @@ def build_tables(houses: Houses, cfg: DetectorConfig | None = None, cache_dir: P
     ``default_config(houses)``): {"ground_truth", "classical": DetectionMaps, "labels_near_view": [H, V, 36, KEYS]
     uint8 (ground-truth nearness per view)}."""
     cfg = default_config(houses) if cfg is None else cfg
-    path = (cache_dir or default_cache_dir()) / f"detections-{name}-{_cache_key(houses, cfg)}.npz"
+    path = (cache_dir or fileio.default_cache_dir()) / f"detections-{name}-{_cache_key(houses, cfg)}.npz"
     if path.exists():
         try:
             with np.load(path) as z:

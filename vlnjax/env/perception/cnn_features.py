@@ -1,7 +1,7 @@
 """``features="cnn"``: view features from rendered pixels through the pretrained view CNN (the ImageNet analog).
 
 Each of the 36 panorama views of a viewpoint is rendered at ``CnnConfig.resolution`` (64 x 64 RGB-D, 60 deg FOV)
-and passed through ``models.view_cnn.ViewCNN``; the feature is its pooled penultimate layer (512-d: the size of the
+and passed through ``view_cnn.ViewCNN``; the feature is its pooled penultimate layer (512-d: the size of the
 project's other feature tables and of the agents' inputs; R2R's 2048-d ResNet-152 features would quadruple the
 table and the agents' first layer for no gain at 21 object classes). ``compute_features`` builds the
 ``[H, V, 36, F]`` float16 table (padded viewpoints zero) in jitted, vmapped chunks of viewpoints under a progress bar.
@@ -10,8 +10,8 @@ The CNN is pretrained only on object recognition (``vlnjax.train.pretrain_cnn``:
 are visible", ``visible_classes``) in the pretraining houses (``env.world.pretraining``, disjoint from every VLN
 split) with appearance v2. No room label, VLN house or instruction reaches it. ``load_params`` returns its
 weights: the bundled ones (``weights/view_cnn.msgpack``, generated here by the command in ``weights/view_cnn.json``,
-SHA-256 checked) when the config matches them, else a run cached under ``<cache>/cnn-<key>/``, else it pretrains
-that run (minutes to hours on a CPU) and caches it. Weights are stored and used in float16 (the table is float16).
+SHA-256 checked) when the config matches them, else a run cached under ``<cache>/cnn-<key>/``; the training layer
+(``vlnjax.train.pretrain_cnn.ensure_weights``) pretrains and caches a missing one (minutes to hours on a CPU). Weights are stored and used in float16 (the table is float16).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from vlnjax import fileio
 from vlnjax.env import constants as C
 from vlnjax.env.perception import render as R
 from vlnjax.env.world.types import Houses
-from vlnjax.models import view_cnn
+from vlnjax.env.perception import view_cnn
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 BUNDLED = WEIGHTS_DIR / "view_cnn.msgpack"
@@ -157,14 +157,13 @@ def read_params(path):
 
 
 def run_dir(cfg: CnnConfig, cache_dir: Path | None = None) -> Path:
-    from vlnjax.env.world.dataset import default_cache_dir  # the dataset imports this module
-
-    return (cache_dir or default_cache_dir()) / f"cnn-{cfg.key()}"
+    return (cache_dir or fileio.default_cache_dir()) / f"cnn-{cfg.key()}"
 
 
-def load_params(cfg: CnnConfig = CnnConfig(), cache_dir: Path | None = None, train_if_missing: bool = True,
-                progress: bool = True):
-    """The pretrained CNN's weights for ``cfg``: bundled, cached, or pretrained now (see the module docstring)."""
+def load_params(cfg: CnnConfig = CnnConfig(), cache_dir: Path | None = None):
+    """The pretrained CNN's weights for ``cfg``: the bundled ones when the config matches them, else a run cached
+    under ``run_dir``; neither is a ``FileNotFoundError`` saying how to make it (the environment never trains:
+    ``vlnjax.train.pretrain_cnn.ensure_weights``, which the training data layer calls, pretrains a missing one)."""
     if BUNDLED.exists() and BUNDLED_META.exists():
         meta = fileio.read_json(BUNDLED_META, "CNN weights meta")
         if meta.get("key") == cfg.key():
@@ -172,14 +171,9 @@ def load_params(cfg: CnnConfig = CnnConfig(), cache_dir: Path | None = None, tra
     d = run_dir(cfg, cache_dir)
     if (d / PARAMS_FILE).exists():
         return read_params(d / PARAMS_FILE)[0]
-    if not train_if_missing:
-        raise FileNotFoundError(f"no pretrained view CNN for config key {cfg.key()} (bundled: {BUNDLED}; cache: {d}); "
-                                f"run python -m experiments.pretrain_cnn --workdir {d}")
-    from vlnjax.train import pretrain_cnn  # training code lives in vlnjax.train
-
-    print(f"vlnjax: pretraining the view CNN (config key {cfg.key()}) into {d}; it is cached there afterwards")
-    pretrain_cnn.run(cfg, d, progress=progress)
-    return read_params(d / PARAMS_FILE)[0]
+    raise FileNotFoundError(f"no pretrained view CNN for config key {cfg.key()} (bundled: {BUNDLED} is another "
+                            f"config; cache: {d} has none): python -m experiments.pretrain_cnn --workdir {d} makes "
+                            f"it (training runs and experiments.train do this themselves)")
 
 
 # ----------------------------------------------------------------------------- the feature table
@@ -239,4 +233,4 @@ def _store(out, res, part):
 def table_for(houses: Houses, cfg: CnnConfig = CnnConfig(), cache_dir: Path | None = None, progress: bool = True,
               chunk: int = 8) -> np.ndarray:
     """``compute_features`` with the pretrained weights ``load_params(cfg)``."""
-    return compute_features(houses, load_params(cfg, cache_dir, progress=progress), cfg, chunk, progress)
+    return compute_features(houses, load_params(cfg, cache_dir), cfg, chunk, progress)

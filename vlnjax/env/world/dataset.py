@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import sys
 import zipfile
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vlnjax import fileio
+from vlnjax.fileio import default_cache_dir  # noqa: F401  (dataset.default_cache_dir)
 from vlnjax.env import constants as C
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
@@ -255,10 +255,6 @@ def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
         return cnn_lib.table_for(houses, cfg.cnn, progress=progress)
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("VLNJAX_CACHE", Path.home() / ".cache" / "vlnjax"))
 
 
 def _save(ds: Dataset, path: Path) -> None:

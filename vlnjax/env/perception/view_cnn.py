@@ -30,7 +30,16 @@ import flax.linen as nn
 import jax.numpy as jnp
 
 from vlnjax.env import constants as C
-from vlnjax.models import layers
+
+
+def normalize_rgbd(pixels, depth_scale: float):
+    """RGB-D [..., 4] (RGB in [0, 1], depth in metres) -> zero-centred RGB and depth / depth_scale."""
+    if pixels.shape[-1] != 4:
+        raise ValueError(f"pixels must be RGB-D [..., h, w, 4], got shape {pixels.shape}")
+    if not jnp.issubdtype(pixels.dtype, jnp.floating):
+        raise ValueError(f"pixels must be float (RGB in [0, 1], depth in metres), got dtype {pixels.dtype}")
+    p = pixels.astype(jnp.float32)
+    return jnp.concatenate([p[..., :3] * 2.0 - 1.0, p[..., 3:4] / depth_scale], -1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +94,7 @@ class ViewCNN(nn.Module):
         lead, img = pixels.shape[:-3], pixels.shape[-3:]
         p = pixels.reshape((-1,) + img).astype(jnp.float32)
         p = jnp.concatenate([p[..., :3], jnp.minimum(p[..., 3:4], c.depth_clip)], -1)
-        x = nn.relu(self.stem(layers.normalize_rgbd(p, c.depth_scale)))
+        x = nn.relu(self.stem(normalize_rgbd(p, c.depth_scale)))
         x = nn.avg_pool(x, (2, 2), (2, 2))
         for block in self.blocks:
             x = block(x)
