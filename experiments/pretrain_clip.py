@@ -62,8 +62,10 @@ def markdown(run, rows, info) -> str:
         "",
         f"Written by `python -m experiments.pretrain_clip` on {info['device']} ({info['date']}, "
         f"{info['seconds']:.0f} s). {run.seeds} encoder seed(s) trained at once (vmapped), {info['steps_trained']} "
-        f"steps of batch {run.batch} (of {run.steps} planned); views rendered at {run.resolution}x{run.resolution} "
-        f"RGB-D.",
+        f"steps of batch {run.batch} (of {run.steps} planned); " + (
+            f"views rendered at {run.resolution}x{run.resolution} RGB-D." if run.image == "pixels" else
+            f"image side: the frozen view CNN's {run.model(1, 1).image_input}-d feature of each view (rendered at its "
+            f"{run.render.height}x{run.render.width} RGB-D camera, `features=cnn`) through a trained MLP (LiT-style)."),
         "",
         f"Pretraining houses: {run.train_houses} train + {run.heldout_houses} held-out, generated from seeds "
         f"`(PRETRAIN_TAG, {run.house_seed}, part, i)`; their generator states differ from every house of every named "

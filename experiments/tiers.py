@@ -79,6 +79,7 @@ class TiersConfig:
     tier2_run: str = ""  # an experiments.train workdir evaluated here (maps, wall-clock)
     tier2_note: str = ""  # where that run comes from (printed in the report)
     clip_note: str = ""  # which checkpoint of the clip run (printed in the report)
+    note: str = ""  # a paragraph printed under the benchmark line (e.g. why a tier's rows are missing)
     results_json: str = "docs/results.json"
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
@@ -384,6 +385,8 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
     rec = report["dataset"]
     lines += [f"Benchmark: `{rec['name']}` with appearance {rec['appearance']}, `{rec['features']}` view features, "
               f"speaker {rec['speaker']} (dataset key {rec['key']}; {report['data']}).", ""]
+    if cfg.note:
+        lines += [cfg.note, ""]
     if report["cited"]:
         lines += ["Cited rows: " + " ".join(report["cited"]), ""]
     if cfg.tier2_run:

@@ -293,3 +293,18 @@ def test_frozen_view_cnn_image_side(pre):
     assert not table[~vm].any()
     with pytest.raises(ValueError, match="does not match"):
         enc.view_table(hs, feats[:, :1])
+
+
+def test_cnn_pairs_are_the_feature_table_of_those_views(pre):
+    """image=cnn pretraining pairs carry, for each sampled view, the very feature the benchmark's ``features="cnn"``
+    table holds for that (house, viewpoint, view): same camera, same CNN, same weights."""
+    from vlnjax.env.perception import cnn_features as cnn_lib
+
+    run = PC.apply_overrides(RUN, ["image=cnn", "appearance=v2"])
+    house, node, view = PC.sample_views(pre.houses, pre.ids("train"), 2, seed=1)
+    house, node, view = house[:3], node[:3], view[:3]
+    facts, feats = PC._cnn_views(pre.houses, house, node, view, run, progress=False, chunk=2)
+    assert feats.shape == (3, 512) and feats.dtype == np.float16 and len(facts) == 3
+    params = cnn_lib.load_params(cnn_lib.CnnConfig())
+    want = np.asarray(cnn_lib.panorama_features(pre.houses, params, house, node))[np.arange(3), view]
+    np.testing.assert_allclose(feats.astype(np.float32), want, rtol=2e-2, atol=2e-2)

@@ -223,7 +223,7 @@ def _cnn_views(houses: Houses, house, node, view, run: ClipRunConfig, progress: 
     """(facts, [N, F] float16 view CNN features) of views rendered at the CNN's camera, chunk by chunk (a 64 x 64
     View of every pair at once would not fit)."""
     cnn_cfg = cnn_lib.CnnConfig()
-    params = cnn_lib.load_params(cnn_cfg, progress=progress)
+    params = cnn_lib.load_params(cnn_cfg)  # the default recipe: the bundled weights
     facts, feats = [], []
     for st in tqdm(range(0, len(house), chunk), desc="render + cnn", unit="chunk", leave=False, disable=not progress):
         sl = slice(st, st + chunk)
