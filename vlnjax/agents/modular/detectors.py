@@ -493,7 +493,7 @@ class LearnedConfig:
     @classmethod
     def for_features(cls, kind: str, **kw) -> "LearnedConfig":
         """The recipe for a feature table kind ("semantic": the defaults; "cnn": standardised, positives weighted
-        ``CNN_POS_WEIGHT``, chosen by val_seen SR in docs/results_modular_v2.md)."""
+        ``CNN_POS_WEIGHT``, chosen by val_seen SR: docs/results_learned_recipe.md)."""
         if kind == "cnn":
             kw = {"pos_weight": CNN_POS_WEIGHT, "standardise": True, **kw}
         return cls(**kw)
