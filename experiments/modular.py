@@ -271,11 +271,7 @@ def learned_config(cfg: StudyConfig, features: str) -> Det.LearnedConfig:
     return Det.LearnedConfig.for_features(features, **kw)
 
 
-def dataset_record(dcfg: D.DatasetConfig) -> dict:
-    """What a cited row was measured on: the dataset config's cache key and its benchmark options (a citing study
-    compares the key with its own dataset's)."""
-    return {"name": dcfg.name, "key": dcfg.key(), "appearance": dcfg.appearance, "features": dcfg.features,
-            "speaker": dcfg.speaker.version}
+dataset_record = D.record  # what a cited row was measured on (key + benchmark options)
 
 
 def study(cfg: StudyConfig) -> dict:

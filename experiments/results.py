@@ -33,6 +33,7 @@ import jax
 from experiments.report import cell, seed_numbers
 from vlnjax import cli, fileio
 from vlnjax.agents import baselines
+from vlnjax.env.world import dataset as D
 from vlnjax.report import plots, stats
 from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
@@ -119,7 +120,8 @@ def from_room_aux(path) -> dict:
         if per:
             rows[job] = {"job": job, "label": labels[job], "config": f"room_aux {meta['config']} ({tag})",
                          "iterations": meta["iterations"], "wall_s": None, "source": str(path),
-                         "splits": {s: dict(v) for s, v in per.items()}, "seeds": meta["seeds"]}
+                         "splits": {s: dict(v) for s, v in per.items()}, "seeds": meta["seeds"],
+                         "dataset_record": meta.get("dataset_record")}
             if meta.get("workdir"):  # room_aux trains each variant in workdir/<tag>: its curves join the plot
                 rows[job]["workdir"] = str(Path(meta["workdir"]) / tag)
     return rows
@@ -156,6 +158,8 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
         first = configs.get_config("smna", [f"dataset={dataset}"])
     data = T.build_data(first, progress=progress)
     doc["meta"]["data"] = data.summary()
+    dcfg = T.dataset_config(first)  # what the rows were measured on (a citing study compares its key)
+    doc["meta"]["dataset_record"] = D.record(dcfg) if dcfg is not None else None
     doc["rows"].update(baseline_rows(data, seeds))
     write(doc, out)
     for i, (job, cfg, label) in enumerate(jobs):

@@ -45,6 +45,7 @@ import numpy as np
 from experiments.report import cell, seed_numbers, stats
 from vlnjax import cli, fileio
 from vlnjax.env.language import speaker
+from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
 from vlnjax.report import plots
 from vlnjax.train import configs
@@ -212,7 +213,9 @@ def run_study(config: str = "smna", seeds: int = 5, iterations: int | None = Non
     timing["logged_train_s"] = {tag: logged_train_seconds(workdir / _tag(tag)) for tag in cfgs}
     timing["total_s"] = time.time() - t0
     device = jax.devices()[0]
+    dcfg = T.dataset_config(base)
     meta = dict(config=config, seeds=list(base.seeds), iterations=base.iterations, dataset=data.summary(),
+                dataset_record=D.record(dcfg) if dcfg is not None else None,
                 model=dict(base.model_kwargs), batch_size=base.batch_size, forcing=base.forcing,
                 weights=dict(action=base.weight_action, progress=base.weight_progress, room=base.weight_room),
                 decoders=options, device=f"{device.platform} ({device.device_kind}, {jax.device_count()} device(s), "

@@ -1,7 +1,7 @@
 """The three-tier comparison (DESIGN 2): modular (tier 1), learned (tier 2) and zero-shot (tier 3) on the same episodes.
 
     python -m experiments.tiers [dataset=small] [splits=val_seen,val_unseen] [clip=RUN_DIR] [clip_seeds=5] \\
-        [tier2_run=WORKDIR] [results_json=docs/results.json] [out=docs/results_tiers.md] [batch=512] \\
+        [tier2_run=WORKDIR] [results_json=docs/results.json] [results_benchmark=this] [out=docs/results_tiers.md] [batch=512] \\
         [stop_grid=...] [advance_grid=...] [clip_stop_grid=...] [clip_advance_grid=...]
     python -m experiments.tiers quick=1     # tiny smoke run (tiny dataset, symbolic encoder, small grids)
 
@@ -81,6 +81,9 @@ class TiersConfig:
     clip_note: str = ""  # which checkpoint of the clip run (printed in the report)
     note: str = ""  # a paragraph printed under the benchmark line (e.g. why a tier's rows are missing)
     results_json: str = "docs/results.json"
+    # a results_json that records no dataset (written before experiments.results recorded one): "" takes it to hold
+    # the earlier benchmark; "this" is the caller's statement that it was measured on this run's (said on the page)
+    results_benchmark: str = ""
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
     # the page's earlier results are kept below the new tables: its "## Earlier results" section if it has one, else
@@ -104,6 +107,8 @@ class TiersConfig:
             raise ValueError(f"tiers: splits={','.join(bad)} not in {D.SPLITS}")
         if "val_seen" not in self.splits:
             raise ValueError("tiers: splits must include val_seen (tier 3's thresholds are tuned on it)")
+        if self.results_benchmark not in ("", "this"):
+            raise ValueError(f"tiers: results_benchmark={self.results_benchmark!r} must be '' or 'this'")
         if self.clip_seeds < 1:
             raise ValueError(f"tiers: clip_seeds must be >= 1, got {self.clip_seeds}")
         for name, allowed in (("appearance", C.APPEARANCES), ("features", D.FEATURE_KINDS),
@@ -168,12 +173,15 @@ class Encoder:
 EARLIER_BENCHMARK = {"appearance": "v1", "features": "semantic", "speaker": "v1"}
 
 
-def citable(record: dict | None, dcfg: D.DatasetConfig, source: str) -> tuple[bool, str]:
+def citable(record: dict | None, dcfg: D.DatasetConfig, source: str, stated: bool = False) -> tuple[bool, str]:
     """Whether rows cited from ``source`` were measured on this run's benchmark: its dataset record (``name``, ``key``,
-    ...: ``experiments.modular.dataset_record``) must carry this config's key; a file recording none predates the
-    records and is taken to hold the earlier benchmark (appearance v1, semantic features, speaker v1). Returns (ok,
-    a sentence for the report)."""
+    ...: ``dataset.record``) must carry this config's key; a file recording none predates the records and is taken
+    to hold the earlier benchmark (appearance v1, semantic features, speaker v1), unless the caller ``stated`` it
+    holds this run's (``results_benchmark=this``). Returns (ok, a sentence for the report)."""
     mine = Mod.dataset_record(dcfg)
+    if stated and not (record and record.get("key")):
+        return True, (f"`{source}`: records no dataset key; cited as measured on this benchmark on the caller's "
+                      f"statement (results_benchmark=this), not checked here.")
     if record and record.get("key"):
         if record["key"] == mine["key"]:
             return True, f"`{source}`: measured on this benchmark (dataset key {mine['key']})."
@@ -291,7 +299,8 @@ def study(cfg: TiersConfig) -> dict:
         if rj["meta"].get("dataset") != cfg.dataset:
             raise ValueError(f"tiers: {cfg.results_json} holds dataset {rj['meta'].get('dataset')!r}, not "
                              f"{cfg.dataset!r} (give results_json= for this dataset, or results_json= empty)")
-        ok, note = citable(rj["meta"].get("dataset_record"), ds.config, cfg.results_json)
+        ok, note = citable(rj["meta"].get("dataset_record"), ds.config, cfg.results_json,
+                           cfg.results_benchmark == "this")
         report["cited"].append(note)
         if not ok:
             rj = {"rows": {}}
@@ -299,6 +308,11 @@ def study(cfg: TiersConfig) -> dict:
             r = rj["rows"].get(name)
             if not r:
                 continue
+            if r.get("dataset_record"):  # a row merged in from another study (--from-room-aux) records its own
+                ok_row, note_row = citable(r["dataset_record"], ds.config, f"{cfg.results_json}: {name}")
+                if not ok_row:
+                    report["cited"].append(note_row)
+                    continue
             for s in cfg.splits:
                 sp = r["splits"].get(s)
                 if not sp:

@@ -76,6 +76,10 @@ def test_room_aux_rows_and_markdown(tmp_path):
     doc["meta"]["workdir"] = "runs/ra"
     path.write_text(json.dumps(doc))
     assert results.from_room_aux(path)["smna_room_ht"]["workdir"] == str(Path("runs/ra/ht"))
+    assert rows["smna"]["dataset_record"] is None  # an older room_aux JSON records no dataset
+    doc["meta"]["dataset_record"] = {"name": "small", "key": "abc"}
+    path.write_text(json.dumps(doc))
+    assert results.from_room_aux(path)["smna"]["dataset_record"] == {"name": "small", "key": "abc"}
     md = results.markdown({"meta": {"dataset": "tiny", "seeds": 2, "shared": ["lr=0.001"], "device": "cpu",
                                     "date": "today"}, "rows": rows})
     line = next(x for x in md.splitlines() if x.startswith("| SMNA + room head (ht) | 2 | 99"))
@@ -96,6 +100,9 @@ def test_results_end_to_end_tiny(tmp_path):
     assert rc == 0
     doc = json.loads(out.with_suffix(".json").read_text())
     assert set(doc["rows"]) == {"random", "shortest-path oracle", "no_language"}
+    from vlnjax.train import data as data_lib  # what the rows were measured on: the dataset the run built
+
+    assert doc["meta"]["dataset_record"]["key"] == data_lib.dataset_config("tiny", "none").key()
     oracle = doc["rows"]["shortest-path oracle"]["splits"]["val_unseen"]
     assert oracle["SR"]["mean"] == 1.0 and oracle["SPL"]["mean"] == pytest.approx(1.0)
     nl = doc["rows"]["no_language"]

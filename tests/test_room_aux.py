@@ -47,6 +47,7 @@ def test_room_aux_quick_end_to_end(tmp_path):
     res = json.loads((out.parent / "results.json").read_text())
     num = res["numbers"]
     assert res["meta"]["seeds"] == [0, 1] and res["meta"]["timing"]["total_s"] > 0
+    assert res["meta"]["dataset_record"]["name"] == "tiny" and len(res["meta"]["dataset_record"]["key"]) == 16
     assert list(num["metrics"]) == ["baseline", "ht", "img", "img+ht"]
     for tag, per_dec in num["metrics"].items():
         assert list(per_dec) == ["greedy", "beam", "progress"]

@@ -294,6 +294,16 @@ def test_tiers_cites_only_rows_of_its_benchmark(tmp_path):
     ok, note = tiers.citable(Mod.dataset_record(old), new, "x.json")
     assert not ok and "not cited" in note and old.key() in note
     assert tiers.citable(None, old, "x.json")[0] and not tiers.citable(None, new, "x.json")[0]
+    ok, note = tiers.citable(None, new, "x.json", stated=True)  # the caller's statement, said on the page
+    assert ok and "statement" in note
+    assert not tiers.citable(Mod.dataset_record(old), new, "x.json", stated=True)[0]  # a record wins
+    # a training run's rows record the dataset its config builds: the tiers run's, for the same benchmark options
+    from vlnjax.train import configs as configs_lib
+    from vlnjax.train import train as T
+
+    assert T.dataset_config(configs_lib.get_config("smna", ["dataset=small"])).key() == new.key()
+    assert T.dataset_config(configs_lib.get_config(
+        "smna", ["dataset=small", "appearance=v1", "features=semantic", "speaker=v1"])).key() == old.key()
     with pytest.raises(ValueError, match="appearance='v9'"):
         tiers.TiersConfig(appearance="v9")
     run = tmp_path / "clip"

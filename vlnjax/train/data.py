@@ -242,6 +242,17 @@ def _synthetic_features(ds, mode):
     return _check_features(feats, ds.houses, "features.compute_features")
 
 
+def dataset_config(name: str, features: str = "auto", speaker: str = "", speaker_noise: float = 0.0,
+                   **overrides) -> dataset_lib.DatasetConfig:
+    """The DatasetConfig ``build_dataset`` builds for these arguments (its key names the benchmark)."""
+    if features in dataset_lib.FEATURE_KINDS:
+        overrides.setdefault("features", features)
+    cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
+    if "with_features" not in overrides:
+        cfg = dataclasses.replace(cfg, with_features=features in ("auto",) + dataset_lib.FEATURE_KINDS)
+    return cfg
+
+
 def build_dataset(name: str, features: str = "auto", progress: bool = False, speaker: str = "",
                   speaker_noise: float = 0.0, **overrides):
     """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table of the
@@ -249,11 +260,7 @@ def build_dataset(name: str, features: str = "auto", progress: bool = False, spe
     same with that kind; otherwise ("none", "random") it is not computed at all. ``speaker`` / ``speaker_noise``:
     ``dataset.with_speaker`` ("" keeps the config's speaker); ``overrides``: DatasetConfig fields (e.g.
     ``appearance="v1"``)."""
-    if features in dataset_lib.FEATURE_KINDS:
-        overrides.setdefault("features", features)
-    cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
-    if "with_features" not in overrides:
-        cfg = dataclasses.replace(cfg, with_features=features in ("auto",) + dataset_lib.FEATURE_KINDS)
+    cfg = dataset_config(name, features, speaker, speaker_noise, **overrides)
     if cfg.with_features and cfg.features == "cnn":
         from vlnjax.train import pretrain_cnn  # (its imports are heavy; needed only here)
 

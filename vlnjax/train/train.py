@@ -400,6 +400,15 @@ def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False)
     return data_lib.from_synthetic(ds, features=cfg.features)
 
 
+def dataset_config(cfg: configs_lib.TrainConfig):
+    """The synthetic DatasetConfig ``build_data(cfg)`` builds (None for real R2R files): what its results were
+    measured on (``dataset.record``)."""
+    if cfg.real_r2r:
+        return None
+    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
+    return data_lib.dataset_config(cfg.dataset, cfg.features, cfg.speaker, cfg.speaker_noise, **extra)
+
+
 def _host(tree):
     return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
 

@@ -106,6 +106,13 @@ def get_config(name: str, **overrides) -> DatasetConfig:
     return dataclasses.replace(CONFIGS[name], **overrides)
 
 
+def record(cfg: DatasetConfig) -> dict:
+    """What a result was measured on: the config's cache key and its benchmark options (a study citing another's
+    rows compares the key with its own dataset's: ``experiments.tiers.citable``)."""
+    return {"name": cfg.name, "key": cfg.key(), "appearance": cfg.appearance, "features": cfg.features,
+            "speaker": cfg.speaker.version}
+
+
 def with_speaker(cfg: DatasetConfig, version: str = "", noise: float = 0.0) -> DatasetConfig:
     """``cfg`` with its speaker's ``version`` ("v1" / "v2"; "" keeps the config's) and annotator-error rate
     ``noise`` (both ``noise_side`` and ``noise_landmark``; v2 only). Both are part of the cache key."""
