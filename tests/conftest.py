@@ -2,10 +2,25 @@
 
 from __future__ import annotations
 
+import gc
+
+import jax
 import numpy as np
+import pytest
 
 from vlnjax.env.world import graph, types
 from vlnjax.env.world.appearance import APPEARANCE_FIELDS
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    """After each test module: drop JAX's in-memory compilation caches (every jitted function's executables) and
+    collect garbage. Without it one pytest process accumulates the executables of ~500 tests (6+ GB by three
+    quarters of the suite, measured), more than a 2-core CI runner has; a later module that needs a program again
+    gets it back from the persistent compilation cache (``trainlib.enable_compile_cache``) or recompiles."""
+    yield
+    jax.clear_caches()
+    gc.collect()
 
 
 def make_graph_houses(graphs, max_nodes: int | None = None, max_nbrs: int | None = None) -> types.Houses:
