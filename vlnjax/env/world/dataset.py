@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import sys
 import zipfile
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vlnjax import fileio
+from vlnjax.fileio import default_cache_dir  # noqa: F401  (dataset.default_cache_dir)
 from vlnjax.env import constants as C
 from vlnjax.env.language import lexicon as language
 from vlnjax.env.language import speaker as speaker_lib
@@ -104,6 +104,13 @@ def get_config(name: str, **overrides) -> DatasetConfig:
     if name not in CONFIGS:
         raise ValueError(f"unknown dataset config {name!r}; choose one of {sorted(CONFIGS)}")
     return dataclasses.replace(CONFIGS[name], **overrides)
+
+
+def record(cfg: DatasetConfig) -> dict:
+    """What a result was measured on: the config's cache key and its benchmark options (a study citing another's
+    rows compares the key with its own dataset's: ``experiments.tiers.citable``)."""
+    return {"name": cfg.name, "key": cfg.key(), "appearance": cfg.appearance, "features": cfg.features,
+            "speaker": cfg.speaker.version}
 
 
 def with_speaker(cfg: DatasetConfig, version: str = "", noise: float = 0.0) -> DatasetConfig:
@@ -255,10 +262,6 @@ def _features(houses: Houses, cfg: DatasetConfig, progress: bool) -> np.ndarray:
         return cnn_lib.table_for(houses, cfg.cnn, progress=progress)
     fcfg = feat_lib.FeatureConfig(dim=cfg.feature_dim, seed=cfg.seed)
     return np.asarray(feat_lib.compute_features(houses, fcfg, progress=progress), np.float16)
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("VLNJAX_CACHE", Path.home() / ".cache" / "vlnjax"))
 
 
 def _save(ds: Dataset, path: Path) -> None:
