@@ -6,7 +6,7 @@
 or ``.../<iteration>``. The data are rebuilt from the saved ``config.json`` (and ``vocab.json``). The results file
 is scored by ``r2r.score_results`` from disk, i.e. the same code as ``experiments.r2r_eval``; with several seeds in
 one checkpoint, ``--seed-index`` picks the model (default 0). ``--decode`` names the decoding strategy
-(``vlnjax.train.decode.DECODERS``: greedy, beam, progress) and ``-o key=value`` sets its options, e.g.
+(``vlnjax.train.decode.DECODERS``: greedy, beam, progress, pragmatic) and ``-o key=value`` sets its options, e.g.
 
     python -m experiments.eval --checkpoint runs/smna --decode beam -o beam_width=8 -o progress_weight=0.5
     python -m experiments.eval --checkpoint runs/smna --decode progress -o threshold=0.1
@@ -32,6 +32,7 @@ from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs, train
 from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
+from vlnjax.train import pragmatic  # noqa: F401  (registers the 'pragmatic' decoder)
 
 
 def parse_args(argv=None):

@@ -299,8 +299,6 @@ def train_arrays(cfg, data: data_lib.NavData):
 
 def draw_batch(cfg, key, it, arrays: AugArrays, feature_dim: int):
     """Iteration ``it``'s (episodes [B], instruction) from an ``AugArrays`` (see the module docstring)."""
-    from vlnjax.train.train import batch_indices  # the plain run's row stream
-
     b, n0 = cfg.batch_size, arrays.num_base
     na = arrays.size - n0
     n_aug = int(round(cfg.aug_ratio * b))
@@ -308,12 +306,12 @@ def draw_batch(cfg, key, it, arrays: AugArrays, feature_dim: int):
     j = jnp.maximum(it - cfg.aug_pretrain, 0)
     parts = []
     if b - n_aug > 0:
-        parts.append(batch_indices(jax.random.fold_in(key, 1), j, n0, b - n_aug))
+        parts.append(data_lib.batch_indices(jax.random.fold_in(key, 1), j, n0, b - n_aug))
     if n_aug > 0:
-        parts.append(n0 + batch_indices(jax.random.fold_in(key, 3), j, na, n_aug))
+        parts.append(n0 + data_lib.batch_indices(jax.random.fold_in(key, 3), j, na, n_aug))
     idx = jnp.concatenate(parts)
     if cfg.aug_pretrain:
-        pre = n0 + batch_indices(jax.random.fold_in(key, 4), it, na, b)
+        pre = n0 + data_lib.batch_indices(jax.random.fold_in(key, 4), it, na, b)
         idx = jnp.where(it < cfg.aug_pretrain, pre, idx)
     ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
     mask = envdrop_mask(arrays.feature_seed[idx], arrays.feature_rate[idx], feature_dim) if arrays.has_dropout \

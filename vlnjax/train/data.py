@@ -66,6 +66,17 @@ class SplitArrays:
         return self.tokens.shape[0]
 
 
+def batch_indices(key, iteration, num_rows: int, batch_size: int):
+    """Rows of iteration ``iteration``: consecutive slices of per-epoch permutations (pure in (key, iteration))."""
+    it = jnp.asarray(iteration, jnp.int32)
+    start = it * batch_size
+    g = start + jnp.arange(batch_size, dtype=jnp.int32)
+    e0 = start // num_rows
+    p0 = jax.random.permutation(jax.random.fold_in(key, e0), num_rows)
+    p1 = jax.random.permutation(jax.random.fold_in(key, e0 + 1), num_rows)
+    return jnp.where(g // num_rows == e0, p0[g % num_rows], p1[g % num_rows]).astype(jnp.int32)
+
+
 # ----------------------------------------------------------------------------- host containers
 
 

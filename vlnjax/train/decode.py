@@ -23,8 +23,9 @@ Add a strategy with::
               ``TL_explored``.
     progress  progress inference: greedy, stepping back when the progress monitor drops, see ``progress``.
               extras: ``backtracks``.
-    pragmatic beam search, the finished routes reranked with a neural speaker (``vlnjax.train.pragmatic``).
-              extras: ``logprob``, ``speaker_logprob``, ``TL_explored``.
+    pragmatic beam search, the finished routes reranked with a neural speaker; registered by
+              ``vlnjax.train.pragmatic`` when it is imported (it loads the speaker run through the trainer, which
+              imports this module). extras: ``logprob``, ``speaker_logprob``, ``TL_explored``.
 """
 
 from __future__ import annotations
@@ -330,21 +331,6 @@ def beam_search(policy, env, beam_width: int = 4, progress_weight: float = 0.0, 
                         rank=c["pool_rank"], logprob=c["pool_logp"], explored=c["explored"], pos=c["pos"])
 
     return search
-
-
-@register("pragmatic")
-def pragmatic(policy, env, speaker: str = "", speaker_weight: float = 0.5, beam_width: int = 8,
-              length_penalty: float = 0.0, speaker_seed: int = 0):
-    """Pragmatic inference (Fried et al. 2018, ``vlnjax.train.pragmatic``): beam search (``beam_search``, width
-    ``beam_width``, ``length_penalty``), then the W finished routes reranked by
-    ``speaker_weight * log P_speaker(instruction | route) + (1 - speaker_weight) * log P_follower(route | instruction)``
-    (the follower's term: the beam's score, log pi / n ** length_penalty; speaker_weight 0 = ``beam``) with the neural
-    speaker of the run ``speaker`` (a workdir or checkpoint of ``--config speaker`` on the same benchmark; seed
-    ``speaker_seed``). extras: ``logprob``, ``speaker_logprob`` and ``TL_explored`` (the beam's walk, then to the
-    chosen route's end)."""
-    from vlnjax.train import pragmatic as pragmatic_lib  # loads the speaker run (imports the trainer)
-
-    return pragmatic_lib.decoder(policy, env, speaker, speaker_weight, beam_width, length_penalty, speaker_seed)
 
 
 # ----------------------------------------------------------------------------- progress inference

@@ -17,7 +17,7 @@ teacher-forced, summed); the chosen route maximises
     traj, traj_len, explored = rerank(cands, lam, world, arrays.episodes)   any lambda, no new search
 
 ``experiments.eval --decode pragmatic speaker=RUN speaker_weight=0.5 beam_width=8`` runs it as a decoder (the
-registered ``pragmatic`` in ``decode``); ``experiments.speaker_follower`` tunes lambda on val_seen.
+``pragmatic`` this module registers in ``decode.DECODERS``); ``experiments.speaker_follower`` tunes lambda on val_seen.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ def rerank(cands: dict, lam: float, world, episodes):
 def load_speaker(path, vocab_size: int | None = None, seed_index: int = 0):
     """(model, params of one seed) of a trained neural speaker run (workdir or checkpoint); ``vocab_size``: the
     follower's, which the speaker's must equal (the instruction token ids are shared)."""
-    from vlnjax.train import train as train_lib  # the run loader (train imports this package's decoders)
+    from vlnjax.train import train as train_lib  # the run loader (heavy: imported when a speaker is loaded)
 
     cfg, data, fns, agent_cfg, state, meta = train_lib.load_run(path)
     if not neural_speaker.is_speaker(cfg):
@@ -125,9 +125,16 @@ def load_speaker(path, vocab_size: int | None = None, seed_index: int = 0):
     return fns.model, jax.tree_util.tree_map(lambda x: x[seed_index], state.params)
 
 
-def decoder(policy, env, speaker: str, speaker_weight: float = 0.5, beam_width: int = 8,
+@decode_lib.register("pragmatic")
+def decoder(policy, env, speaker: str = "", speaker_weight: float = 0.5, beam_width: int = 8,
             length_penalty: float = 0.0, speaker_seed: int = 0):
-    """The ``pragmatic`` decoder (see ``decode.pragmatic``)."""
+    """The ``pragmatic`` decoder (Fried et al. 2018): beam search (``decode.beam_search``, width
+    ``beam_width``, ``length_penalty``), then the W finished routes reranked by
+    ``speaker_weight * log P_speaker(instruction | route) + (1 - speaker_weight) * log P_follower(route | instruction)``
+    (the follower's term: the beam's score, log pi / n ** length_penalty; speaker_weight 0 = ``beam``) with the neural
+    speaker of the run ``speaker`` (a workdir or checkpoint of ``--config speaker`` on the same benchmark; seed
+    ``speaker_seed``). extras: ``logprob``, ``speaker_logprob`` and ``TL_explored`` (the beam's walk, then to the
+    chosen route's end)."""
     decode_lib._need_panoramic("pragmatic", env)
     if not speaker:
         raise ValueError("pragmatic decoding needs speaker=<a neural speaker run: workdir or checkpoint>")
