@@ -32,3 +32,4 @@ def seed_numbers(per_seed: list) -> dict:
         m, s = stats(vals)
         out[k] = {"per_seed": vals, "mean": m, "std": s}
     return out
+

@@ -65,10 +65,10 @@ from vlnjax.train import data as data_lib
 from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
-from vlnjax.train import losses, parallel
+from vlnjax.train import augment, losses, neural_speaker, parallel
 
-TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
-SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker")
+SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split (BLEU-4 for the speaker)
 RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
 
 
@@ -186,17 +186,7 @@ def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation
     return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
 
 
-def batch_indices(key, iteration, num_rows: int, batch_size: int):
-    """Rows of iteration ``iteration``: consecutive slices of per-epoch permutations (pure in (key, iteration))."""
-    it = jnp.asarray(iteration, jnp.int32)
-    start = it * batch_size
-    g = start + jnp.arange(batch_size, dtype=jnp.int32)
-    e0 = start // num_rows
-    p0 = jax.random.permutation(jax.random.fold_in(key, e0), num_rows)
-    p1 = jax.random.permutation(jax.random.fold_in(key, e0 + 1), num_rows)
-    return jnp.where(g // num_rows == e0, p0[g % num_rows], p1[g % num_rows]).astype(jnp.int32)
-
-
+batch_indices = data_lib.batch_indices  # the row stream (in data: augment draws from it too)
 
 
 def _all_finite(tree):
@@ -270,13 +260,13 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env = make_env(cfg, agent_cfg)
-    policy = FlaxPolicy(fns, train=True)
+    policy = augment.wrap_policy(cfg, FlaxPolicy(fns, train=True))  # augmented rows: their feature masks
     tx = make_optimizer(cfg)
     il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
     def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
-        instruction = api.Instruction(tokens=tok)
+        instruction = tok if isinstance(tok, api.Instruction) else api.Instruction(tokens=tok)
         ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
         ex, lab = ro.extras, ro.labels
         terms = {"action": losses.action_loss(ex["logits"], ro.teacher, ro.live)}
@@ -304,6 +294,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
 
+    if neural_speaker.is_speaker(cfg):  # the neural speaker: teacher-forced word cross-entropy on the reference routes
+        loss_fn = neural_speaker.make_loss(cfg, fns, env)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def update(state: TrainState, world, arrays):
@@ -311,8 +303,11 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         num_rows = arrays.tokens.shape[0]
         if cfg.batch_size > num_rows:
             raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
-        idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
-        ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
+        if isinstance(arrays, augment.AugArrays):  # train + augmented rows, by the config's schedule
+            ep, tok = augment.draw_batch(cfg, state.key, it, arrays, world.features.shape[-1])
+        else:
+            idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
+            ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
@@ -439,12 +434,13 @@ def _nonfinite_message(cfg, state_host, pending_host, seeds, ckpt_note) -> str:
 
 def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.NavData | None = None,
                        stop_after: int | None = None, progress: bool = True, resume: bool = True,
-                       mesh=None) -> dict:
+                       mesh=None, deadline: float | None = None) -> dict:
     """Train ``cfg`` in ``workdir`` (resuming from its latest checkpoint), evaluating and checkpointing.
 
     ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
-    iterations are done (no final checkpoint/eval), for testing resume. ``mesh``: the device mesh (default
-    ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
+    iterations are done (no final checkpoint/eval), for testing resume. ``deadline`` (a ``time.time()``): once it
+    has passed, checkpoint the latest state and stop (``interrupted``; rerun to resume). ``mesh``: the device mesh
+    (default ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
     """
@@ -473,9 +469,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
     world = parallel.put_replicated(make_world(cfg, data, agent_cfg), mesh)
-    train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
+    rows = parallel.put_replicated(augment.train_arrays(cfg, data), mesh)  # the train split (+ cfg.aug_tasks)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
-    state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
+    state = init_train_state(cfg, data, fns, world, rows, agent_cfg, mesh)
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
@@ -498,6 +494,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
     policy, env = policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
+    speaker = neural_speaker.is_speaker(cfg)  # evaluated by BLEU on the paths of the eval splits
+    select_metric = neural_speaker.BEST_METRIC if speaker else SELECT_METRIC
 
     def last_ckpt_note():
         s = ck.latest_step("latest")
@@ -506,14 +504,22 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     def evaluate(it, write_files: bool):
         out = {}
         for split in cfg.eval_splits:
-            res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
-                                          cfg.eval_batch_size, cfg.seeds)
+            if speaker:
+                res = neural_speaker.evaluate_split(fns.model, state.params, env, world, data, split,
+                                                    cfg.eval_batch_size, cfg.seeds)
+            else:
+                res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
+                                              cfg.eval_batch_size, cfg.seeds)
             out[split] = res
             per_seed = {k: [d[k] for d in res.per_seed] for k in res.per_seed[0]} if cfg.num_seeds > 1 else None
             log.write(it, f"eval/{split}", res.mean, per_seed)
             if write_files:
                 for si, seed in enumerate(cfg.seeds):
                     suffix = "" if cfg.num_seeds == 1 else f"_seed{seed}"
+                    if speaker:
+                        neural_speaker.write_texts(workdir / "results" / f"{split}_speaker{suffix}.json", data,
+                                                   res.paths, res.texts[si])
+                        continue
                     eval_lib.write_results(workdir / "results" / f"{split}{suffix}.json", data, split,
                                            res.traj[si], res.traj_len[si])
         return out
@@ -523,7 +529,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     bar = tqdm(total=cfg.iterations, initial=start, desc=cfg.name, unit="it", disable=not progress, dynamic_ncols=True)
     try:
         while it < cfg.iterations:
-            state, m = train_step(state, world, train_arrays)
+            state, m = train_step(state, world, rows)
             pending.append(m)
             it += 1
             if it == start + 1:  # the first step of a process compiles: start the rate and ETA after it
@@ -532,7 +538,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 bar.update(1)
             last = it == cfg.iterations
             do_log = last or (cfg.log_every and it % cfg.log_every == 0)
-            do_ckpt = last or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
+            out_of_time = deadline is not None and not last and time.time() >= deadline
+            do_ckpt = last or out_of_time or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
             do_eval = bool(cfg.eval_every) and (last or it % cfg.eval_every == 0)
             crash = stop_after is not None and it >= stop_after
             if do_log or do_ckpt or do_eval or crash:
@@ -549,17 +556,18 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
                 history.append({"iteration": it, **mean})
                 # train_SR: the training rollouts' success (under the config's forcing), not a validation score
-                bar.set_postfix(loss=f"{mean['loss']:.3f}", train_SR=f"{mean['train_SR']:.2f}")
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", **({"train_SR": f"{mean['train_SR']:.2f}"}
+                                                               if "train_SR" in mean else {}))
                 pending = []
             if crash:
                 interrupted = True
                 break
-            if do_eval:
+            if do_eval and not out_of_time:
                 final_eval = evaluate(it, write_files=last)
-                spl = final_eval[cfg.select_split].mean[SELECT_METRIC]
+                spl = final_eval[cfg.select_split].mean[select_metric]
                 if spl > best_spl:
                     best_spl = spl
-                    best = {"iteration": it, "select_split": cfg.select_split, "metric": SELECT_METRIC,
+                    best = {"iteration": it, "select_split": cfg.select_split, "metric": select_metric,
                             "best_spl": spl, "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})}
                     ck.save("best", state, best)
                     ckpt_lib.write_json(workdir / "best.json", best)
@@ -568,6 +576,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 ck.save("latest", state, {"iteration": it, "select_split": cfg.select_split,
                                           "best_spl": None if best_spl == -math.inf else best_spl})
                 t_last = time.time()
+            if out_of_time:
+                interrupted = True
+                break
     finally:
         bar.close()
         log.close()
