@@ -40,6 +40,7 @@ CASES = [
     ("follower_pixels", "follower", {"obs_mode": "pixels"}),
     ("cma_pixels", "cma", {"obs_mode": "pixels", "depth_proj": 6}),
     ("cma_panoramic_pixels", "cma_panoramic", {"obs_mode": "pixels", "depth_proj": 6}),
+    ("vlnbert", "vlnbert", {"layers": 2, "text_layers": 1, "heads": 2, "progress_monitor": True, "room_head": "img+ht"}),
 ]
 IDS = [c[0] for c in CASES]
 PANORAMIC = [c[0] for c in CASES if M.model_config(c[1], **TINY, **c[2]).action_space == "panoramic"]
@@ -128,7 +129,7 @@ def test_shapes_dtypes_finite(case_id):
     chex.assert_tree_shape_prefix(carry, (B,))
     np.testing.assert_allclose(np.asarray(out.text_attn).sum(-1), 1.0, rtol=1e-5)
     assert np.abs(out.text_attn * (tokens == 0)).max() == 0.0  # no attention on padding
-    if case_id.startswith("smna"):
+    if getattr(cfg, "progress_monitor", False):
         chex.assert_shape(out.progress, (B,))
         assert bool(((out.progress >= -1) & (out.progress <= 1)).all())
     else:

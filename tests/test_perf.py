@@ -59,7 +59,7 @@ def test_lstm_cell_matches_flax_cell():
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
 
 
-BF16_CASES = ["smna", "cma_panoramic", "seq2seq_lowlevel"]
+BF16_CASES = ["smna", "cma_panoramic", "seq2seq_lowlevel", "vlnbert"]
 
 
 @pytest.mark.parametrize("case_id", BF16_CASES)

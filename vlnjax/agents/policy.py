@@ -45,10 +45,14 @@ class FlaxPolicy:
 
     ``train=True``: dropout on, with the keys the rollout passes (``init``'s key for the instruction encoder, each
     step's key for the step). carry = (recurrent state, previous-action feature); context = the encoded instruction.
+    ``expose=True``: the extras also carry what auxiliary losses read (``vlnjax.train.losses``' AuxRN terms): the
+    model's decision state ``state`` [B, D] (``StepOut.state``) and ``cand_angle`` [B, K, 4], the candidates'
+    relative [sin h, cos h, sin e, cos e] (panoramic models).
     """
 
     fns: mbase.AgentFns
     train: bool = False
+    expose: bool = False
     privileged = False
 
     def _rng(self, key):
@@ -67,6 +71,12 @@ class FlaxPolicy:
             extras["progress"] = out.progress.astype(jnp.float32)
         if out.room_logits is not None:
             extras["room_logits"] = out.room_logits.astype(jnp.float32)
+        if self.expose:
+            if out.state is None:
+                raise ValueError(f"{type(self.fns.model).__name__} exposes no decision state (StepOut.state)")
+            extras["state"] = out.state
+            if obs.cand_angle is not None:
+                extras["cand_angle"] = obs.cand_angle[..., :4].astype(jnp.float32)
         return jnp.argmax(logits, -1).astype(jnp.int32), (new_rnn, paf), extras
 
     def commit(self, params, context, carry, obs: Observation, action):

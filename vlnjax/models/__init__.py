@@ -32,10 +32,12 @@ from vlnjax.models.layers import (
 from vlnjax.models.registry import MODEL_NAMES, MODELS, make_model, model_config
 from vlnjax.models.seq2seq import Follower, FollowerConfig, Seq2Seq, Seq2SeqConfig
 from vlnjax.models.smna import SMNA, SMNAConfig
+from vlnjax.models.vlnbert import VLNBert
+from vlnjax.models.configs import VLNBertConfig
 
 __all__ = [
     "NUM_LOWLEVEL_ACTIONS", "START", "Agent", "AgentConfig", "AgentFns", "Ctx", "Obs", "StepOut", "functional",
     "param_count", "CMA", "CMAConfig", "NEG_INF", "Attention", "ConvEncoder", "InstructionEncoder",
     "RoomHead", "MODEL_NAMES", "MODELS", "make_model", "model_config", "Follower", "FollowerConfig", "Seq2Seq",
-    "Seq2SeqConfig", "SMNA", "SMNAConfig",
+    "Seq2SeqConfig", "SMNA", "SMNAConfig", "VLNBert", "VLNBertConfig",
 ]

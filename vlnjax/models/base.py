@@ -23,6 +23,7 @@ rollout can freeze finished episodes with ``tree_map(lambda n, o: jnp.where(done
     progress    [B] in [-1, 1] or None  progress monitor (SMNA)
     room_logits [B, 11] or None  room-classification head (``cfg.room_head``)
     text_attn   [B, L]           attention over the words used at this step (0 at padding)
+    state       [B, D] or None   the agent's decision state after the step (the AuxRN losses read it)
 
 Methods (``model.apply({'params': p}, ..., method=...)``; dropout when ``train=True`` needs
 ``rngs={'dropout': key}``, a fresh key per step inside a scan):
@@ -74,6 +75,7 @@ class StepOut:
     progress: Optional[Array] = None  # [B]
     room_logits: Optional[Array] = None  # [B, NUM_ROOM_TYPES]
     text_attn: Optional[Array] = None  # [B, L]
+    state: Optional[Array] = None  # [B, D] the decision state after the step (what auxiliary losses read)
 
 
 # ----------------------------------------------------------------------------- configuration

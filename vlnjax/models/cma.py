@@ -103,5 +103,6 @@ class CMA(Agent):
             value=self.value(h2),
             room_logits=self.room_logits(h2, v_hat, train),
             text_attn=alpha,
+            state=h2,
         )
         return (h_attn, h2), out

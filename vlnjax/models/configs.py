@@ -4,6 +4,7 @@
     AgentConfig      fields shared by every agent (sizes, dropout, action space, observation mode, room head)
     Seq2SeqConfig    Seq2Seq + attention (Anderson et al. 2018)    FollowerConfig   Speaker-Follower follower
     SMNAConfig       Self-Monitoring agent (Ma et al. 2019)        CMAConfig        CMA (Krantz et al. 2020)
+    VLNBertConfig    recurrent cross-modal transformer (Hong et al. 2021)
     MODEL_CONFIGS    registry name -> (config class, fixed fields); ``model_config(name, **overrides)``
 """
 
@@ -168,6 +169,37 @@ class CMAConfig(AgentConfig):
         return PANORAMA_FIELDS + (CANDIDATE_FIELDS if self.action_space == "panoramic" else ())
 
 
+@dataclasses.dataclass(frozen=True)
+class VLNBertConfig(AgentConfig):
+    """The recurrent cross-modal transformer (``vlnjax.models.vlnbert``). Reference size: hidden 768, 4 cross-modal
+    layers, 12 heads (Hong et al. 2021 use BERT-base's width); the word embedding is ``hidden`` wide
+    (``word_embed`` and ``img_proj`` are unused)."""
+
+    hidden: int = 768
+    layers: int = 4  # cross-modal layers per step
+    text_layers: int = 4  # instruction encoder (self-attention) layers, run once per episode
+    heads: int = 12
+    dropout: float = 0.1
+    progress_monitor: bool = False  # a progress head tanh(W s_t) (progress loss and progress decoding)
+
+    def __post_init__(self):
+        super().__post_init__()
+        for f in ("layers", "heads"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"VLNBertConfig.{f} must be a positive int, got {v!r}")
+        if not isinstance(self.text_layers, int) or isinstance(self.text_layers, bool) or self.text_layers < 0:
+            raise ValueError(f"VLNBertConfig.text_layers must be an int >= 0, got {self.text_layers!r}")
+        if self.hidden % self.heads:
+            raise ValueError(f"VLNBertConfig.hidden={self.hidden} must be divisible by heads={self.heads}")
+        if self.action_space != "panoramic":
+            raise ValueError(f"VLNBert scores navigable candidates (panoramic action space); got "
+                             f"action_space={self.action_space!r}")
+
+    def required_obs(self) -> tuple:
+        return self._pixels(CANDIDATE_FIELDS)
+
+
 MODEL_CONFIGS = {
     "seq2seq": (Seq2SeqConfig, {"action_space": "panoramic"}),
     "seq2seq_lowlevel": (Seq2SeqConfig, {"action_space": "lowlevel"}),
@@ -175,6 +207,7 @@ MODEL_CONFIGS = {
     "smna": (SMNAConfig, {"action_space": "panoramic"}),
     "cma": (CMAConfig, {"action_space": "lowlevel"}),
     "cma_panoramic": (CMAConfig, {"action_space": "panoramic"}),
+    "vlnbert": (VLNBertConfig, {"action_space": "panoramic"}),
 }
 MODEL_NAMES = tuple(MODEL_CONFIGS)
 

@@ -7,6 +7,7 @@
     smna               SMNA      SMNAConfig     action_space="panoramic"
     cma                CMA       CMAConfig      action_space="lowlevel" (as VLN-CE)
     cma_panoramic      CMA       CMAConfig      action_space="panoramic"
+    vlnbert            VLNBert   VLNBertConfig  action_space="panoramic"
 
 ``cfg`` may be the model's config class or a plain ``AgentConfig`` (its fields are copied);
 ``overrides`` replace config fields. A name's fixed fields must agree with the config.
@@ -19,9 +20,10 @@ from vlnjax.models.cma import CMA
 from vlnjax.models.configs import MODEL_CONFIGS, MODEL_NAMES, model_config  # noqa: F401  (re-exported)
 from vlnjax.models.seq2seq import Follower, Seq2Seq
 from vlnjax.models.smna import SMNA
+from vlnjax.models.vlnbert import VLNBert
 
 _MODULES = {"seq2seq": Seq2Seq, "seq2seq_lowlevel": Seq2Seq, "follower": Follower, "smna": SMNA, "cma": CMA,
-            "cma_panoramic": CMA}
+            "cma_panoramic": CMA, "vlnbert": VLNBert}
 # name -> (Flax module, config class, fixed config fields)
 MODELS = {name: (_MODULES[name], cfg_cls, fixed) for name, (cfg_cls, fixed) in MODEL_CONFIGS.items()}
 

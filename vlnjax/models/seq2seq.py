@@ -62,6 +62,7 @@ class _AttentionLSTM(Agent):
             value=self.value(h),
             room_logits=self.room_logits(h, v, train),
             text_attn=alpha,
+            state=h,
         )
         return carry, out
 

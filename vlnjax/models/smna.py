@@ -69,5 +69,6 @@ class SMNA(Agent):
             progress=progress,
             room_logits=self.room_logits(h, v_hat, train),
             text_attn=alpha,
+            state=h,
         )
         return carry, out

@@ -320,6 +320,8 @@ _NAMED = [
     # CMA (Krantz et al. 2020): low-level actions as VLN-CE (mixed forcing = its DAgger mixing); and panoramic.
     _cfg("cma", "cma", max_steps=40),
     _cfg("cma_panoramic", "cma_panoramic"),
+    # The recurrent cross-modal transformer (after Hong et al. 2021); transformers want a smaller step than the LSTMs.
+    _cfg("vlnbert", "vlnbert", lr=2e-4),
     # The same low-level agents on the MJX robot (VLN-CE's setting): 0.25 m / 15 deg actions executed by the
     # controller on the physics, imitation of the continuous teacher with mixed (DAgger-like) forcing.
     _cfg("seq2seq_robot", "seq2seq_lowlevel", env="robot", max_steps=60),
@@ -333,6 +335,8 @@ def tiny(cfg: TrainConfig) -> TrainConfig:
     mk.update(TINY_MODEL)
     if cfg.model.startswith("cma"):
         mk["depth_proj"] = 16
+    if cfg.model == "vlnbert":
+        mk.update(layers=1, text_layers=1, heads=2)
     steps = {"max_steps": 12} if cfg.env == "robot" else {}  # physics steps are the cost of a tiny robot run
     return dataclasses.replace(
         cfg, name=cfg.name + "_tiny", dataset="tiny", model_kwargs=_freeze_kwargs(mk), batch_size=8, iterations=20,
