@@ -82,3 +82,28 @@ class FlaxPolicy:
     def commit(self, params, context, carry, obs: Observation, action):
         rnn, _ = carry
         return rnn, self.fns.action_feature(params, obs, action)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayPolicy:
+    """Executes given actions while running an inner policy along them (DAgger's re-rolled aggregate, trajectory
+    pretraining): ``params = (inner params, actions [B, T] int32)``; at step t (``obs.t``) it proposes
+    ``actions[:, t]`` and returns the inner policy's extras (its logits at the replayed states), and commits the
+    executed action to the inner policy. Roll it out in mode ``"policy"``."""
+
+    inner: Any
+    privileged = False
+
+    def init(self, params, key, instruction: Instruction, obs: Observation):
+        inner_params, actions = params
+        ctx, carry = self.inner.init(inner_params, key, instruction, obs)
+        return (ctx, jnp.asarray(actions, jnp.int32)), carry
+
+    def act(self, params, context, carry, obs: Observation, key):
+        ctx, actions = context
+        _, carry, extras = self.inner.act(params[0], ctx, carry, obs, key)
+        t = jnp.clip(obs.t, 0, actions.shape[1] - 1)
+        return jnp.take_along_axis(actions, t[:, None], 1)[:, 0], carry, extras
+
+    def commit(self, params, context, carry, obs: Observation, action):
+        return self.inner.commit(params[0], context[0], carry, obs, action)

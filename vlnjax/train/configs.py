@@ -19,10 +19,18 @@ env             "graph" (the viewpoint graph, GraphNavEnv) or "robot" (the MJX r
 forcing         which action the *training* rollout takes (labels are always the teacher's action):
                 "teacher" (teacher forcing), "student" (sample from the policy), "argmax" (the policy's best
                 action), "mixed" (per step and episode the teacher action with probability ``mixed_ratio``,
-                else a sample).
+                else a sample), "dagger" (DAgger, ``vlnjax.train.dagger``: beta-mixed rollouts aggregated in an
+                on-device buffer of ``dagger_capacity`` trajectories, training on samples of the aggregate; beta =
+                ``dagger_beta * dagger_decay ** round``, a round = ``dagger_round`` iterations).
 loss            L = weight_action * CE(action) + weight_progress * MSE(progress) + weight_room * CE(room)
                 (+ rl_weight * A2C when ``rl``). A term is skipped when the model does not produce it (no
                 progress monitor / no room head) or its weight is 0; room CE ignores viewpoints of unknown room.
+auxrn           AuxRN's auxiliary tasks (Zhu et al. 2020; ``losses.auxrn_losses``) on the agent's decision states, each
+                with its weight (0 = off: no head, no parameters, no compute): ``weight_retell`` (trajectory
+                retelling), ``weight_aux_progress`` (progress estimation), ``weight_angle`` (angle prediction),
+                ``weight_match`` (cross-modal matching). Their heads' parameters are ``TrainState.aux``.
+init_from       a pretraining workdir (``python -m experiments.pretrain_vln``): a fresh run starts from its agent
+                weights (seed i from pretrained seed i mod S); "" = random initialisation.
 rl              policy gradient on a *sampled* rollout (the IL rollout itself when forcing="student", else a
                 second rollout), discount ``gamma``. ``rl_algo="a2c"``: advantage actor-critic with the learned
                 value baseline (the model's value head):
@@ -62,7 +70,7 @@ from typing import Any, Sequence
 from vlnjax import fileio
 from vlnjax.models import configs as model_configs
 
-FORCING = ("teacher", "student", "argmax", "mixed")
+FORCING = ("teacher", "student", "argmax", "mixed", "dagger")
 FEATURES = ("auto", "none", "random")
 REWARD_SHAPING = ("distance", "sign")
 ENVS = ("graph", "robot")
@@ -106,6 +114,19 @@ class TrainConfig:
     weight_room: float = 0.2
     forcing: str = "student"
     mixed_ratio: float = 0.5
+    # DAgger (forcing="dagger"; vlnjax.train.dagger)
+    dagger_capacity: int = 65536  # trajectories kept on the device (per seed)
+    dagger_round: int = 100  # iterations per round (beta decays once per round)
+    dagger_beta: float = 1.0  # beta of round 0 (1: the first round follows the teacher)
+    dagger_decay: float = 0.5  # beta_r = dagger_beta * dagger_decay ** r
+    # AuxRN auxiliary tasks (losses.auxrn_losses); 0 = off
+    weight_retell: float = 0.0
+    weight_aux_progress: float = 0.0
+    weight_angle: float = 0.0
+    weight_match: float = 0.0
+    aux_hidden: int = 128  # width of the AuxRN heads (the retelling decoder, the matching MLP)
+    # fine-tuning from vision-language pretraining (experiments.pretrain_vln)
+    init_from: str = ""
     # reinforcement learning (A2C)
     rl: bool = False
     rl_algo: str = "a2c"  # "a2c" | "reinforce"
@@ -234,8 +255,23 @@ def _validate(c: TrainConfig) -> None:
     positive("scan_unroll")
     positive("image_size")
     for f in ("lr", "grad_clip", "weight_action", "weight_progress", "weight_room", "rl_weight", "entropy_coef",
-              "value_coef", "success_reward"):
+              "value_coef", "success_reward", "weight_retell", "weight_aux_progress", "weight_angle", "weight_match"):
         nonneg(f)
+    positive("aux_hidden")
+    positive("dagger_capacity")
+    positive("dagger_round")
+    for f in ("dagger_beta", "dagger_decay"):
+        v = getattr(c, f)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0.0 <= v <= 1.0:
+            raise ConfigError(f"TrainConfig.{f} must be in [0, 1], got {v!r}")
+    if c.forcing == "dagger" and c.dagger_capacity < c.batch_size:
+        raise ConfigError(f"TrainConfig.dagger_capacity={c.dagger_capacity} must hold at least one batch "
+                          f"(batch_size={c.batch_size})")
+    if c.weight_match > 0 and c.batch_size < 2:
+        raise ConfigError("TrainConfig.weight_match > 0 pairs each trajectory with another episode's instruction: "
+                          f"batch_size must be >= 2, got {c.batch_size}")
+    if not isinstance(c.init_from, str):
+        raise ConfigError(f"TrainConfig.init_from must be a path (str), got {c.init_from!r}")
     if not isinstance(c.mixed_ratio, (int, float)) or not 0.0 <= c.mixed_ratio <= 1.0:
         raise ConfigError(f"TrainConfig.mixed_ratio must be in [0, 1], got {c.mixed_ratio!r}")
     if not isinstance(c.gamma, (int, float)) or not 0.0 <= c.gamma <= 1.0:

@@ -45,7 +45,7 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from vlnjax.agents.policy import FlaxPolicy
+from vlnjax.agents.policy import FlaxPolicy, ReplayPolicy
 from vlnjax.env import api, r2r
 from vlnjax.env import rollout as rollout_lib
 from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
@@ -59,13 +59,15 @@ from vlnjax.models import registry
 from vlnjax.report import tables as tables_lib
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
+from vlnjax.train import dagger as dagger_lib
 from vlnjax.train import data as data_lib
 from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses, parallel
 
-TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update")
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update",
+         "retell", "aux_progress", "angle", "match")
 BEST_SPLIT = "val_unseen"
 
 
@@ -82,6 +84,8 @@ class TrainState:
     bad_step: jax.Array  # int32: first iteration with a non-finite loss/update, -1 if none
     bad_term: jax.Array  # int32 index into TERMS, -1 if none
     rl_baseline: jax.Array  # [max_steps] float32: REINFORCE's moving-average baseline of the returns G_t
+    aux: Any = None  # the AuxRN heads' parameters (None: no AuxRN term on); trained with params
+    dagger: Any = None  # DAgger's on-device buffer (dagger.Buffer; None unless forcing="dagger")
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -187,18 +191,34 @@ def _check_sizes(cfg, data):
 # ----------------------------------------------------------------------------- init / update
 
 
+def _trainable(state_params, aux):
+    return state_params if aux is None else (state_params, aux)
+
+
 def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
     tx = make_optimizer(cfg)
     env = make_env(cfg, agent_cfg)
+    heads = losses.aux_heads(cfg, agent_cfg)
 
     def init(key, world, arrays):
         b = min(2, arrays.size)
         ep = take(arrays.episodes, jnp.arange(b))
         obs, _ = env.reset(world, ep, key)
-        params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
-        return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
-                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
-                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32))
+        tok = arrays.tokens[:b]
+        params = fns.init(jax.random.fold_in(key, 0), tok, obs)
+        aux = None
+        if heads is not None:  # the heads read the decision state and the word states: shapes from one step
+            ctx, carry = fns.encode(params, tok)
+            _, out = fns.step(params, carry, ctx, obs, fns.start_feature(params, obs))
+            if out.state is None:
+                raise configs_lib.ConfigError(f"the AuxRN terms {list(heads.cfg.terms)} need the model's decision "
+                                              f"state; {cfg.model!r} exposes none (StepOut.state)")
+            aux = heads.init(jax.random.fold_in(key, 3), out.state[:, None], jnp.ones((b, 1), bool), tok,
+                             losses.pooled_words(fns, params, tok))["params"]
+        buf = dagger_lib.empty(cfg.dagger_capacity, cfg.max_steps) if cfg.forcing == "dagger" else None
+        return TrainState(params=params, opt_state=tx.init(_trainable(params, aux)), step=jnp.zeros((), jnp.int32),
+                          key=key, bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
+                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32), aux=aux, dagger=buf)
 
     return init
 
@@ -235,23 +255,38 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env = make_env(cfg, agent_cfg)
-    policy = FlaxPolicy(fns, train=True)
+    heads = losses.aux_heads(cfg, agent_cfg)
+    policy = FlaxPolicy(fns, train=True, expose=heads is not None)
     tx = make_optimizer(cfg)
-    il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
+    dagger = cfg.forcing == "dagger"  # the IL rollout re-rolls stored trajectories (ReplayPolicy, mode "policy")
+    il_cfg = rollout_lib.RolloutConfig(mode="policy" if dagger else cfg.forcing, mixed_ratio=cfg.mixed_ratio,
+                                       unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
-    def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
+    def loss_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, baseline, replay=None):
+        params, aux_p = trainable if heads is not None else (trainable, None)
         instruction = api.Instruction(tokens=tok)
-        ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
+        if replay is None:
+            ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
+            labels, live = ro.teacher, ro.live
+        else:  # DAgger: the stored trajectories, labelled when they were collected
+            ro = rollout_lib.rollout(env, world, ReplayPolicy(policy), (params, replay["actions"]), ep, instruction,
+                                     k_il, il_cfg)
+            labels, live = replay["teacher"].T, replay["live"].T
         ex, lab = ro.extras, ro.labels
-        terms = {"action": losses.action_loss(ex["logits"], ro.teacher, ro.live)}
+        terms = {"action": losses.action_loss(ex["logits"], labels, live)}
         total = cfg.weight_action * terms["action"]
         if "progress" in ex and cfg.weight_progress > 0:
-            terms["progress"] = losses.progress_loss(ex["progress"], lab["progress_target"], ro.live)
+            terms["progress"] = losses.progress_loss(ex["progress"], lab["progress_target"], live)
             total = total + cfg.weight_progress * terms["progress"]
         if "room_logits" in ex and cfg.weight_room > 0:
-            terms["room"] = losses.room_loss(ex["room_logits"], lab["room_target"], ro.live)
+            terms["room"] = losses.room_loss(ex["room_logits"], lab["room_target"], live)
             total = total + cfg.weight_room * terms["room"]
+        if heads is not None:  # AuxRN: only the terms with weight > 0 have heads
+            text = losses.pooled_words(fns, params, tok) if "match" in heads.cfg.terms else None
+            for term, value in losses.auxrn_losses(heads, aux_p, ro, tok, ep.path_len, text).items():
+                terms[term] = value
+                total = total + losses.aux_weight(cfg, term) * value
         aux = {"train_SR": ro.success(world.houses).mean(), "train_steps": ro.final.t.mean().astype(jnp.float32)}
         if cfg.rl:
             rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
@@ -282,23 +317,42 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
         rl_on = (it >= cfg.rl_start).astype(jnp.float32)
-        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline)
+        buf, replay, collected = state.dagger, None, {}
+        if dagger:  # collect with the beta-mixture, aggregate, then train on a draw from the whole aggregate
+            k_col, k_buf = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 3), it))
+            beta = dagger_lib.beta(cfg, it)
+            col_cfg = rollout_lib.RolloutConfig(mode="mixed", mixed_ratio=beta, unroll=cfg.scan_unroll)
+            rc = rollout_lib.rollout(env, world, FlaxPolicy(fns), state.params, ep, api.Instruction(tok), k_col,
+                                     col_cfg)
+            buf = dagger_lib.add(buf, idx, rc.action, rc.teacher, rc.live, dagger_lib.round_of(cfg, it))
+            replay = dagger_lib.batch(buf, dagger_lib.sample(buf, k_buf, cfg.batch_size))
+            ep, tok = take(arrays.episodes, replay["row"]), arrays.tokens[replay["row"]]
+            if shard_batch is not None:
+                ep, tok, replay = shard_batch((ep, tok, replay))
+            collected = {"train_SR": rc.success(world.houses).mean(), "train_steps": rc.final.t.mean().astype(
+                jnp.float32), "dagger_beta": beta, "dagger_fill": buf.fill.astype(jnp.float32)}
+        trainable = _trainable(state.params, state.aux)
+        (loss, (terms, aux)), grads = grad_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline,
+                                              replay)
+        aux.update(collected)
         baseline = state.rl_baseline
         if "returns_mean" in aux:
             d = cfg.baseline_decay
             moved = d * baseline + (1.0 - d) * aux.pop("returns_mean")
             baseline = jnp.where(rl_on > 0, moved, baseline)
         gnorm = optax.tree.norm(grads)
-        updates, opt_state = tx.update(grads, state.opt_state, state.params)
-        params = optax.apply_updates(state.params, updates)
+        updates, opt_state = tx.update(grads, state.opt_state, trainable)
+        new_trainable = optax.apply_updates(trainable, updates)
+        params, aux_p = new_trainable if state.aux is not None else (new_trainable, None)
         checks = {t: jnp.isfinite(terms[t]) for t in TERMS if t in terms}
-        checks.update(loss=jnp.isfinite(loss), grad_norm=jnp.isfinite(gnorm), update=_all_finite(params))
+        checks.update(loss=jnp.isfinite(loss), grad_norm=jnp.isfinite(gnorm), update=_all_finite(new_trainable))
         names = [t for t in TERMS if t in checks]
         flags = jnp.stack([checks[t] for t in names])
         ok = jnp.all(flags) & (state.bad_step < 0)
         first = jnp.asarray([TERMS.index(t) for t in names], jnp.int32)[jnp.argmin(flags)]
         new_bad = (state.bad_step < 0) & ~jnp.all(flags)
-        good = state.replace(params=params, opt_state=opt_state, step=it + 1, rl_baseline=baseline)
+        good = state.replace(params=params, aux=aux_p, opt_state=opt_state, step=it + 1, rl_baseline=baseline,
+                             dagger=buf)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), good, state)
         new = new.replace(bad_step=jnp.where(new_bad, it, state.bad_step),
                           bad_term=jnp.where(new_bad, first, state.bad_term))
