@@ -484,6 +484,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
     state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
+    if start is None and cfg.init_from:  # fine-tuning: start from the pretrained agent (a resumed run has its own)
+        from vlnjax.train import pretrain_vln  # it builds on this module
+
+        state = state.replace(params=pretrain_vln.initial_params(cfg, data, agent_cfg, state.params))
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
