@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+from vlnjax.report import tables
+
 
 def stats(values) -> tuple[float, float]:
     """Mean and sample std (0 for one value) of the finite values; (nan, nan) for none."""
@@ -16,11 +18,7 @@ def stats(values) -> tuple[float, float]:
     return m, (math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0)
 
 
-def cell(mean, std, rate: bool) -> str:
-    """``mean ± std``: rates (fractions) in percent with 1 decimal, other values with 2; ``-`` for nan/None."""
-    if mean is None or not math.isfinite(mean):
-        return "-"
-    return f"{100 * mean:.1f} ± {100 * std:.1f}" if rate else f"{mean:.2f} ± {std:.2f}"
+cell = tables.mean_std  # ``mean ± std`` (rates in percent); one definition, in vlnjax.report.tables
 
 
 def seed_numbers(per_seed: list) -> dict:

@@ -33,7 +33,7 @@ import jax
 from experiments.report import cell, seed_numbers
 from vlnjax import cli, fileio
 from vlnjax.agents import baselines
-from vlnjax.report import plots
+from vlnjax.report import plots, tables
 from vlnjax.train import configs
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
@@ -53,9 +53,7 @@ FULL, NO_LANG, NO_VIS = "smna_room_ht", "no_language", "no_vision"
 ROOM_AUX_ROWS = {"baseline": "smna", "ht": "smna_room_ht"}
 DEFAULT_SET = ()  # the named configs carry the recipe (lr 1e-3, mixed forcing)
 SPLITS = ("val_seen", "val_unseen")
-COLUMNS = (("TL", "TL (m)", False), ("NE", "NE (m)", False), ("oracle_error", "OE (m)", False),
-           ("SR", "SR (%)", True), ("OSR", "OSR (%)", True), ("SPL", "SPL (%)", True), ("nDTW", "nDTW (%)", True),
-           ("SDTW", "SDTW (%)", True), ("CLS", "CLS (%)", True), ("steps", "steps", False))
+COLUMNS = tables.RESULT_COLUMNS
 TOO_EASY_SR = 0.9
 LANGUAGE_GAP = 0.05
 

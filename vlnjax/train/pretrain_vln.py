@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 import typing
 from pathlib import Path
 from typing import Any, Sequence
@@ -475,10 +476,11 @@ def _device_pairs(p: Pairs) -> Pairs:
 
 
 def train(run: VLNPretrainConfig, workdir, data: PretrainData | None = None, progress: bool = True,
-          stop_after: int | None = None, log=print) -> dict:
+          stop_after: int | None = None, deadline: float | None = None, log=print) -> dict:
     """Pretrain ``run.seeds`` agents in ``workdir`` (resuming from its newest good checkpoint). ``stop_after``:
-    simulate a crash once that many steps are done (tests). Returns {"state", "program", "data", "history",
-    "before", "after", "steps", "resumed_from"}."""
+    stop once that many steps are done (tests); ``deadline``: a ``time.time()`` after which it checkpoints and
+    stops (a rerun resumes). Returns {"state", "program", "data", "history", "before", "after", "steps",
+    "resumed_from", "interrupted"}."""
     workdir = Path(fileio.make_dirs(workdir, "pretraining run folder"))
     ck = ckpt_lib.Checkpoints(workdir)
     start = ck.latest_step("latest")
@@ -525,20 +527,24 @@ def train(run: VLNPretrainConfig, workdir, data: PretrainData | None = None, pro
             history.append({"step": done, **mean})
             bar.set_postfix(loss=f"{mean['loss']:.3f}", itm=f"{mean['itm']:.3f}")
             last = done >= n_chunks * run.log_every
+            out_of_time = deadline is not None and not last and time.time() >= deadline
             if last or done % run.eval_every < run.log_every:
                 after = evaluate(prog, state.params, world, held_p)
                 em, eps = _eval_means(after)
                 logger.write(done, "eval/heldout", em, eps if run.seeds > 1 else None)
-            if last or done % run.checkpoint_every < run.log_every:
+            if last or out_of_time or done % run.checkpoint_every < run.log_every:
                 ck.save("latest", state, {"iteration": done, "before": before})
-            if stop_after is not None and done >= stop_after and not last:
+            if (stop_after is not None and done >= stop_after and not last) or out_of_time:
                 break
     finally:
         bar.close()
         logger.close()
         ck.close()
+    if after is None and done >= n_chunks * run.log_every:  # a finished run rerun: evaluate its weights
+        after = evaluate(prog, state.params, world, held_p)
     return {"state": state, "program": prog, "data": data, "history": history, "before": before, "after": after,
-            "steps": done, "resumed_from": start or None, "world": world}
+            "steps": done, "resumed_from": start or None, "world": world,
+            "interrupted": done < n_chunks * run.log_every}
 
 
 # ----------------------------------------------------------------------------- fine-tuning from it

@@ -447,11 +447,12 @@ def _nonfinite_message(cfg, state_host, pending_host, seeds, ckpt_note) -> str:
 
 def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.NavData | None = None,
                        stop_after: int | None = None, progress: bool = True, resume: bool = True,
-                       mesh=None) -> dict:
+                       mesh=None, deadline: float | None = None) -> dict:
     """Train ``cfg`` in ``workdir`` (resuming from its latest checkpoint), evaluating and checkpointing.
 
     ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
-    iterations are done (no final checkpoint/eval), for testing resume. ``mesh``: the device mesh (default
+    iterations are done (no final checkpoint/eval), for testing resume. ``deadline``: a ``time.time()``: once it has
+    passed, checkpoint and stop (``interrupted``; a rerun resumes there). ``mesh``: the device mesh (default
     ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
@@ -535,6 +536,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
             do_ckpt = last or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
             do_eval = bool(cfg.eval_every) and (last or it % cfg.eval_every == 0)
             crash = stop_after is not None and it >= stop_after
+            out_of_time = deadline is not None and not last and time.time() >= deadline
+            do_ckpt = do_ckpt or out_of_time
             if do_log or do_ckpt or do_eval or crash:
                 host_pending = _host(pending)
                 st_flags = _host(state.replace(params=None, opt_state=None))
@@ -564,6 +567,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
             if do_ckpt:
                 ck.save("latest", state, {"iteration": it, "best_spl": None if best_spl == -math.inf else best_spl})
                 t_last = time.time()
+            if out_of_time:
+                interrupted = True
+                break
     finally:
         bar.close()
         log.close()
