@@ -48,7 +48,9 @@ from vlnjax.train import train as T
 SPLITS = ("val_seen", "val_unseen")
 AUX_WEIGHT = 0.2  # every AuxRN term (the project's auxiliary-head weight, as the room head's)
 LSTM = ("model.hidden=128", "model.word_embed=64", "model.img_proj=128", "model.room_hidden=64")
-SMALL_TRANSFORMER = ("model.hidden=128", "model.layers=2", "model.text_layers=2", "model.heads=4")
+# the CPU-scale transformer: a 128-wide, 2 + 2-layer one costs ~9x an SMNA iteration on 2 cores (~10 s vs 1.2 s at
+# 5 seeds x batch 64); this one ~2x
+SMALL_TRANSFORMER = ("model.hidden=64", "model.layers=1", "model.text_layers=1", "model.heads=2")
 SCALES = {
     "cpu": dict(dataset="small", iterations=1000, lstm=LSTM, transformer=SMALL_TRANSFORMER, suffix="", curves=5,
                 pretrain=dict(steps=1000, batch=64, train_houses=24, heldout_houses=6, paths_per_house=60,
@@ -311,8 +313,8 @@ def run_pretraining(doc, scale, seeds, shared, steps, workdir: Path, out: Path, 
 
 SCALE_TEXT = {
     "cpu": "the CPU scale of docs/results.md: `small`, hidden 128 for the LSTM agents (word embedding 64, image "
-           "projection 128), a transformer of hidden 128 with 2 text and 2 cross-modal layers (4 heads), batch 64, "
-           "lr 1e-3 (LSTMs) / 2e-4 (transformer), mixed forcing where a row does not say otherwise.",
+           "projection 128), a small transformer (hidden 64, one text and one cross-modal layer, 2 heads), batch 64, "
+           "the named configs' learning rates, mixed forcing where a row does not say otherwise.",
     "reference": "the reference sizes: `r2r`, the configs' own model sizes (hidden 512 LSTMs, a 768-wide transformer "
                  "with 4 text and 4 cross-modal layers, 12 heads), batch 64.",
     "quick": "a smoke run of the tiny configs; the numbers mean nothing.",

@@ -27,7 +27,7 @@ def test_rows_configs(tmp_path):
     assert set(jobs) == {j[0] for j in X.JOBS}
     for j, (g, c) in jobs.items():
         assert c.dataset == "small" and c.seeds == (0, 1, 2, 3, 4) and c.iterations == 1000 and c.batch_size == 64
-        assert c.agent_config().hidden == 128
+        assert c.agent_config().hidden == (64 if g == "transformer" else 128)
         assert c.eval_every == (200 if g == "transformer" else 1000)
     assert jobs["vlnbert_pretrained"][1].init_from == str(tmp_path / X.PRETRAIN_JOB)
     assert jobs["vlnbert"][1].init_from == ""

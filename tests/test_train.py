@@ -158,6 +158,17 @@ def test_resume_after_a_crash_equals_an_uninterrupted_run(tmp_path, setup):
         T.train_and_evaluate(dataclasses.replace(cfg, batch_size=4), tmp_path / "full", data=run_data, progress=False)
 
 
+def test_deadline_checkpoints_stops_and_resumes(tmp_path, setup):
+    cfg, run_data = CFG, setup["data"]
+    stopped = T.train_and_evaluate(cfg, tmp_path / "d", data=run_data, progress=False, deadline=0.0)
+    assert stopped["interrupted"] and stopped["iterations"] == 1
+    ck = ckpt_lib.Checkpoints(tmp_path / "d")
+    assert ck.latest_step() == 1  # checkpointed where it stopped (checkpoint_every is 2)
+    ck.close()
+    resumed = T.train_and_evaluate(cfg, tmp_path / "d", data=run_data, progress=False)
+    assert not resumed["interrupted"] and int(resumed["state"].step[0]) == 6
+
+
 def test_nonfinite_loss_stops_with_a_clear_message_and_keeps_the_last_checkpoint(tmp_path, setup):
     # unit level: a poisoned feature table -> the update is not applied and the iteration/term are recorded
     s = setup

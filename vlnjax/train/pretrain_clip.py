@@ -54,8 +54,24 @@ RUN_FILE = "clip_run.json"
 VOCAB_FILE = "vocab.json"
 
 
+class RunConfigJSON:
+    """``to_dict`` / ``from_dict`` of a frozen dataclass of run settings (tuples as JSON lists; unknown fields are a
+    ConfigError naming them). The pretraining run configs (this one, ``pretrain_vln``'s) share it."""
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = ""):
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = sorted(set(d) - names)
+        if bad:
+            raise configs_lib.ConfigError(f"{source or cls.__name__}: unknown fields {bad}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
 @dataclasses.dataclass(frozen=True)
-class ClipRunConfig:
+class ClipRunConfig(RunConfigJSON):
     """Everything a pretraining run depends on (``key=value`` overridable; see ``apply_overrides``)."""
 
     name: str = "clip"
@@ -117,17 +133,6 @@ class ClipRunConfig:
     @property
     def render(self) -> R.RenderConfig:
         return R.RenderConfig(height=self.resolution, width=self.resolution)
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict, source: str = "clip run config") -> "ClipRunConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise configs_lib.ConfigError(f"{source}: unknown fields {bad}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 TINY = dict(seeds=2, train_houses=2, heldout_houses=1, resolution=16, views_per_viewpoint=4, steps=40, batch=32,

@@ -80,7 +80,7 @@ RESUME_FREE = ("name", "steps", "log_every", "checkpoint_every", "eval_every")
 
 
 @dataclasses.dataclass(frozen=True)
-class VLNPretrainConfig:
+class VLNPretrainConfig(PC.RunConfigJSON):
     """A pretraining run (``key=value`` overridable; keys that are not fields here go to the fine-tuning
     ``TrainConfig``: ``dataset=small``, ``model.hidden=128``, ...)."""
 
@@ -124,17 +124,6 @@ class VLNPretrainConfig:
 
     def train_config(self) -> configs_lib.TrainConfig:
         return configs_lib.get_config(self.config, list(self.overrides))
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict, source: str = "pretraining run config") -> "VLNPretrainConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise configs_lib.ConfigError(f"{source}: unknown fields {bad}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 # a smoke scale: the tiny benchmark and model
