@@ -32,14 +32,12 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
-from scipy import stats as sstats
 
 from experiments import pretrain_vln as pv_report
 from experiments.report import cell
 from experiments.results import baseline_rows, split_numbers
 from vlnjax import cli, fileio
-from vlnjax.report import plots, tables
+from vlnjax.report import plots, stats, tables
 from vlnjax.train import configs
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import pretrain_vln as PV
@@ -128,19 +126,6 @@ def pretrain_config(scale: str, seeds: int, shared=(), steps=None) -> PV.VLNPret
 # ----------------------------------------------------------------------------- statistics
 
 
-def welch(a, b) -> dict:
-    """Welch's t-test (unequal variances, two-sided) of samples a against b: t, dof, p, difference of means."""
-    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    if len(a) < 2 or len(b) < 2:
-        return {"t": float("nan"), "dof": float("nan"), "p": float("nan"), "diff": float(a.mean() - b.mean())}
-    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-    if va + vb == 0:
-        return {"t": float("nan"), "dof": float("nan"), "p": float("nan"), "diff": float(a.mean() - b.mean())}
-    r = sstats.ttest_ind(a, b, equal_var=False)
-    dof = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
-    return {"t": float(r.statistic), "dof": float(dof), "p": float(r.pvalue), "diff": float(a.mean() - b.mean())}
-
-
 def welch_rows(rows: dict, split: str = "val_unseen") -> list[dict]:
     out = []
     for group, (_, base) in GROUPS.items():
@@ -153,7 +138,7 @@ def welch_rows(rows: dict, split: str = "val_unseen") -> list[dict]:
             for m in WELCH_METRICS:
                 a = rows[job]["splits"][split][m]["per_seed"]
                 b = rows[base]["splits"][split][m]["per_seed"]
-                r[m] = welch(a, b)
+                r[m] = stats.welch(a, b)
             out.append(r)
     return out
 

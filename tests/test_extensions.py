@@ -1,25 +1,14 @@
-"""experiments.extensions without training: Welch's t by hand, the rows' configs (the pretraining builds the model the
+"""experiments.extensions without training: the rows' configs (the pretraining builds the model the
 pretrained row fine-tunes, DAgger keeps every trajectory over ten rounds), the page from a results document, and
 resuming keeps finished rows."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
 
 from experiments import extensions as X
 from vlnjax.train import configs
-
-
-def test_welch_by_hand():
-    # a: mean 2, var 1, n 3; b: mean 5, var 20/3, n 4 -> t = -3 / sqrt(1/3 + 5/3) = -3 / sqrt(2)
-    r = X.welch([1, 2, 3], [2, 4, 6, 8])
-    assert r["t"] == pytest.approx(-3 / math.sqrt(2), rel=1e-9)
-    assert r["dof"] == pytest.approx(4 / ((1 / 3) ** 2 / 2 + (5 / 3) ** 2 / 3), rel=1e-9)
-    assert r["diff"] == pytest.approx(-3.0) and 0.05 < r["p"] < 0.2
-    assert math.isnan(X.welch([1.0, 1.0], [1.0, 1.0])["t"]) and math.isnan(X.welch([1.0], [2.0, 3.0])["p"])
 
 
 def test_rows_configs(tmp_path):

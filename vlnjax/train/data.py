@@ -12,7 +12,8 @@ Host side (NumPy) until ``tables()`` / ``arrays(split)`` put it on the device:
                                                      ``synthNNNNN_vpMMM``, as ``r2r.export_connectivity``)
     splits[s]    SplitData                           one row per *instruction* (R2R: 3 per path)
 
-``SplitData`` holds the instruction-level ``episodes [M]`` and ``tokens [M, 80]``, their ``instr_ids``
+``SplitData`` holds the instruction-level ``episodes [M]`` and ``tokens [M, 80]`` (the device copies are cut to
+``token_len``, the longest instruction rounded up to 8), their ``instr_ids``
 (``f"{path_id}_{k}"``), ``episode_index [M]`` into the path-level ``tasks.episodes [N]``, ``goal_known [M]``
 and the path-level ``r2r.R2RTasks`` that ``r2r.score_results`` scores a results file against. So a
 trajectory batch turns into a leaderboard file with ``r2r.trajectories_to_results(data.houses, data.scans,
@@ -101,7 +102,16 @@ class NavData:
 
     @property
     def max_len(self) -> int:
+        """The tokenizer's padded length L (80): the models' ``cfg.max_len``."""
         return int(next(iter(self.splits.values())).tokens.shape[1])
+
+    @property
+    def token_len(self) -> int:
+        """The device token width: the longest instruction of any split rounded up to a multiple of 8 (at most
+        ``max_len``). ``arrays`` cuts the all-padding columns beyond it, so the encoder's scan and every word
+        attention run over fewer positions; padding is masked everywhere, so results are unchanged (speed only)."""
+        longest = max(int((s.tokens != 0).sum(1).max(initial=0)) for s in self.splits.values())
+        return min(self.max_len, max(8, -(-longest // 8) * 8))
 
     def split(self, name: str) -> SplitData:
         if name not in self.splits:
@@ -132,8 +142,9 @@ class NavData:
         return World(houses=hs, features=feats, room_label=jnp.asarray(self.room_label, jnp.int32),
                      cand_features=cand, pixels=pix)
 
-    def arrays(self, split: str, blank_language: bool = False) -> SplitArrays:
-        """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``."""
+    def arrays(self, split: str, blank_language: bool = False, trim: bool = True) -> SplitArrays:
+        """Device rows of a split. ``blank_language``: every instruction becomes the single token ``<unk>``.
+        ``trim``: tokens cut to ``token_len`` (False: the full ``max_len``, e.g. to time the untrimmed program)."""
         s = self.split(split)
         ep = s.episodes
         known = s.goal_known
@@ -142,6 +153,7 @@ class NavData:
             distance=np.where(known, np.nan_to_num(ep.distance), 0.0).astype(np.float32),
         )
         tokens = blank_tokens(s.tokens) if blank_language else s.tokens
+        tokens = np.asarray(tokens)[:, : self.token_len if trim else self.max_len]
         return SplitArrays(episodes=jax.tree_util.tree_map(jnp.asarray, ep), tokens=jnp.asarray(tokens, jnp.int32),
                            goal_known=jnp.asarray(known))
 
@@ -223,10 +235,12 @@ def _synthetic_features(ds, mode):
     return _check_features(feats, ds.houses, "features.compute_features")
 
 
-def build_dataset(name: str, features: str = "auto", progress: bool = False, **overrides):
+def build_dataset(name: str, features: str = "auto", progress: bool = False, speaker: str = "",
+                  speaker_noise: float = 0.0, **overrides):
     """``dataset.build`` of a named synthetic config. With ``features="auto"`` the view-feature table is
-    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all."""
-    cfg = dataset_lib.get_config(name, **overrides)
+    computed by the dataset (``with_features``, so it is cached with it); otherwise it is not computed at all.
+    ``speaker`` / ``speaker_noise``: ``dataset.with_speaker`` ("" keeps the config's speaker)."""
+    cfg = dataset_lib.with_speaker(dataset_lib.get_config(name, **overrides), speaker, speaker_noise)
     if "with_features" not in overrides:
         cfg = dataclasses.replace(cfg, with_features=features == "auto")
     return dataset_lib.build(cfg, progress=progress)
@@ -237,7 +251,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
 
     ``features``: "auto" (``ds.features``, else ``vlnjax.env.perception.features.compute_features``), "none" (no visual features), "random" (noise, benchmarks only) or an ``[H, V, 36, F]`` array.
     Instructions / vocabulary / tokens: ``ds.instructions`` / ``ds.vocab`` / ``ds.tokens`` when the dataset
-    has them, else generated here by ``vlnjax.env.language.attach_language`` (speaker + tokenizer).
+    has them, else generated here by ``vlnjax.env.language.attach_language`` (the dataset config's speaker unless
+    ``speaker_cfg`` is given, + tokenizer).
     """
     if isinstance(ds, str):
         ds = build_dataset(ds, features if isinstance(features, str) else "none")
@@ -246,7 +261,8 @@ def from_synthetic(ds, features="auto", speaker_cfg=None, report: bool = False) 
         instructions, vocab, tokens = ds.instructions, ds.vocab, ds.tokens
     else:
 
-        lang = language.attach_language(ds, speaker_cfg or speaker.SpeakerConfig(), report=report)
+        cfg = speaker_cfg or getattr(ds.config, "speaker", None) or speaker.SpeakerConfig()  # the dataset's speaker
+        lang = language.attach_language(ds, cfg, report=report)
         instructions, vocab, tokens = lang.instructions, lang.vocab, lang.tokens
     scans = synthetic_scans(houses)
     splits = {}

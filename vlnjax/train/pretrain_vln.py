@@ -241,7 +241,7 @@ def build_data(run: VLNPretrainConfig, vln: data_lib.NavData | None = None, prog
                                       f"it needs a synthetic dataset with its own features (features=auto), got "
                                       f"r2r_connectivity={tcfg.r2r_connectivity!r}, features={tcfg.features!r}")
     vln = vln or T.build_data(tcfg, progress=progress)
-    dcfg = dataset_lib.get_config(tcfg.dataset)
+    dcfg = dataset_lib.with_speaker(dataset_lib.get_config(tcfg.dataset), tcfg.speaker, tcfg.speaker_noise)
     ph = pre_lib.build(pre_lib.PretrainConfig(seed=run.house_seed, train_houses=run.train_houses,
                                               heldout_houses=run.heldout_houses, house=dcfg.house), progress=progress)
     houses = to_numpy(ph.houses)
