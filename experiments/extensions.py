@@ -52,7 +52,7 @@ SMALL_TRANSFORMER = ("model.hidden=64", "model.layers=1", "model.text_layers=1",
 SCALES = {
     "cpu": dict(dataset="small", iterations=1000, lstm=LSTM, transformer=SMALL_TRANSFORMER, suffix="", curves=5,
                 pretrain=dict(steps=1000, batch=64, train_houses=24, heldout_houses=6, paths_per_house=60,
-                              heldout_paths_per_house=20, log_every=50, eval_every=250, checkpoint_every=250)),
+                              heldout_paths_per_house=20, log_every=25, eval_every=100, checkpoint_every=100)),
     "reference": dict(dataset="r2r", iterations=20000, lstm=(), transformer=(), suffix="", curves=10,
                       pretrain=dict(steps=10000, batch=64, train_houses=61, heldout_houses=11, paths_per_house=80,
                                     heldout_paths_per_house=30, log_every=100, eval_every=1000,
