@@ -4,7 +4,7 @@ forcing vs DAgger.
 
     python -m experiments.extensions [--scale cpu|reference] [--seeds 5] [--iterations N] [--pretrain-steps N] \\
         [--workdir runs/extensions] [--out docs/results_extensions.md] [--deadline SECONDS] [--only job,job] \\
-        [--note TEXT] [key=value ...]
+        [--note TEXT] [--pretrain-set key=value ...] [key=value ...]
     python -m experiments.extensions --quick          # tiny smoke run (tiny configs, 2 seeds, 4 iterations)
 
 Every row trains its seeds 0..N-1 together (vmapped; ``train_and_evaluate`` in ``workdir/<job>``) and is scored by the
@@ -111,8 +111,9 @@ def job_configs(scale: str, seeds: int, iterations=None, shared=(), only=None, w
     return out
 
 
-def pretrain_config(scale: str, seeds: int, shared=(), steps=None) -> PV.VLNPretrainConfig:
-    """The pretraining run of the transformer rows: the same model and benchmark."""
+def pretrain_config(scale: str, seeds: int, shared=(), steps=None, pretrain_set=()) -> PV.VLNPretrainConfig:
+    """The pretraining run of the transformer rows: the same model and benchmark. ``pretrain_set``: ``key=value``
+    overrides of the pretraining run itself (e.g. fewer houses), applied after the scale's."""
     sc = SCALES[scale]
     kw = dict(sc["pretrain"])
     if steps is not None:
@@ -120,7 +121,8 @@ def pretrain_config(scale: str, seeds: int, shared=(), steps=None) -> PV.VLNPret
     ov = [f"{k}={v}" for k, v in kw.items()] + [f"seeds={seeds}", f"config=vlnbert{sc['suffix']}",
                                                 f"dataset={sc['dataset']}", *sc["transformer"]]
     model_shared = [s for s in shared if s.startswith("model.")]  # the model must match the fine-tuned one
-    return PV.apply_overrides(PV.VLNPretrainConfig(name="pretrain_vln@extensions"), ov + model_shared)
+    return PV.apply_overrides(PV.VLNPretrainConfig(name="pretrain_vln@extensions"), ov + model_shared +
+                              list(pretrain_set))
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -274,9 +276,10 @@ def plot_transformer(rows: dict, workdir: Path, path: Path):
     return plots.curve_panels(runs, panels, path, ncols=4)
 
 
-def run_pretraining(doc, scale, seeds, shared, steps, workdir: Path, out: Path, deadline, progress) -> bool:
+def run_pretraining(doc, scale, seeds, shared, steps, workdir: Path, out: Path, deadline, progress,
+                    pretrain_set=()) -> bool:
     """Train (or resume) the pretraining job; records its summary in ``doc``. False when the deadline stopped it."""
-    run = pretrain_config(scale, seeds, shared, steps)
+    run = pretrain_config(scale, seeds, shared, steps, pretrain_set)
     p = doc.get("pretraining")
     if p and p.get("config") == run.to_dict() and p.get("steps") == run.steps:
         return True
@@ -307,7 +310,7 @@ SCALE_TEXT = {
 
 
 def run(scale="cpu", seeds=5, iterations=None, shared=(), only=None, workdir=None, out=None, deadline=None,
-        pretrain_steps=None, note="", progress=True, command="") -> dict:
+        pretrain_steps=None, note="", progress=True, command="", pretrain_set=()) -> dict:
     t0 = time.time()
     stop_at = None if deadline is None else t0 + deadline
     workdir = Path(workdir or "runs/extensions")
@@ -315,6 +318,8 @@ def run(scale="cpu", seeds=5, iterations=None, shared=(), only=None, workdir=Non
     jobs = job_configs(scale, seeds, iterations, shared, only, workdir)
     if not jobs:
         raise configs.ConfigError("--only selected no row")
+    if any(cfg.init_from for *_, cfg, _ in jobs):  # validate the pretraining run's overrides before anything trains
+        pretrain_config(scale, seeds, shared, pretrain_steps, pretrain_set)
     device = jax.devices()[0]
     meta = dict(scale=scale, seeds=seeds, iterations=jobs[0][2].iterations, shared=list(shared),
                 dataset=SCALES[scale]["dataset"], scale_text=SCALE_TEXT[scale], note=note, command=command,
@@ -343,7 +348,7 @@ def run(scale="cpu", seeds=5, iterations=None, shared=(), only=None, workdir=Non
         if stop_at is not None and time.time() >= stop_at:
             break
         if cfg.init_from and not run_pretraining(doc, scale, seeds, shared, pretrain_steps, workdir, out, stop_at,
-                                                 progress):
+                                                 progress, pretrain_set):
             break
         write(doc, out)
         print(f"[extensions {i + 1}/{len(jobs)}] {job}: {cfg.model} seeds {list(cfg.seeds)}, {cfg.iterations} it.")
@@ -384,6 +389,9 @@ def _main(argv) -> int:
                    help="seconds: stop (checkpointing) after this long; rerun to continue")
     p.add_argument("--only", default=None, help="comma-separated rows to train")
     p.add_argument("--note", default="", help="a paragraph for the top of the page (e.g. the scale of the run)")
+    p.add_argument("--pretrain-set", action="append", default=[], metavar="key=value",
+                   help="override of the pretraining run (vlnjax.train.pretrain_vln.VLNPretrainConfig), e.g. "
+                        "train_houses=8; repeatable")
     p.add_argument("--quick", action="store_true", help="tiny smoke run (2 seeds, 4 iterations, under the workdir)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides for every row")
@@ -394,10 +402,10 @@ def _main(argv) -> int:
     if args.quick:
         wd = Path(args.workdir or "runs/extensions_quick")
         run("quick", 2, args.iterations, shared, only, wd, args.out or wd / "results_extensions.md", args.deadline,
-            args.pretrain_steps, args.note, not args.no_progress, command)
+            args.pretrain_steps, args.note, not args.no_progress, command, args.pretrain_set)
         return 0
     run(args.scale, args.seeds, args.iterations, shared, only, args.workdir, args.out, args.deadline,
-        args.pretrain_steps, args.note, not args.no_progress, command)
+        args.pretrain_steps, args.note, not args.no_progress, command, args.pretrain_set)
     return 0
 
 

@@ -1,6 +1,6 @@
 """Vision-language pretraining of a navigation agent on the pretraining houses, and fine-tuning from it.
 
-Data (``build_data``): houses of ``env.world.pretraining`` (generated with the VLN benchmark's house config, disjoint
+Data (``build_data``): houses of ``env.world.pretraining`` (the VLN benchmark's house config and appearance, disjoint
 from every VLN split), shortest paths sampled there as the benchmark samples its episodes
 (``dataset.sample_episodes``), instructions from the benchmark's speaker (``speaker.generate_instructions``,
 ``num_instructions`` per path) encoded with the *benchmark's* vocabulary (so the pretrained word ids are the
@@ -243,7 +243,8 @@ def build_data(run: VLNPretrainConfig, vln: data_lib.NavData | None = None, prog
     vln = vln or T.build_data(tcfg, progress=progress)
     dcfg = dataset_lib.with_speaker(dataset_lib.get_config(tcfg.dataset), tcfg.speaker, tcfg.speaker_noise)
     ph = pre_lib.build(pre_lib.PretrainConfig(seed=run.house_seed, train_houses=run.train_houses,
-                                              heldout_houses=run.heldout_houses, house=dcfg.house), progress=progress)
+                                              heldout_houses=run.heldout_houses, house=dcfg.house,
+                                              appearance=dcfg.appearance), progress=progress)
     houses = to_numpy(ph.houses)
     rng = np.random.default_rng(np.random.SeedSequence((run.house_seed, 0x7E57)))
     splits = {}
