@@ -69,7 +69,7 @@ from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses
 from vlnjax.train import pretrain_clip as PC
-from vlnjax.train import train as T
+from vlnjax.train import setup as setup_lib
 
 RUN_FILE = "pretrain_run.json"
 NEG_KINDS = ("shuffled", "shortened", "other path")
@@ -240,8 +240,10 @@ def build_data(run: VLNPretrainConfig, vln: data_lib.NavData | None = None, prog
         raise configs_lib.ConfigError(f"pretrain_vln generates houses like the synthetic benchmark {tcfg.dataset!r}: "
                                       f"it needs a synthetic dataset with its own features (features=auto), got "
                                       f"r2r_connectivity={tcfg.r2r_connectivity!r}, features={tcfg.features!r}")
-    vln = vln or T.build_data(tcfg, progress=progress)
+    vln = vln or setup_lib.build_data(tcfg, progress=progress)
     dcfg = dataset_lib.with_speaker(dataset_lib.get_config(tcfg.dataset), tcfg.speaker, tcfg.speaker_noise)
+    if tcfg.appearance:  # the run's appearance override (train.build_data applies it to the VLN houses too)
+        dcfg = dataclasses.replace(dcfg, appearance=tcfg.appearance)
     ph = pre_lib.build(pre_lib.PretrainConfig(seed=run.house_seed, train_houses=run.train_houses,
                                               heldout_houses=run.heldout_houses, house=dcfg.house,
                                               appearance=dcfg.appearance), progress=progress)
@@ -309,14 +311,14 @@ def make_program(run: VLNPretrainConfig, nav: data_lib.NavData) -> Program:
     """The run's Program for data with ``nav``'s vocabulary (memoised: a resumed run in the same process, or the
     same run again, compiles nothing new)."""
     tcfg = run.train_config()
-    fns, agent_cfg = T.make_agent(tcfg, nav)
+    fns, agent_cfg = setup_lib.make_agent(tcfg, nav)
     key = {k: v for k, v in run.to_dict().items() if k not in ("name", "checkpoint_every", "eval_every")}
     return eval_lib.memo(("pretrain_vln", repr(sorted(key.items())), repr(agent_cfg)),
                          lambda: _program(run, tcfg, fns, agent_cfg))
 
 
 def _program(run, tcfg, fns, agent_cfg) -> Program:
-    env = T.make_env(tcfg, agent_cfg)
+    env = setup_lib.make_env(tcfg, agent_cfg)
     heads = vlp.PretrainHeads(agent_cfg.vocab_size, agent_cfg.hidden, getattr(agent_cfg, "heads", 2))
     tx = PC.make_optimizer(run)
     steps = tcfg.max_steps
@@ -508,7 +510,7 @@ def train(run: VLNPretrainConfig, workdir, data: PretrainData | None = None, pro
             state, m = prog.chunk(state, world, train_p)
             m = {k: np.asarray(v) for k, v in jax.device_get(m).items()}
             if not all(np.isfinite(v).all() for v in m.values()):
-                raise T.NonFiniteError(f"pretrain_vln: non-finite loss in steps {done}..{done + run.log_every}; "
+                raise setup_lib.NonFiniteError(f"pretrain_vln: non-finite loss in steps {done}..{done + run.log_every}; "
                                        f"the last good checkpoint is {ck.path('latest')}")
             done += run.log_every
             bar.update(run.log_every)

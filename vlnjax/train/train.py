@@ -51,31 +51,23 @@ import optax
 from tqdm.auto import tqdm
 
 from vlnjax.agents.policy import FlaxPolicy, ReplayPolicy
-from vlnjax.env import api, r2r
+from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
-from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
-from vlnjax.env.perception.render import RenderConfig
-from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
-from vlnjax.models import base as mbase
-from vlnjax.models import registry
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
 from vlnjax.train import dagger as dagger_lib
 from vlnjax.train import data as data_lib
-from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import losses, parallel
+from vlnjax.train import pretrain_vln
+from vlnjax.train.setup import NonFiniteError, build_data, check_config, make_agent, make_env  # noqa: F401 (train.X)
 
 TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update",
          "retell", "aux_progress", "angle", "match")
 SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split
 RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
-
-
-class NonFiniteError(FloatingPointError):
-    """A loss term, the gradient or the update became NaN/Inf; the message names the iteration and the term."""
 
 
 @struct.dataclass
@@ -94,64 +86,12 @@ class TrainState:
 # ----------------------------------------------------------------------------- pieces
 
 
-def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
-    """What ``configs`` (a leaf module) cannot check without the code it configures: the synthetic dataset's and
-    the decoder's names, the real-R2R task files' splits. Returns ``cfg``; raises ConfigError naming the field and
-    the value."""
-    if not cfg.real_r2r and cfg.dataset not in dataset_lib.CONFIGS:
-        raise configs_lib.ConfigError(
-            f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
-            f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
-    if not cfg.real_r2r and cfg.speaker_noise > 0:
-        version = cfg.speaker or dataset_lib.CONFIGS[cfg.dataset].speaker.version
-        if version != "v2":
-            raise configs_lib.ConfigError(
-                f"TrainConfig.speaker_noise={cfg.speaker_noise} needs the v2 speaker; dataset {cfg.dataset!r} with "
-                f"speaker={cfg.speaker or '(its default)'!r} speaks {version} (add speaker=v2)")
-    if cfg.decode not in decode_lib.DECODERS:
-        raise configs_lib.ConfigError(
-            f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
-            f"{configs_lib._suggest(cfg.decode, decode_lib.DECODERS)}")
-    if cfg.real_r2r:  # the splits the run needs must be among the task files (before any file is read)
-        have = [r2r.split_name(f) for f in cfg.r2r_tasks]
-        for need in (cfg.train_split, *cfg.eval_splits):
-            if need not in have:
-                raise configs_lib.ConfigError(
-                    f"TrainConfig.r2r_tasks {list(cfg.r2r_tasks)} has no R2R_{need}.json (splits {have}); the run "
-                    f"trains on train_split={cfg.train_split!r} and evaluates on eval_splits={list(cfg.eval_splits)}: "
-                    f"add the file, or set train_split / eval_splits to splits it has")
-    return cfg
-
-
 def _restart_clock(bar, n: int) -> None:
     """Show ``n`` iterations done and start the bar's clock now, so its rate and ETA leave out what came before
     (the first step's compilation)."""
     bar.reset()
     bar.n = bar.last_print_n = bar.initial = n
     bar.refresh()
-
-
-def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
-    """(AgentFns, agent config) of the config's model for the data's vocabulary."""
-    agent_cfg = cfg.agent_config(vocab_size=len(data.vocab), max_len=data.max_len)
-    model = registry.make_model(cfg.model, agent_cfg)
-    return mbase.functional(model), agent_cfg
-
-
-def make_env(cfg: configs_lib.TrainConfig, agent_cfg):
-    """The environment a config trains in (``cfg.env``: the graph, or the MJX robot): the model's action space and
-    observation fields, the config's episode length and reward."""
-    if cfg.env == "robot":  # imported here: graph-only runs never load MuJoCo MJX
-        from vlnjax.env.robot import env as robot_env
-        from vlnjax.env.robot import model as robot_model
-
-        return robot_env.RobotEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps,
-                                  observe=agent_cfg.required_obs(), model=robot_model.ModelConfig(layout=cfg.robot_layout),
-                                  success_reward=cfg.success_reward)
-    render = RenderConfig(height=cfg.image_size, width=cfg.image_size) if agent_cfg.obs_mode == "pixels" else None
-    return GraphNavEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps, observe=agent_cfg.required_obs(),
-                       obs_mode=agent_cfg.obs_mode, render=render,
-                       reward_cfg=RewardConfig(shaping=cfg.reward_shaping, success_reward=cfg.success_reward))
 
 
 def make_world(cfg: configs_lib.TrainConfig, data: data_lib.NavData, agent_cfg) -> api.World:
@@ -442,18 +382,6 @@ def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, s
 # ----------------------------------------------------------------------------- the run
 
 
-def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False) -> data_lib.NavData:
-    """The NavData a config names (synthetic dataset, or real R2R files)."""
-    check_config(cfg)
-    if cfg.real_r2r:
-        return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
-                                 features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, speaker=cfg.speaker,
-                                speaker_noise=cfg.speaker_noise, **extra)
-    return data_lib.from_synthetic(ds, features=cfg.features)
-
-
 def _host(tree):
     return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
 
@@ -523,8 +451,6 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
     state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
     if start is None and cfg.init_from:  # fine-tuning: start from the pretrained agent (a resumed run has its own)
-        from vlnjax.train import pretrain_vln  # it builds on this module
-
         state = state.replace(params=pretrain_vln.initial_params(cfg, data, agent_cfg, state.params))
     best_spl, history = -math.inf, []
     if start is not None:
