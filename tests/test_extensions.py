@@ -36,6 +36,12 @@ def test_rows_configs(tmp_path):
     assert ref["smna"].dataset == "r2r"
     with pytest.raises(configs.ConfigError, match="unknown job"):
         X.job_configs("cpu", 5, only=["nope"])
+    # --pretrain-set: the pretraining run's own fields after the scale's; a bad key is an error naming it
+    small = X.pretrain_config("cpu", 3, steps=60, pretrain_set=["train_houses=4", "heldout_houses=2"])
+    assert (small.steps, small.train_houses, small.heldout_houses, small.seeds) == (60, 4, 2, 3)
+    assert small.paths_per_house == X.SCALES["cpu"]["pretrain"]["paths_per_house"]
+    with pytest.raises(configs.ConfigError, match="bogus"):
+        X.pretrain_config("cpu", 3, pretrain_set=["bogus=1"])
 
 
 def _row(job, sr):
