@@ -1,7 +1,7 @@
 """The three-tier comparison (DESIGN 2): modular (tier 1), learned (tier 2) and zero-shot (tier 3) on the same episodes.
 
     python -m experiments.tiers [dataset=small] [splits=val_seen,val_unseen] [clip=RUN_DIR] [clip_seeds=5] \\
-        [tier2_run=WORKDIR] [results_json=docs/results.json] [out=docs/results_tiers.md] [batch=512] \\
+        [tier2_run=WORKDIR] [results_json=docs/results.json] [results_benchmark=this] [out=docs/results_tiers.md] [batch=512] \\
         [stop_grid=...] [advance_grid=...] [clip_stop_grid=...] [clip_advance_grid=...]
     python -m experiments.tiers quick=1     # tiny smoke run (tiny dataset, symbolic encoder, small grids)
 
@@ -49,6 +49,8 @@ from vlnjax.agents.zero_shot import navigator as N
 from vlnjax.agents.zero_shot import planner as PLN
 from vlnjax.agents.zero_shot import policy as Z
 from vlnjax.env import constants as C
+from vlnjax.env.language import speaker as speaker_lib
+from vlnjax.env.perception import cnn_features as cnn_lib
 from vlnjax.env.perception import features as feat_lib
 from vlnjax.env.world import dataset as D
 from vlnjax.report import maps as maps_lib
@@ -67,15 +69,26 @@ ABLATIONS = {"full": {}, "no memory": {"memory": False}, "no lookahead": {"looka
 @dataclasses.dataclass(frozen=True)
 class TiersConfig:
     dataset: str = "small"
+    # the benchmark's options ("" = the dataset config's; appearance=v1 features=semantic speaker=v1: the earlier one)
+    appearance: str = ""
+    features: str = ""
+    speaker: str = ""
     splits: tuple[str, ...] = ("val_seen", "val_unseen")
     clip: str = ""  # an experiments.pretrain_clip run folder; empty: tier 3 on the symbolic encoder only
     clip_seeds: int = 5
     tier2_run: str = ""  # an experiments.train workdir evaluated here (maps, wall-clock)
     tier2_note: str = ""  # where that run comes from (printed in the report)
     clip_note: str = ""  # which checkpoint of the clip run (printed in the report)
+    note: str = ""  # a paragraph printed under the benchmark line (e.g. why a tier's rows are missing)
     results_json: str = "docs/results.json"
+    # a results_json that records no dataset (written before experiments.results recorded one): "" takes it to hold
+    # the earlier benchmark; "this" is the caller's statement that it was measured on this run's (said on the page)
+    results_benchmark: str = ""
     modular_json: str = "docs/results_modular.json"
     out: str = "docs/results_tiers.md"
+    # the page's earlier results are kept below the new tables: its "## Earlier results" section if it has one, else
+    # (when a title is given here) the whole page it replaces, under "## Earlier results: <earlier>"
+    earlier: str = ""
     batch: int = 512
     max_subgoals: int = 12  # as experiments.modular (its rows are the same numbers)
     stop_grid: tuple[float, ...] = (0.5, 0.6, 0.7)
@@ -94,8 +107,19 @@ class TiersConfig:
             raise ValueError(f"tiers: splits={','.join(bad)} not in {D.SPLITS}")
         if "val_seen" not in self.splits:
             raise ValueError("tiers: splits must include val_seen (tier 3's thresholds are tuned on it)")
+        if self.results_benchmark not in ("", "this"):
+            raise ValueError(f"tiers: results_benchmark={self.results_benchmark!r} must be '' or 'this'")
         if self.clip_seeds < 1:
             raise ValueError(f"tiers: clip_seeds must be >= 1, got {self.clip_seeds}")
+        for name, allowed in (("appearance", C.APPEARANCES), ("features", D.FEATURE_KINDS),
+                              ("speaker", speaker_lib.VERSIONS)):
+            v = getattr(self, name)
+            if v and v not in allowed:
+                raise ValueError(f"tiers: {name}={v!r} not in {tuple(allowed)} (or empty: the dataset config's)")
+
+    def dataset_config(self) -> D.DatasetConfig:
+        dc = D.with_speaker(D.get_config(self.dataset), self.speaker)
+        return dataclasses.replace(dc, **{k: getattr(self, k) for k in ("appearance", "features") if getattr(self, k)})
 
 
 def parse_overrides(argv) -> TiersConfig:
@@ -146,21 +170,56 @@ class Encoder:
     quantiles: bool = False  # the grids are quantiles (sim_quantiles over val_seen houses), not thresholds
 
 
-def clip_encoders(cfg: TiersConfig, houses) -> Encoder | None:
-    """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording)."""
+EARLIER_BENCHMARK = {"appearance": "v1", "features": "semantic", "speaker": "v1"}
+
+
+def citable(record: dict | None, dcfg: D.DatasetConfig, source: str, stated: bool = False) -> tuple[bool, str]:
+    """Whether rows cited from ``source`` were measured on this run's benchmark: its dataset record (``name``, ``key``,
+    ...: ``dataset.record``) must carry this config's key; a file recording none predates the records and is taken
+    to hold the earlier benchmark (appearance v1, semantic features, speaker v1), unless the caller ``stated`` it
+    holds this run's (``results_benchmark=this``). Returns (ok, a sentence for the report)."""
+    mine = Mod.dataset_record(dcfg)
+    if stated and not (record and record.get("key")):
+        return True, (f"`{source}`: records no dataset key; cited as measured on this benchmark on the caller's "
+                      f"statement (results_benchmark=this), not checked here.")
+    if record and record.get("key"):
+        if record["key"] == mine["key"]:
+            return True, f"`{source}`: measured on this benchmark (dataset key {mine['key']})."
+        return False, (f"`{source}` not cited: measured on dataset key {record['key']} ({record.get('appearance')}, "
+                       f"{record.get('features')}, speaker {record.get('speaker')}), this run's is {mine['key']}.")
+    if all(mine[k] == v for k, v in EARLIER_BENCHMARK.items()):
+        return True, f"`{source}`: records no dataset key; taken to hold the earlier benchmark, as this run."
+    return False, (f"`{source}` not cited: it records no dataset key (rows of the earlier benchmark: appearance v1, "
+                   f"semantic features, speaker v1), this run is appearance {mine['appearance']}, {mine['features']} "
+                   f"features, speaker {mine['speaker']}.")
+
+
+def clip_encoders(cfg: TiersConfig, houses, appearance: str, features=None) -> Encoder | None:
+    """The CLIP-style encoder's seeds (views tables rendered once per seed, sub-goal phrases in caption wording).
+    Its pretraining houses must look like the dataset's (``appearance``): an encoder pretrained on v1 houses, whose
+    wall colours name the room, says nothing true about v2 houses."""
     if not cfg.clip:
         return None
+    run = PC.run_config(cfg.clip)
+    if run.appearance != appearance:
+        raise ValueError(f"tiers: clip={cfg.clip} was pretrained on appearance {run.appearance!r} houses, dataset "
+                         f"{cfg.dataset!r} renders {appearance!r} (pretrain one on its appearance: python -m "
+                         f"experiments.pretrain_clip appearance={appearance} ...)")
     encs = [PC.load_encoder(cfg.clip, s) for s in range(cfg.clip_seeds)]
-    views = clip_view_tables(encs, houses)
+    views = clip_view_tables(encs, houses, features=features)
 
     return Encoder("clip", "CLIP-style encoder (pretrained on captions of non-VLN houses)", views,
                    lambda keys: np.stack([Z.text_table(lambda t, e=e: np.asarray(e.embed_text(t)), keys) for e in encs]),
                    cfg.clip_stop_quantiles, cfg.clip_advance_quantiles, quantiles=True)
 
 
-def clip_view_tables(encs, houses, chunk: int = 1024) -> np.ndarray:
+def clip_view_tables(encs, houses, chunk: int = 1024, features=None) -> np.ndarray:
     """[S, H, V, 36, D] float16 view tables of S encoder seeds (``ClipEncoder.view_table``'s layout and poses), each
-    view rendered once for all seeds (``features.pixels`` at the encoders' resolution) instead of once per seed."""
+    view rendered once for all seeds (``features.pixels`` at the encoders' resolution) instead of once per seed.
+    Encoders on the frozen view CNN (``image == "cnn"``) read the houses' ``cnn`` feature table (``features``: the
+    dataset's, when it is that table; computed with the bundled CNN otherwise)."""
+    if encs[0].image == "cnn":
+        return PC.view_tables(encs, houses, features, progress=True).astype(np.float16)
     render = encs[0].render
     if any(e.render != render for e in encs):
         raise ValueError("tiers: the clip seeds were rendered at different resolutions")
@@ -196,12 +255,13 @@ def study(cfg: TiersConfig) -> dict:
     t0 = time.time()
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    ds = D.build(cfg.dataset, progress=True)
+    ds = D.build(cfg.dataset_config(), progress=True)
     houses = ds.houses
     nd = data_lib.from_synthetic(ds, features="none")
     world = ModPol.world_of(houses)
     tables = Det.build_tables(houses, name=cfg.dataset, progress=True)
-    report = {"config": dataclasses.asdict(cfg), "tier1": {}, "tier2": {}, "tier3": {}, "tuning": {}}
+    report = {"config": dataclasses.asdict(cfg), "dataset": Mod.dataset_record(ds.config), "data": nd.summary(),
+              "cited": [], "tier1": {}, "tier2": {}, "tier3": {}, "tuning": {}}
     sds = {s: Mod.split_data(nd, s, cfg.max_subgoals) for s in cfg.splits}
     planner = PLN.ParserPlanner()
     plans = {s: PLN.plan_all(planner, sds[s].texts) for s in cfg.splits}
@@ -219,8 +279,13 @@ def study(cfg: TiersConfig) -> dict:
                 report["tier1"].setdefault(key, {})[s] = {"per_seed": res.per_seed, "wall_per_episode_s": wall}
                 keep[(key, s)] = (res.traj[0], res.traj_len[0], res.per_episode["SR"][0])
                 print(f"tier 1 {key} {s}: SR {100 * res.mean['SR']:.1f}%", flush=True)
+    mj = {}
     if cfg.modular_json and Path(cfg.modular_json).exists():
         mj = fileio.read_json(cfg.modular_json, "modular results")["datasets"].get(cfg.dataset, {})
+        ok, note = citable(mj.get("dataset"), ds.config, cfg.modular_json)
+        report["cited"].append(note)
+        mj = mj if ok else {}
+    if mj:
         for know in ("map", "visited"):
             key = f"modular, {Mod.DET_LABEL['learned']}, {Mod.KNOW_LABEL[know]} (cited)"
             for s in cfg.splits:
@@ -234,10 +299,20 @@ def study(cfg: TiersConfig) -> dict:
         if rj["meta"].get("dataset") != cfg.dataset:
             raise ValueError(f"tiers: {cfg.results_json} holds dataset {rj['meta'].get('dataset')!r}, not "
                              f"{cfg.dataset!r} (give results_json= for this dataset, or results_json= empty)")
+        ok, note = citable(rj["meta"].get("dataset_record"), ds.config, cfg.results_json,
+                           cfg.results_benchmark == "this")
+        report["cited"].append(note)
+        if not ok:
+            rj = {"rows": {}}
         for name in TIER2_ROWS:
             r = rj["rows"].get(name)
             if not r:
                 continue
+            if r.get("dataset_record"):  # a row merged in from another study (--from-room-aux) records its own
+                ok_row, note_row = citable(r["dataset_record"], ds.config, f"{cfg.results_json}: {name}")
+                if not ok_row:
+                    report["cited"].append(note_row)
+                    continue
             for s in cfg.splits:
                 sp = r["splits"].get(s)
                 if not sp:
@@ -267,7 +342,8 @@ def study(cfg: TiersConfig) -> dict:
     encoders = [Encoder("symbolic", "symbolic encoder (ground-truth detector tables: upper bound)",
                         Z.symbolic_views(tables["ground_truth"]).astype(np.float16)[None],
                         lambda k: Z.symbolic_table(k)[None], cfg.stop_grid, cfg.advance_grid)]
-    ce = clip_encoders(cfg, houses)
+    same_cnn = ds.config.features == "cnn" and ds.config.cnn == cnn_lib.CnnConfig() and ds.features is not None
+    ce = clip_encoders(cfg, houses, ds.config.appearance, ds.features if same_cnn else None)
     if ce is not None:
         encoders.append(ce)
     for enc in encoders:
@@ -320,6 +396,13 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
              "cells mean ± sample std over seeds (rates in %). Seeds: tier 1 nothing random (1), its learned detector "
              "5 detector seeds; tier 2 5 training seeds; tier 3 encoder pretraining seeds (the symbolic upper bound "
              "has none: 1).", ""]
+    rec = report["dataset"]
+    lines += [f"Benchmark: `{rec['name']}` with appearance {rec['appearance']}, `{rec['features']}` view features, "
+              f"speaker {rec['speaker']} (dataset key {rec['key']}; {report['data']}).", ""]
+    if cfg.note:
+        lines += [cfg.note, ""]
+    if report["cited"]:
+        lines += ["Cited rows: " + " ".join(report["cited"]), ""]
     if cfg.tier2_run:
         lines += [f"Tier-2 run evaluated here: `{cfg.tier2_run}`. {cfg.tier2_note}", ""]
     if cfg.clip:
@@ -375,10 +458,30 @@ def write_report(cfg, report, keep, nd, houses, sds, out: Path, wall_s: float):
         lines += ordering_lines(report)
         lines += map_lines(cfg, report, keep, nd, houses, sds, out)
     lines += [f"Wall-clock of the whole study: {wall_s:.0f} s.", ""]
+    lines += earlier_section(out, cfg.earlier)
     fileio.write_text(out, "\n".join(lines), "tiers page")
     fileio.write_json(out.with_suffix(".json"), report, "tiers JSON", indent=1,
                       default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     print(f"wrote {out}")
+
+
+EARLIER = "## Earlier results"
+
+
+def earlier_section(out: Path, title: str) -> list[str]:
+    """The earlier results the page at ``out`` holds, to keep below the new tables: its own "## Earlier results"
+    section (to the end of the page) if it has one; else, when ``title`` is given, the whole page, its title
+    dropped and its sections one level down, under "## Earlier results: <title>"; else nothing."""
+    if not out.exists():
+        return []
+    text = fileio.read_text(out, "tiers page")
+    k = text.find("\n" + EARLIER)
+    if k >= 0:
+        return text[k + 1:].rstrip("\n").split("\n") + [""]
+    if not title:
+        return []
+    body = [ln for ln in text.rstrip("\n").split("\n") if not ln.startswith("# ")]
+    return [f"{EARLIER}: {title}", ""] + [("#" + ln) if ln.startswith("#") else ln for ln in body] + [""]
 
 
 UNFAIR = ("pre-explored", "ground truth", "symbolic")

@@ -382,6 +382,15 @@ def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, s
 # ----------------------------------------------------------------------------- the run
 
 
+def dataset_config(cfg: configs_lib.TrainConfig):
+    """The synthetic DatasetConfig ``build_data(cfg)`` builds (None for real R2R files): what its results were
+    measured on (``dataset.record``)."""
+    if cfg.real_r2r:
+        return None
+    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
+    return data_lib.dataset_config(cfg.dataset, cfg.features, cfg.speaker, cfg.speaker_noise, **extra)
+
+
 def _host(tree):
     return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
 
