@@ -60,13 +60,13 @@ from vlnjax.train import dagger as dagger_lib
 from vlnjax.train import data as data_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
-from vlnjax.train import losses, parallel
+from vlnjax.train import augment, losses, neural_speaker, parallel
 from vlnjax.train import pretrain_vln
 from vlnjax.train.setup import NonFiniteError, build_data, check_config, make_agent, make_env  # noqa: F401 (train.X)
 
-TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update",
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker",
          "retell", "aux_progress", "angle", "match")
-SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split
+SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split (BLEU-4 for the speaker)
 RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
 
 
@@ -130,17 +130,7 @@ def make_optimizer(cfg: configs_lib.TrainConfig) -> optax.GradientTransformation
     return optax.chain(optax.clip_by_global_norm(cfg.grad_clip), adam) if cfg.grad_clip > 0 else adam
 
 
-def batch_indices(key, iteration, num_rows: int, batch_size: int):
-    """Rows of iteration ``iteration``: consecutive slices of per-epoch permutations (pure in (key, iteration))."""
-    it = jnp.asarray(iteration, jnp.int32)
-    start = it * batch_size
-    g = start + jnp.arange(batch_size, dtype=jnp.int32)
-    e0 = start // num_rows
-    p0 = jax.random.permutation(jax.random.fold_in(key, e0), num_rows)
-    p1 = jax.random.permutation(jax.random.fold_in(key, e0 + 1), num_rows)
-    return jnp.where(g // num_rows == e0, p0[g % num_rows], p1[g % num_rows]).astype(jnp.int32)
-
-
+batch_indices = data_lib.batch_indices  # the row stream (in data: augment draws from it too)
 
 
 def _all_finite(tree):
@@ -231,7 +221,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env = make_env(cfg, agent_cfg)
     heads = losses.aux_heads(cfg, agent_cfg)
-    policy = FlaxPolicy(fns, train=True, expose=heads is not None)
+    # augmented rows: their feature masks
+    policy = augment.wrap_policy(cfg, FlaxPolicy(fns, train=True, expose=heads is not None))
     tx = make_optimizer(cfg)
     dagger = cfg.forcing == "dagger"  # the IL rollout re-rolls stored trajectories (ReplayPolicy, mode "policy")
     il_cfg = rollout_lib.RolloutConfig(mode="policy" if dagger else cfg.forcing, mixed_ratio=cfg.mixed_ratio,
@@ -240,7 +231,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
 
     def loss_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, baseline, replay=None):
         params, aux_p = trainable if heads is not None else (trainable, None)
-        instruction = api.Instruction(tokens=tok)
+        instruction = tok if isinstance(tok, api.Instruction) else api.Instruction(tokens=tok)
+        tok = instruction.tokens
         if replay is None:
             ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
             labels, live = ro.teacher, ro.live
@@ -279,6 +271,8 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             aux["rl_return"] = (rr.reward.sum(0)).mean()
         return total, (terms, aux)
 
+    if neural_speaker.is_speaker(cfg):  # the neural speaker: teacher-forced word cross-entropy on the reference routes
+        loss_fn = neural_speaker.make_loss(cfg, fns, env)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def update(state: TrainState, world, arrays):
@@ -286,8 +280,11 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
         num_rows = arrays.tokens.shape[0]
         if cfg.batch_size > num_rows:
             raise configs_lib.ConfigError(f"batch_size={cfg.batch_size} exceeds the {num_rows} rows to train on")
-        idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
-        ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
+        if isinstance(arrays, augment.AugArrays):  # train + augmented rows, by the config's schedule
+            ep, tok = augment.draw_batch(cfg, state.key, it, arrays, world.features.shape[-1])
+        else:
+            idx = batch_indices(jax.random.fold_in(state.key, 1), it, num_rows, cfg.batch_size)
+            ep, tok = take(arrays.episodes, idx), arrays.tokens[idx]
         if shard_batch is not None:
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
@@ -425,9 +422,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     """Train ``cfg`` in ``workdir`` (resuming from its latest checkpoint), evaluating and checkpointing.
 
     ``data``: a prebuilt NavData (default ``build_data(cfg)``). ``stop_after``: simulate a crash once this many
-    iterations are done (no final checkpoint/eval), for testing resume. ``deadline``: a ``time.time()``: once it has
-    passed, checkpoint and stop (``interrupted``; a rerun resumes there). ``mesh``: the device mesh (default
-    ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
+    iterations are done (no final checkpoint/eval), for testing resume. ``deadline`` (a ``time.time()``): once it
+    has passed, checkpoint the latest state and stop (``interrupted``; rerun to resume). ``mesh``: the device mesh
+    (default ``parallel.mesh_for(cfg)``: ``cfg.num_devices`` devices). ``resume=False`` deletes the workdir's
     old checkpoints and starts over. Returns {"state", "final_eval",
     "best_spl", "iterations", "interrupted", "workdir"}. Raises ``NonFiniteError`` on NaN/Inf (see module doc).
     """
@@ -456,9 +453,9 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     parallel.check_batch(mesh, cfg.num_seeds, cfg.batch_size)
     fns, agent_cfg = make_agent(cfg, data)
     world = parallel.put_replicated(make_world(cfg, data, agent_cfg), mesh)
-    train_arrays = parallel.put_replicated(data.arrays(cfg.train_split, cfg.blank_language), mesh)
+    rows = parallel.put_replicated(augment.train_arrays(cfg, data), mesh)  # the train split (+ cfg.aug_tasks)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
-    state = init_train_state(cfg, data, fns, world, train_arrays, agent_cfg, mesh)
+    state = init_train_state(cfg, data, fns, world, rows, agent_cfg, mesh)
     if start is None and cfg.init_from:  # fine-tuning: start from the pretrained agent (a resumed run has its own)
         state = state.replace(params=pretrain_vln.initial_params(cfg, data, agent_cfg, state.params))
     best_spl, history = -math.inf, []
@@ -483,6 +480,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     train_step = make_train_step(cfg, data, fns, agent_cfg, mesh=mesh)
     policy, env = policy_and_env(cfg, fns, agent_cfg)
     eval_fn = eval_lib.make_eval_fn(policy, env, cfg.decode)
+    speaker = neural_speaker.is_speaker(cfg)  # evaluated by BLEU on the paths of the eval splits
+    select_metric = neural_speaker.BEST_METRIC if speaker else SELECT_METRIC
 
     def last_ckpt_note():
         s = ck.latest_step("latest")
@@ -491,14 +490,22 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     def evaluate(it, write_files: bool):
         out = {}
         for split in cfg.eval_splits:
-            res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
-                                          cfg.eval_batch_size, cfg.seeds)
+            if speaker:
+                res = neural_speaker.evaluate_split(fns.model, state.params, env, world, data, split,
+                                                    cfg.eval_batch_size, cfg.seeds)
+            else:
+                res = eval_lib.evaluate_split(eval_fn, state.params, world, data, eval_arrays[split], split,
+                                              cfg.eval_batch_size, cfg.seeds)
             out[split] = res
             per_seed = {k: [d[k] for d in res.per_seed] for k in res.per_seed[0]} if cfg.num_seeds > 1 else None
             log.write(it, f"eval/{split}", res.mean, per_seed)
             if write_files:
                 for si, seed in enumerate(cfg.seeds):
                     suffix = "" if cfg.num_seeds == 1 else f"_seed{seed}"
+                    if speaker:
+                        neural_speaker.write_texts(workdir / "results" / f"{split}_speaker{suffix}.json", data,
+                                                   res.paths, res.texts[si])
+                        continue
                     eval_lib.write_results(workdir / "results" / f"{split}{suffix}.json", data, split,
                                            res.traj[si], res.traj_len[si])
         return out
@@ -508,7 +515,7 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     bar = tqdm(total=cfg.iterations, initial=start, desc=cfg.name, unit="it", disable=not progress, dynamic_ncols=True)
     try:
         while it < cfg.iterations:
-            state, m = train_step(state, world, train_arrays)
+            state, m = train_step(state, world, rows)
             pending.append(m)
             it += 1
             if it == start + 1:  # the first step of a process compiles: start the rate and ETA after it
@@ -517,11 +524,10 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 bar.update(1)
             last = it == cfg.iterations
             do_log = last or (cfg.log_every and it % cfg.log_every == 0)
-            do_ckpt = last or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
+            out_of_time = deadline is not None and not last and time.time() >= deadline
+            do_ckpt = last or out_of_time or (cfg.checkpoint_every and it % cfg.checkpoint_every == 0)
             do_eval = bool(cfg.eval_every) and (last or it % cfg.eval_every == 0)
             crash = stop_after is not None and it >= stop_after
-            out_of_time = deadline is not None and not last and time.time() >= deadline
-            do_ckpt = do_ckpt or out_of_time
             if do_log or do_ckpt or do_eval or crash:
                 host_pending = _host(pending)
                 st_flags = _host(state.replace(params=None, opt_state=None))
@@ -536,17 +542,18 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
                 log.write(it, "train", mean, per_seed if cfg.num_seeds > 1 else None)
                 history.append({"iteration": it, **mean})
                 # train_SR: the training rollouts' success (under the config's forcing), not a validation score
-                bar.set_postfix(loss=f"{mean['loss']:.3f}", train_SR=f"{mean['train_SR']:.2f}")
+                bar.set_postfix(loss=f"{mean['loss']:.3f}", **({"train_SR": f"{mean['train_SR']:.2f}"}
+                                                               if "train_SR" in mean else {}))
                 pending = []
             if crash:
                 interrupted = True
                 break
-            if do_eval:
+            if do_eval and not out_of_time:
                 final_eval = evaluate(it, write_files=last)
-                spl = final_eval[cfg.select_split].mean[SELECT_METRIC]
+                spl = final_eval[cfg.select_split].mean[select_metric]
                 if spl > best_spl:
                     best_spl = spl
-                    best = {"iteration": it, "select_split": cfg.select_split, "metric": SELECT_METRIC,
+                    best = {"iteration": it, "select_split": cfg.select_split, "metric": select_metric,
                             "best_spl": spl, "metrics": eval_lib.metrics_json({k: v.mean for k, v in final_eval.items()})}
                     ck.save("best", state, best)
                     ckpt_lib.write_json(workdir / "best.json", best)
