@@ -200,6 +200,9 @@ class VLNBertConfig(AgentConfig):
 
     def required_obs(self) -> tuple:
         return self._pixels(CANDIDATE_FIELDS)
+
+
+@dataclasses.dataclass(frozen=True)
 class NeuralSpeakerConfig(AgentConfig):
     """The neural speaker (Fried et al. 2018; ``vlnjax.models.neural_speaker``): encodes a route's panoramas and
     actions, decodes an instruction word by word. ``word_embed`` / ``hidden`` / ``img_proj`` / ``dropout`` /

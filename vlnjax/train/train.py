@@ -304,8 +304,9 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             collected = {"train_SR": rc.success(world.houses).mean(), "train_steps": rc.final.t.mean().astype(
                 jnp.float32), "dagger_beta": beta, "dagger_fill": buf.fill.astype(jnp.float32)}
         trainable = _trainable(state.params, state.aux)
+        extra = () if replay is None else (replay,)  # DAgger's stored trajectories (other losses take none)
         (loss, (terms, aux)), grads = grad_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline,
-                                              replay)
+                                              *extra)
         aux.update(collected)
         baseline = state.rl_baseline
         if "returns_mean" in aux:
