@@ -50,30 +50,24 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from vlnjax.agents.policy import FlaxPolicy
-from vlnjax.env import api, r2r
+from vlnjax.agents.policy import FlaxPolicy, ReplayPolicy
+from vlnjax.env import api
 from vlnjax.env import rollout as rollout_lib
-from vlnjax.env.graph_nav import GraphNavEnv, RewardConfig
-from vlnjax.env.perception.render import RenderConfig
-from vlnjax.env.world import dataset as dataset_lib
 from vlnjax.env.world.types import take
-from vlnjax.models import base as mbase
-from vlnjax.models import registry
 from vlnjax.train import checkpoint as ckpt_lib
 from vlnjax.train import configs as configs_lib
+from vlnjax.train import dagger as dagger_lib
 from vlnjax.train import data as data_lib
-from vlnjax.train import decode as decode_lib
 from vlnjax.train import evaluate as eval_lib
 from vlnjax.train import logger as logger_lib
 from vlnjax.train import augment, losses, neural_speaker, parallel
+from vlnjax.train import pretrain_vln
+from vlnjax.train.setup import NonFiniteError, build_data, check_config, make_agent, make_env  # noqa: F401 (train.X)
 
-TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker")
+TERMS = ("action", "progress", "room", "rl_policy", "rl_value", "rl_entropy", "loss", "grad_norm", "update", "speaker",
+         "retell", "aux_progress", "angle", "match")
 SELECT_METRIC = "SPL"  # the best checkpoint: the highest mean-over-seeds SPL on cfg.select_split (BLEU-4 for the speaker)
 RUN_OUTPUTS = ("tb", "results", "final_metrics.json", "best.json")  # what a fresh run clears (besides checkpoints)
-
-
-class NonFiniteError(FloatingPointError):
-    """A loss term, the gradient or the update became NaN/Inf; the message names the iteration and the term."""
 
 
 @struct.dataclass
@@ -85,38 +79,11 @@ class TrainState:
     bad_step: jax.Array  # int32: first iteration with a non-finite loss/update, -1 if none
     bad_term: jax.Array  # int32 index into TERMS, -1 if none
     rl_baseline: jax.Array  # [max_steps] float32: REINFORCE's moving-average baseline of the returns G_t
+    aux: Any = None  # the AuxRN heads' parameters (None: no AuxRN term on); trained with params
+    dagger: Any = None  # DAgger's on-device buffer (dagger.Buffer; None unless forcing="dagger")
 
 
 # ----------------------------------------------------------------------------- pieces
-
-
-def check_config(cfg: configs_lib.TrainConfig) -> configs_lib.TrainConfig:
-    """What ``configs`` (a leaf module) cannot check without the code it configures: the synthetic dataset's and
-    the decoder's names, the real-R2R task files' splits. Returns ``cfg``; raises ConfigError naming the field and
-    the value."""
-    if not cfg.real_r2r and cfg.dataset not in dataset_lib.CONFIGS:
-        raise configs_lib.ConfigError(
-            f"TrainConfig.dataset={cfg.dataset!r} is not a synthetic dataset config {sorted(dataset_lib.CONFIGS)}"
-            f"{configs_lib._suggest(cfg.dataset, dataset_lib.CONFIGS)}")
-    if not cfg.real_r2r and cfg.speaker_noise > 0:
-        version = cfg.speaker or dataset_lib.CONFIGS[cfg.dataset].speaker.version
-        if version != "v2":
-            raise configs_lib.ConfigError(
-                f"TrainConfig.speaker_noise={cfg.speaker_noise} needs the v2 speaker; dataset {cfg.dataset!r} with "
-                f"speaker={cfg.speaker or '(its default)'!r} speaks {version} (add speaker=v2)")
-    if cfg.decode not in decode_lib.DECODERS:
-        raise configs_lib.ConfigError(
-            f"TrainConfig.decode={cfg.decode!r} is not one of {list(decode_lib.DECODERS)}"
-            f"{configs_lib._suggest(cfg.decode, decode_lib.DECODERS)}")
-    if cfg.real_r2r:  # the splits the run needs must be among the task files (before any file is read)
-        have = [r2r.split_name(f) for f in cfg.r2r_tasks]
-        for need in (cfg.train_split, *cfg.eval_splits):
-            if need not in have:
-                raise configs_lib.ConfigError(
-                    f"TrainConfig.r2r_tasks {list(cfg.r2r_tasks)} has no R2R_{need}.json (splits {have}); the run "
-                    f"trains on train_split={cfg.train_split!r} and evaluates on eval_splits={list(cfg.eval_splits)}: "
-                    f"add the file, or set train_split / eval_splits to splits it has")
-    return cfg
 
 
 def _restart_clock(bar, n: int) -> None:
@@ -125,29 +92,6 @@ def _restart_clock(bar, n: int) -> None:
     bar.reset()
     bar.n = bar.last_print_n = bar.initial = n
     bar.refresh()
-
-
-def make_agent(cfg: configs_lib.TrainConfig, data: data_lib.NavData):
-    """(AgentFns, agent config) of the config's model for the data's vocabulary."""
-    agent_cfg = cfg.agent_config(vocab_size=len(data.vocab), max_len=data.max_len)
-    model = registry.make_model(cfg.model, agent_cfg)
-    return mbase.functional(model), agent_cfg
-
-
-def make_env(cfg: configs_lib.TrainConfig, agent_cfg):
-    """The environment a config trains in (``cfg.env``: the graph, or the MJX robot): the model's action space and
-    observation fields, the config's episode length and reward."""
-    if cfg.env == "robot":  # imported here: graph-only runs never load MuJoCo MJX
-        from vlnjax.env.robot import env as robot_env
-        from vlnjax.env.robot import model as robot_model
-
-        return robot_env.RobotEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps,
-                                  observe=agent_cfg.required_obs(), model=robot_model.ModelConfig(layout=cfg.robot_layout),
-                                  success_reward=cfg.success_reward)
-    render = RenderConfig(height=cfg.image_size, width=cfg.image_size) if agent_cfg.obs_mode == "pixels" else None
-    return GraphNavEnv(action_space=agent_cfg.action_space, max_steps=cfg.max_steps, observe=agent_cfg.required_obs(),
-                       obs_mode=agent_cfg.obs_mode, render=render,
-                       reward_cfg=RewardConfig(shaping=cfg.reward_shaping, success_reward=cfg.success_reward))
 
 
 def make_world(cfg: configs_lib.TrainConfig, data: data_lib.NavData, agent_cfg) -> api.World:
@@ -212,18 +156,34 @@ def _check_sizes(cfg, data):
 # ----------------------------------------------------------------------------- init / update
 
 
+def _trainable(state_params, aux):
+    return state_params if aux is None else (state_params, aux)
+
+
 def make_init(cfg: configs_lib.TrainConfig, fns, agent_cfg):
     tx = make_optimizer(cfg)
     env = make_env(cfg, agent_cfg)
+    heads = losses.aux_heads(cfg, agent_cfg)
 
     def init(key, world, arrays):
         b = min(2, arrays.size)
         ep = take(arrays.episodes, jnp.arange(b))
         obs, _ = env.reset(world, ep, key)
-        params = fns.init(jax.random.fold_in(key, 0), arrays.tokens[:b], obs)
-        return TrainState(params=params, opt_state=tx.init(params), step=jnp.zeros((), jnp.int32), key=key,
-                          bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
-                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32))
+        tok = arrays.tokens[:b]
+        params = fns.init(jax.random.fold_in(key, 0), tok, obs)
+        aux = None
+        if heads is not None:  # the heads read the decision state and the word states: shapes from one step
+            ctx, carry = fns.encode(params, tok)
+            _, out = fns.step(params, carry, ctx, obs, fns.start_feature(params, obs))
+            if out.state is None:
+                raise configs_lib.ConfigError(f"the AuxRN terms {list(heads.cfg.terms)} need the model's decision "
+                                              f"state; {cfg.model!r} exposes none (StepOut.state)")
+            aux = heads.init(jax.random.fold_in(key, 3), out.state[:, None], jnp.ones((b, 1), bool), tok,
+                             losses.pooled_words(fns, params, tok))["params"]
+        buf = dagger_lib.empty(cfg.dagger_capacity, cfg.max_steps) if cfg.forcing == "dagger" else None
+        return TrainState(params=params, opt_state=tx.init(_trainable(params, aux)), step=jnp.zeros((), jnp.int32),
+                          key=key, bad_step=jnp.full((), -1, jnp.int32), bad_term=jnp.full((), -1, jnp.int32),
+                          rl_baseline=jnp.zeros((cfg.max_steps,), jnp.float32), aux=aux, dagger=buf)
 
     return init
 
@@ -260,23 +220,40 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
     The batch is drawn from all rows of ``arrays`` (a SplitArrays, normally the train split); ``shard_batch``
     (e.g. ``parallel.batch_constraint``) is applied to the drawn (episodes, tokens)."""
     env = make_env(cfg, agent_cfg)
-    policy = augment.wrap_policy(cfg, FlaxPolicy(fns, train=True))  # augmented rows: their feature masks
+    heads = losses.aux_heads(cfg, agent_cfg)
+    # augmented rows: their feature masks
+    policy = augment.wrap_policy(cfg, FlaxPolicy(fns, train=True, expose=heads is not None))
     tx = make_optimizer(cfg)
-    il_cfg = rollout_lib.RolloutConfig(mode=cfg.forcing, mixed_ratio=cfg.mixed_ratio, unroll=cfg.scan_unroll)
+    dagger = cfg.forcing == "dagger"  # the IL rollout re-rolls stored trajectories (ReplayPolicy, mode "policy")
+    il_cfg = rollout_lib.RolloutConfig(mode="policy" if dagger else cfg.forcing, mixed_ratio=cfg.mixed_ratio,
+                                       unroll=cfg.scan_unroll)
     rl_cfg = rollout_lib.RolloutConfig(mode="student", unroll=cfg.scan_unroll)
 
-    def loss_fn(params, world, ep, tok, k_il, k_rl, rl_on, baseline):
+    def loss_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, baseline, replay=None):
+        params, aux_p = trainable if heads is not None else (trainable, None)
         instruction = tok if isinstance(tok, api.Instruction) else api.Instruction(tokens=tok)
-        ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
+        tok = instruction.tokens
+        if replay is None:
+            ro = rollout_lib.rollout(env, world, policy, params, ep, instruction, k_il, il_cfg)
+            labels, live = ro.teacher, ro.live
+        else:  # DAgger: the stored trajectories, labelled when they were collected
+            ro = rollout_lib.rollout(env, world, ReplayPolicy(policy), (params, replay["actions"]), ep, instruction,
+                                     k_il, il_cfg)
+            labels, live = replay["teacher"].T, replay["live"].T
         ex, lab = ro.extras, ro.labels
-        terms = {"action": losses.action_loss(ex["logits"], ro.teacher, ro.live)}
+        terms = {"action": losses.action_loss(ex["logits"], labels, live)}
         total = cfg.weight_action * terms["action"]
         if "progress" in ex and cfg.weight_progress > 0:
-            terms["progress"] = losses.progress_loss(ex["progress"], lab["progress_target"], ro.live)
+            terms["progress"] = losses.progress_loss(ex["progress"], lab["progress_target"], live)
             total = total + cfg.weight_progress * terms["progress"]
         if "room_logits" in ex and cfg.weight_room > 0:
-            terms["room"] = losses.room_loss(ex["room_logits"], lab["room_target"], ro.live)
+            terms["room"] = losses.room_loss(ex["room_logits"], lab["room_target"], live)
             total = total + cfg.weight_room * terms["room"]
+        if heads is not None:  # AuxRN: only the terms with weight > 0 have heads
+            text = losses.pooled_words(fns, params, tok) if "match" in heads.cfg.terms else None
+            for term, value in losses.auxrn_losses(heads, aux_p, ro, tok, ep.path_len, text).items():
+                terms[term] = value
+                total = total + losses.aux_weight(cfg, term) * value
         aux = {"train_SR": ro.success(world.houses).mean(), "train_steps": ro.final.t.mean().astype(jnp.float32)}
         if cfg.rl:
             rr = ro if cfg.forcing == "student" else rollout_lib.rollout(
@@ -312,23 +289,43 @@ def make_update(cfg: configs_lib.TrainConfig, fns, agent_cfg, shard_batch=None):
             ep, tok = shard_batch((ep, tok))
         k_il, k_rl = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 2), it))
         rl_on = (it >= cfg.rl_start).astype(jnp.float32)
-        (loss, (terms, aux)), grads = grad_fn(state.params, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline)
+        buf, replay, collected = state.dagger, None, {}
+        if dagger:  # collect with the beta-mixture, aggregate, then train on a draw from the whole aggregate
+            k_col, k_buf = jax.random.split(jax.random.fold_in(jax.random.fold_in(state.key, 3), it))
+            beta = dagger_lib.beta(cfg, it)
+            col_cfg = rollout_lib.RolloutConfig(mode="mixed", mixed_ratio=beta, unroll=cfg.scan_unroll)
+            rc = rollout_lib.rollout(env, world, FlaxPolicy(fns), state.params, ep, api.Instruction(tok), k_col,
+                                     col_cfg)
+            buf = dagger_lib.add(buf, idx, rc.action, rc.teacher, rc.live, dagger_lib.round_of(cfg, it))
+            replay = dagger_lib.batch(buf, dagger_lib.sample(buf, k_buf, cfg.batch_size))
+            ep, tok = take(arrays.episodes, replay["row"]), arrays.tokens[replay["row"]]
+            if shard_batch is not None:
+                ep, tok, replay = shard_batch((ep, tok, replay))
+            collected = {"train_SR": rc.success(world.houses).mean(), "train_steps": rc.final.t.mean().astype(
+                jnp.float32), "dagger_beta": beta, "dagger_fill": buf.fill.astype(jnp.float32)}
+        trainable = _trainable(state.params, state.aux)
+        extra = () if replay is None else (replay,)  # DAgger's stored trajectories (other losses take none)
+        (loss, (terms, aux)), grads = grad_fn(trainable, world, ep, tok, k_il, k_rl, rl_on, state.rl_baseline,
+                                              *extra)
+        aux.update(collected)
         baseline = state.rl_baseline
         if "returns_mean" in aux:
             d = cfg.baseline_decay
             moved = d * baseline + (1.0 - d) * aux.pop("returns_mean")
             baseline = jnp.where(rl_on > 0, moved, baseline)
         gnorm = optax.tree.norm(grads)
-        updates, opt_state = tx.update(grads, state.opt_state, state.params)
-        params = optax.apply_updates(state.params, updates)
+        updates, opt_state = tx.update(grads, state.opt_state, trainable)
+        new_trainable = optax.apply_updates(trainable, updates)
+        params, aux_p = new_trainable if state.aux is not None else (new_trainable, None)
         checks = {t: jnp.isfinite(terms[t]) for t in TERMS if t in terms}
-        checks.update(loss=jnp.isfinite(loss), grad_norm=jnp.isfinite(gnorm), update=_all_finite(params))
+        checks.update(loss=jnp.isfinite(loss), grad_norm=jnp.isfinite(gnorm), update=_all_finite(new_trainable))
         names = [t for t in TERMS if t in checks]
         flags = jnp.stack([checks[t] for t in names])
         ok = jnp.all(flags) & (state.bad_step < 0)
         first = jnp.asarray([TERMS.index(t) for t in names], jnp.int32)[jnp.argmin(flags)]
         new_bad = (state.bad_step < 0) & ~jnp.all(flags)
-        good = state.replace(params=params, opt_state=opt_state, step=it + 1, rl_baseline=baseline)
+        good = state.replace(params=params, aux=aux_p, opt_state=opt_state, step=it + 1, rl_baseline=baseline,
+                             dagger=buf)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), good, state)
         new = new.replace(bad_step=jnp.where(new_bad, it, state.bad_step),
                           bad_term=jnp.where(new_bad, first, state.bad_term))
@@ -381,18 +378,6 @@ def evaluate_run(cfg: configs_lib.TrainConfig, data: data_lib.NavData, params, s
 
 
 # ----------------------------------------------------------------------------- the run
-
-
-def build_data(cfg: configs_lib.TrainConfig, vocab=None, progress: bool = False) -> data_lib.NavData:
-    """The NavData a config names (synthetic dataset, or real R2R files)."""
-    check_config(cfg)
-    if cfg.real_r2r:
-        return data_lib.from_r2r(cfg.r2r_connectivity, cfg.r2r_tasks, cfg.r2r_features or None, vocab=vocab,
-                                 features=cfg.features, allow_asymmetric=cfg.r2r_allow_asymmetric)
-    extra = {"appearance": cfg.appearance} if cfg.appearance else {}
-    ds = data_lib.build_dataset(cfg.dataset, cfg.features, progress=progress, speaker=cfg.speaker,
-                                speaker_noise=cfg.speaker_noise, **extra)
-    return data_lib.from_synthetic(ds, features=cfg.features)
 
 
 def dataset_config(cfg: configs_lib.TrainConfig):
@@ -472,6 +457,8 @@ def train_and_evaluate(cfg: configs_lib.TrainConfig, workdir, *, data: data_lib.
     rows = parallel.put_replicated(augment.train_arrays(cfg, data), mesh)  # the train split (+ cfg.aug_tasks)
     eval_arrays = {s: data.arrays(s, cfg.blank_language) for s in cfg.eval_splits}
     state = init_train_state(cfg, data, fns, world, rows, agent_cfg, mesh)
+    if start is None and cfg.init_from:  # fine-tuning: start from the pretrained agent (a resumed run has its own)
+        state = state.replace(params=pretrain_vln.initial_params(cfg, data, agent_cfg, state.params))
     best_spl, history = -math.inf, []
     if start is not None:
         state, meta = ck.restore_latest_good("latest", state)  # verified; falls back past damaged ones, saying so
