@@ -17,6 +17,7 @@ Programs are compiled once per (agent, robot) and reused for every episode; one 
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import threading
 from typing import Any, Optional
@@ -108,7 +109,7 @@ def _truncate(subgoals, g: int = MAX_SUBGOALS):
     return subs if len(subs) <= g else subs[: g - 1] + (subs[-1],)
 
 
-class Agent:
+class Agent(abc.ABC):
     """One replay source: ``replay(ds, split, row, robot)`` -> replay JSON."""
 
     key = ""
@@ -141,11 +142,13 @@ class Agent:
             self._programs[key] = self.build(ds, robot)
         return self._programs[key]
 
+    @abc.abstractmethod
     def build(self, ds, robot: bool) -> Program:
-        raise NotImplementedError
+        """The jitted program of this agent for a dataset (and the robot or not)."""
 
+    @abc.abstractmethod
     def instruction(self, ds, split: str, row: int, text: str):
-        raise NotImplementedError
+        """This agent's encoding of one instruction (a dataset row, or typed text)."""
 
     def parse(self, text: str):
         return None

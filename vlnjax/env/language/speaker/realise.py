@@ -147,7 +147,7 @@ class Voice:
             if sc.opinion[o] and self.chance(p_attr * 0.5):
                 attrs.append(sc.opinion[o])
             if sc.size[o] and self.chance(p_attr * 1.4):
-                attrs.append("size")  # placeholder: a comparative below replaces it
+                attrs.append("size")  # a marker: the comparative chosen below takes its slot
             if sc.style[o] and self.chance(p_attr):
                 attrs.append(sc.style[o])
         cmp_word = "" if noisy or brief else self._compare(o, p_attr)
