@@ -8,6 +8,7 @@
 # defaults: appearance v2, cnn features, speaker v2) is built once first; its wall-clock is the GPU row of
 # docs/results_features.md. Usage on the device tool (one call, then the same again while the machine is warm):
 #     DEADLINE=570 bash experiments/device/wave3.sh
+# EXT_ONLY=none leaves the transformer group out (two processes: MEM=0.45); ITERS / SET change the table's recipe.
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 DEADLINE=${DEADLINE:-570}
@@ -19,7 +20,7 @@ EXT_ITERS=${EXT_ITERS:-1000}
 PSTEPS=${PSTEPS:-1000}
 EXT_ONLY=${EXT_ONLY:-vlnbert,vlnbert_pretrained}
 P=/tmp/persist; mkdir -p "$P/ra_out" "$P/rs_out" "$P/ext"
-export DATASET PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
+export DATASET PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM:-0.3}
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 t0=$(date +%s)
 call=$(( $(cat "$P/calls" 2>/dev/null || echo 0) + 1 )); echo "$call" > "$P/calls"
@@ -44,11 +45,11 @@ timeout "$lim" python -m experiments.results --dataset "$DATASET" --seeds "$SEED
   --only seq2seq,follower,cma_panoramic,no_language,no_vision --set $SET --workdir "$P/rs" \
   --out "$P/rs_out/results.md" --no-progress >> "$P/log_results.txt" 2>&1 &
 pids="$pids $!"
-timeout "$(( lim + 10 ))" python -m experiments.extensions --scale reference --seeds "$SEEDS" --iterations "$EXT_ITERS" \
+[ "$EXT_ONLY" != none ] && timeout "$(( lim + 10 ))" python -m experiments.extensions --scale reference --seeds "$SEEDS" --iterations "$EXT_ITERS" \
   --pretrain-steps "$PSTEPS" --only "$EXT_ONLY" --deadline "$(( lim - 30 ))" --workdir "$P/ext" \
   --out "$P/ext/results_extensions.md" --no-progress --pretrain-set eval_every=250 --pretrain-set checkpoint_every=250 \
   model.dtype=bfloat16 eval_every=250 checkpoint_every=250 >> "$P/log_extensions.txt" 2>&1 &
-pids="$pids $!"
+[ "$EXT_ONLY" != none ] && pids="$pids $!"
 # shellcheck disable=SC2086
 while sleep 60 && kill -0 $pids 2>/dev/null; do
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader >> "$P/log_gpu.txt"; done
