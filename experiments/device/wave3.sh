@@ -7,7 +7,7 @@
 # command on the same warm machine to continue where the last call stopped (/tmp/persist). The dataset (r2r at its
 # defaults: appearance v2, cnn features, speaker v2) is built once first; its wall-clock is the GPU row of
 # docs/results_features.md. Usage on the device tool (one call, then the same again while the machine is warm):
-#     DEADLINE=570 bash experiments/device/wave3.sh
+#     <the wheels prefix of the device README: tensorboardX is not on the machine>; DEADLINE=570 bash experiments/device/wave3.sh
 # EXT_ONLY=none leaves the transformer group out (two processes: MEM=0.45); ITERS / SET change the table's recipe.
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
@@ -51,7 +51,7 @@ pids="$pids $!"
   model.dtype=bfloat16 eval_every=250 checkpoint_every=250 >> "$P/log_extensions.txt" 2>&1 &
 [ "$EXT_ONLY" != none ] && pids="$pids $!"
 # shellcheck disable=SC2086
-while sleep 60 && kill -0 $pids 2>/dev/null; do
+while sleep 10 && kill -0 $pids 2>/dev/null; do  # short polls: the archive step must run inside the call's limit
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader >> "$P/log_gpu.txt"; done
 wait
 echo "call $call done after $(( $(date +%s) - t0 )) s" | tee -a "$P/log_plan.txt"
