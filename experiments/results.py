@@ -144,16 +144,14 @@ def run(dataset="r2r", seeds=5, iterations=None, shared=DEFAULT_SET, only=None, 
     if room_aux:
         doc["rows"].update(from_room_aux(room_aux))
     device = jax.devices()[0]
-    if jobs and jobs[0][1].real_r2r:  # the R2R files, not the synthetic dataset the named configs carry
-        dataset = jobs[0][1].dataset
+    # the data every row was measured on: the first job's, or (no job trained here) the shared overrides' (which
+    # name the real R2R files when they are given)
+    first = jobs[0][1] if jobs else configs.get_config("smna", [f"dataset={dataset}", *shared])
+    if first.real_r2r:  # the R2R files, not the synthetic dataset the named configs carry
+        dataset = first.dataset
     doc["meta"] = dict(dataset=dataset, seeds=seeds, shared=list(shared), date=time.strftime("%Y-%m-%d %H:%M"),
                        device=f"{device.platform} ({device.device_kind}, {os.cpu_count()} CPU cores)",
                        merged=[str(f) for f in merge], room_aux=str(room_aux) if room_aux else None, note=note)
-    data = None
-    first = jobs[0][1] if jobs else None
-    if first is None:
-
-        first = configs.get_config("smna", [f"dataset={dataset}"])
     data = T.build_data(first, progress=progress)
     doc["meta"]["data"] = data.summary()
     dcfg = T.dataset_config(first)  # what the rows were measured on (a citing study compares its key)

@@ -111,10 +111,13 @@ def test_results_end_to_end_tiny(tmp_path):
     md = out.read_text()
     assert "instruction blanked" in md and "Random baseline" in md and "Not all of the full" in md
     assert (tmp_path / "results_curves.png").stat().st_size > 1000 and "results_curves.png" in md
-    # --merge keeps earlier rows; --only none trains nothing
+    # --merge keeps earlier rows; --only none trains nothing, and its baselines use the shared overrides' data
     rc = results.main(["--dataset", "tiny", "--seeds", "2", "--only", "none", "--merge", str(out.with_suffix(".json")),
-                       "--out", str(tmp_path / "merged.md"), "--no-progress"])
-    assert rc == 0 and "no_language" in json.loads((tmp_path / "merged.json").read_text())["rows"]
+                       "--out", str(tmp_path / "merged.md"), "--no-progress", "features=none"])
+    merged = json.loads((tmp_path / "merged.json").read_text())
+    assert rc == 0 and "no_language" in merged["rows"]
+    assert data_lib.dataset_config("tiny", "none").key() != data_lib.dataset_config("tiny", "auto").key()
+    assert merged["meta"]["dataset_record"]["key"] == data_lib.dataset_config("tiny", "none").key()
 
 
 def _seeds_row(job, srs):
