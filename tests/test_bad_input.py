@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import glob
 import json
+import logging
 import os
 import re
 import shutil
@@ -574,6 +575,15 @@ def test_the_filter_knows_orbax_coroutines_from_others():
     finally:
         ours.close()
         theirs.close()
+    # asyncio's log record of an abandoned read task (as it printed in a run here), and the same from elsewhere
+    def record(defined_at):
+        msg = ("Task exception was never retrieved\nfuture: <Task finished name='Task-233' coro=<async_deserialize() "
+               f"done, defined at {defined_at}:401> exception=Exception('Encountered error while reading array')>")
+        return logging.LogRecord("asyncio", logging.ERROR, __file__, 1, msg, None, None)
+    keep = ckpt_lib._AbandonedTaskFilter()
+    assert not keep.filter(record(orbax_serialization.__file__))
+    assert keep.filter(record(__file__))  # a task of anyone else's: logged
+    assert keep.filter(logging.LogRecord("asyncio", logging.ERROR, __file__, 1, "Unclosed event loop", None, None))
 
 
 def test_train_workdir_and_data_errors(tmp_path, capsys):

@@ -27,8 +27,10 @@ still in flight, and each completion's callback (``loop.call_soon_threadsafe`` f
 "Event loop is closed" as an unraisable exception, and the read coroutines it abandoned raise again when they are
 finalised: dozens to hundreds of tracebacks on stderr, from run to run a different number, after the real error.
 Once a restore has failed, ``_ignore_abandoned_reads`` filters exactly those (that exception from that frame, and
-exceptions of Orbax's own coroutines being finalised; nothing else) out of ``sys.unraisablehook``; with ``--debug`` /
-``VLNJAX_DEBUG=1`` nothing is filtered.
+exceptions of Orbax's own coroutines being finalised; nothing else) out of ``sys.unraisablehook``, and asyncio's
+"Task exception was never retrieved" log records of Orbax's read tasks (the form the same left-overs take when a task
+is collected before its loop is gone) out of the ``asyncio`` logger; with ``--debug`` / ``VLNJAX_DEBUG=1`` nothing is
+filtered.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from __future__ import annotations
 import hashlib
 import inspect
 import json
+import logging
+import re
 import shutil
 import sys
 import traceback
@@ -180,11 +184,31 @@ class _AbandonedReadFilter:
         self.previous(u)
 
 
+# asyncio's own report of a Task garbage-collected with its exception unread: "Task exception was never retrieved",
+# then "future: <Task finished name=... coro=<NAME() done, defined at FILE:LINE> exception=...>"
+_UNRETRIEVED = re.compile(r"^Task exception was never retrieved\nfuture: <Task \w+ name='[^']*' "
+                          r"coro=<[\w.]+\(\) \w+, defined at (?P<file>[^>]+?):\d+>")
+
+
+class _AbandonedTaskFilter(logging.Filter):
+    """``logging.Filter`` for the ``asyncio`` logger: drops the "Task exception was never retrieved" records of
+    Orbax's own read tasks (a failed restore abandons them; when they are collected while their loop still exists,
+    asyncio logs each with its traceback instead of raising it as unraisable); every other record passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        m = _UNRETRIEVED.match(record.getMessage())
+        return not (m and _ORBAX_DIR in Path(m["file"]).resolve().parents)
+
+
 def _ignore_abandoned_reads() -> None:
     """After a failed Orbax restore (see the module docstring); idempotent; not with --debug / VLNJAX_DEBUG=1."""
-    if cli.debug_enabled() or isinstance(sys.unraisablehook, _AbandonedReadFilter):
+    if cli.debug_enabled():
         return
-    sys.unraisablehook = _AbandonedReadFilter(sys.unraisablehook)
+    log = logging.getLogger("asyncio")
+    if not any(isinstance(f, _AbandonedTaskFilter) for f in log.filters):
+        log.addFilter(_AbandonedTaskFilter())
+    if not isinstance(sys.unraisablehook, _AbandonedReadFilter):
+        sys.unraisablehook = _AbandonedReadFilter(sys.unraisablehook)
 
 
 def step_problem(step_dir: Path) -> str | None:
